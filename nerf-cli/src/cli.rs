@@ -1,0 +1,63 @@
+//! Argument parsing and the top-level error report.
+
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+
+/// nerf-cli: fit, compare and trust radiance fields (and coordinate MLPs) with Burn.
+#[derive(Debug, Parser)]
+#[command(name = "nerf-cli", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Train a model from a TOML config; writes a run directory.
+    Fit(FitArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct FitArgs {
+    /// The TOML config (see configs/README.md for every key).
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Run directory to create (default: runs/<config name>, numbered if taken).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub out: Option<PathBuf>,
+    /// Override a config key: dotted TOML key = TOML value (repeatable), e.g.
+    /// --set train.steps=500 --set backend=\"wgpu\".
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Do not draw the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Parses `args`, runs the command, prints one clear error line on failure.
+pub fn main_with_args<I, T>(args: I) -> ExitCode
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let result = match cli.command {
+        Command::Fit(args) => crate::commands::fit::fit_command(&args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,40 @@
+//! The indicatif progress bar (step, loss, PSNR, steps/s, ETA).
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use nerf_core::StepReport;
+
+/// A progress bar over training steps; hidden with `quiet`.
+#[derive(Debug)]
+pub struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    pub fn new(total: usize, quiet: bool) -> Self {
+        let bar = ProgressBar::new(total as u64);
+        if quiet {
+            bar.set_draw_target(ProgressDrawTarget::hidden());
+        }
+        let style = ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} {msg} ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> ");
+        bar.set_style(style);
+        Self { bar }
+    }
+
+    pub fn update(&self, r: &StepReport) {
+        let steps_per_s = r.step as f64 / r.elapsed_s.max(1e-9);
+        let val = r.val_psnr.map(|v| format!(" val {v:.2} dB")).unwrap_or_default();
+        self.bar.set_position(r.step as u64);
+        self.bar.set_message(format!(
+            "loss {:.5} psnr {:.2} dB{val} {steps_per_s:.1} steps/s",
+            r.loss, r.psnr
+        ));
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}

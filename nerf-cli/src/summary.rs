@@ -1,0 +1,31 @@
+//! `summary.json`: the typed record of a finished run (fields of the CLI contract and more).
+
+use serde::{Deserialize, Serialize};
+
+/// The contents of `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    pub backend: String,
+    pub steps: usize,
+    pub train_seconds: f64,
+    /// Seconds spent on validation renders (not in `train_seconds`).
+    pub eval_seconds: f64,
+    /// The last validation PSNR (dB, 8-bit round trip).
+    pub final_psnr: f64,
+    pub final_ssim: Option<f64>,
+    pub params: usize,
+    /// Training samples per second (pixels for an image fit).
+    pub samples_per_s: f64,
+    /// Rays per second, for ray-based models.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rays_per_s: Option<f64>,
+    /// `"steps"` or `"max_seconds"`.
+    pub stopped_by: String,
+    pub data_kind: String,
+    pub data_path: String,
+    pub width: usize,
+    pub height: usize,
+    /// FNV-1a hash of the resolved config (hex).
+    pub config_hash: String,
+    pub nerf_cli_version: String,
+}

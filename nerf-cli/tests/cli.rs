@@ -1,0 +1,158 @@
+//! End-to-end tests of the `nerf-cli` binary: the run directory's contents and the
+//! one-line errors for bad input.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nerf_cli::{Summary, load_checkpoint_model};
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_nerf-cli"));
+    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("fit");
+    c
+}
+
+fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nerf-cli-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("nerf-cli runs")
+}
+
+fn assert_one_line_error(out: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, got success; stderr: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "expected one error line, got:\n{stderr}");
+    assert!(lines[0].starts_with("error: "), "{stderr}");
+    assert!(lines[0].contains(needle), "error should mention {needle:?}: {stderr}");
+    assert!(!stderr.contains("panicked") && !stderr.contains("backtrace"), "{stderr}");
+}
+
+#[test]
+fn fit_writes_a_complete_run_directory() {
+    let dir = scratch("fit");
+    let out_dir = dir.join("run");
+    let config = configs().join("image-pe.toml");
+    let out = run(&[
+        "--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8"),
+        "--set", "train.steps=40", "--set", "eval.every=20", "--set", "train.log_every=10", "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in ["config.toml", "metrics.jsonl", "summary.json", "render.png", "target.png", "checkpoint.bpk", "checkpoint.json"] {
+        assert!(out_dir.join(f).is_file(), "missing {f}");
+    }
+    // The resolved config carries the override and no `extends`.
+    let resolved = std::fs::read_to_string(out_dir.join("config.toml")).expect("config");
+    assert!(resolved.contains("steps = 40") && !resolved.contains("extends"), "{resolved}");
+    // metrics.jsonl: steps 1, 10, 20, 30, 40 with the contract's fields; val_psnr at 20 and 40.
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(out_dir.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json line"))
+        .collect();
+    let steps: Vec<u64> = lines.iter().map(|l| l["step"].as_u64().expect("step")).collect();
+    assert_eq!(steps, vec![1, 10, 20, 30, 40]);
+    for l in &lines {
+        for k in ["elapsed_s", "loss", "psnr"] {
+            assert!(l[k].as_f64().is_some_and(f64::is_finite), "{k} in {l}");
+        }
+    }
+    assert!(lines[2]["val_psnr"].is_number() && lines[4]["val_psnr"].is_number());
+    assert!(lines[1].get("val_psnr").is_none());
+    // summary.json
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).expect("summary")).expect("typed");
+    assert_eq!(summary.steps, 40);
+    assert_eq!(summary.backend, "flex");
+    assert_eq!((summary.width, summary.height), (64, 64));
+    assert!(summary.params > 30_000);
+    assert_eq!(Some(summary.final_psnr), lines[4]["val_psnr"].as_f64());
+    // render.png is the 64x64 reconstruction, and the checkpoint reproduces it.
+    let render = nerf_data::ImageData::load(&out_dir.join("render.png")).expect("render");
+    let target = nerf_data::ImageData::load(&out_dir.join("target.png")).expect("target");
+    assert_eq!((render.width, render.height), (64, 64));
+    let psnr = nerf_core::metrics::psnr(&render.pixels, &target.pixels);
+    assert!((psnr - summary.final_psnr).abs() < 1e-6, "{psnr} vs {}", summary.final_psnr);
+    let device = nerf_cli::backend::device(nerf_core::config::Backend::Flex);
+    let (_, model, info) = load_checkpoint_model(&out_dir, &device).expect("checkpoint loads");
+    assert_eq!(info.step, 40);
+    let again = nerf_core::render_image(&model, 64, 64, &device).round_trip_8bit();
+    assert_eq!(again, render, "the checkpoint does not reproduce render.png");
+    // A second fit into the same directory refuses and loses nothing.
+    let before = std::fs::read(out_dir.join("checkpoint.bpk")).expect("bpk");
+    let out = run(&["--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8")]);
+    assert_one_line_error(&out, "already holds a run");
+    assert_eq!(std::fs::read(out_dir.join("checkpoint.bpk")).expect("bpk"), before);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn max_seconds_stops_early_and_still_writes_everything() {
+    let dir = scratch("budget");
+    let out_dir = dir.join("run");
+    let config = configs().join("image-naive.toml");
+    let out = run(&[
+        "--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8"),
+        "--set", "train.steps=1000000", "--set", "train.max_seconds=1.0", "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: Summary =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).expect("summary")).expect("typed");
+    assert_eq!(summary.stopped_by, "max_seconds");
+    assert!(summary.steps < 1_000_000 && summary.train_seconds >= 1.0);
+    assert!(out_dir.join("checkpoint.bpk").is_file());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_input_gets_one_clear_line() {
+    let dir = scratch("bad");
+    let cfg = configs().join("image-pe.toml");
+    let cfg = cfg.to_str().expect("utf8");
+    let out_of = |n: &str| dir.join(n).to_string_lossy().into_owned();
+
+    let missing = dir.join("nope.png");
+    let out = run(&["--config", cfg, "--out", &out_of("a"), "--set", &format!("data.path={}", missing.display())]);
+    assert_one_line_error(&out, "nope.png");
+    assert!(!dir.join("a").exists(), "a failed load must not leave a run directory");
+
+    let empty = dir.join("empty.png");
+    std::fs::write(&empty, b"").expect("write");
+    let out = run(&["--config", cfg, "--out", &out_of("b"), "--set", &format!("data.path={}", empty.display())]);
+    assert_one_line_error(&out, "empty.png");
+
+    let junk = dir.join("junk.jpg");
+    std::fs::write(&junk, b"not an image at all").expect("write");
+    let out = run(&["--config", cfg, "--out", &out_of("c"), "--set", &format!("data.path={}", junk.display())]);
+    assert_one_line_error(&out, "junk.jpg");
+
+    for (set, needle) in [
+        ("train.lr=nan", "train.lr"),
+        ("train.lr=-0.1", "train.lr"),
+        ("train.steps=0", "train.steps"),
+        ("train.steps", "expected KEY=VALUE"),
+        ("train.stepz=3", "did you mean `train.steps`"),
+        ("backend=cuda", "unknown variant `cuda`"),
+    ] {
+        let out = run(&["--config", cfg, "--out", &out_of("d"), "--set", set]);
+        assert_one_line_error(&out, needle);
+    }
+
+    let bad_cfg = dir.join("bad.toml");
+    std::fs::write(&bad_cfg, "[train]\nsteps = 10\nlearning_rate = 0.1\n").expect("write");
+    let out = run(&["--config", bad_cfg.to_str().expect("utf8"), "--out", &out_of("e")]);
+    assert_one_line_error(&out, "bad.toml line 3: unknown key `train.learning_rate`");
+
+    let out = run(&["--config", &out_of("missing.toml")]);
+    assert_one_line_error(&out, "missing.toml");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,120 @@
+//! Checks one TOML document against the schema before it is merged: unknown keys (with a
+//! suggestion) and wrong types, each reported with the file, line and dotted key.
+
+use std::ops::Range;
+
+use toml::de::{DeTable, DeValue};
+
+use super::ConfigError;
+use super::schema::RunConfig;
+use super::suggest::closest;
+
+/// One key found in a document.
+#[derive(Debug, Clone)]
+pub(crate) struct KeyInfo {
+    pub path: String,
+    pub line: usize,
+    pub value_span: Range<usize>,
+}
+
+/// 1-based line of a byte offset.
+pub(crate) fn line_of(text: &str, offset: usize) -> usize {
+    let end = offset.min(text.len());
+    text.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+/// The schema as a TOML table: every valid key with its default.
+pub(crate) fn schema() -> toml::Table {
+    toml::Table::try_from(RunConfig::default()).expect("the default config serialises to a table")
+}
+
+fn join(prefix: &str, name: &str) -> String {
+    if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") }
+}
+
+fn leaf_paths(table: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+    for (k, v) in table {
+        let p = join(prefix, k);
+        match v {
+            toml::Value::Table(t) => leaf_paths(t, &p, out),
+            _ => out.push(p),
+        }
+    }
+}
+
+/// Suggests a valid key for `name` written under `prefix`: a close sibling, or the same name
+/// in another section (`lr` at the top level → `train.lr`).
+pub(crate) fn suggest(name: &str, siblings: &toml::Table, prefix: &str) -> Option<String> {
+    if let Some(s) = closest(name, siblings.keys().map(String::as_str)) {
+        return Some(join(prefix, s));
+    }
+    let mut all = Vec::new();
+    leaf_paths(&schema(), "", &mut all);
+    all.extend(schema().iter().filter(|(_, v)| v.is_table()).map(|(k, _)| k.clone()));
+    all.into_iter().find(|p| p.rsplit('.').next() == Some(name))
+}
+
+/// Walks `text`, returning every key with its line, or the first unknown key.
+pub(crate) fn walk(text: &str, origin: &str) -> Result<Vec<KeyInfo>, ConfigError> {
+    let doc = DeTable::parse(text)
+        .map_err(|e| ConfigError::Syntax { origin: origin.to_owned(), message: e.to_string() })?;
+    let mut out = Vec::new();
+    walk_table(doc.get_ref(), &schema(), "", text, origin, &mut out)?;
+    Ok(out)
+}
+
+fn walk_table(
+    table: &DeTable<'_>,
+    schema: &toml::Table,
+    prefix: &str,
+    text: &str,
+    origin: &str,
+    out: &mut Vec<KeyInfo>,
+) -> Result<(), ConfigError> {
+    for (key, value) in table.iter() {
+        let name: &str = key.get_ref().as_ref();
+        let path = join(prefix, name);
+        let line = line_of(text, key.span().start);
+        let leaf = KeyInfo { path: path.clone(), line, value_span: value.span() };
+        if prefix.is_empty() && name == "extends" {
+            out.push(leaf);
+            continue;
+        }
+        match (schema.get(name), value.get_ref()) {
+            (None, _) => {
+                return Err(ConfigError::UnknownKey {
+                    origin: format!("{origin} line {line}"),
+                    key: path,
+                    suggestion: suggest(name, schema, prefix),
+                });
+            }
+            (Some(toml::Value::Table(sub)), DeValue::Table(t)) => {
+                walk_table(t, sub, &path, text, origin, out)?;
+            }
+            _ => out.push(leaf),
+        }
+    }
+    Ok(())
+}
+
+/// Deserialises `text` alone into the schema to catch wrong types, naming the key and line.
+pub(crate) fn type_check(text: &str, origin: &str, keys: &[KeyInfo]) -> Result<(), ConfigError> {
+    let Err(e) = toml::from_str::<RunConfig>(text) else {
+        return Ok(());
+    };
+    let span = e.span().unwrap_or(0..0);
+    let key = keys
+        .iter()
+        .filter(|k| k.value_span.start <= span.start && span.start < k.value_span.end.max(span.start + 1))
+        .min_by_key(|k| k.value_span.len())
+        .map(|k| k.path.clone());
+    let line = line_of(text, span.start);
+    match key {
+        Some(key) => Err(ConfigError::WrongType {
+            origin: format!("{origin} line {line}"),
+            key,
+            message: e.message().to_owned(),
+        }),
+        None => Err(ConfigError::Syntax { origin: format!("{origin} line {line}"), message: e.message().to_owned() }),
+    }
+}

@@ -1,0 +1,19 @@
+//! Run configuration: the TOML schema, its loader (`extends`, `--set`, unknown-key and type
+//! checks naming file, line and key) and its semantic validation.
+//!
+//! The full key reference is `configs/README.md`; a test checks that it names every key.
+
+mod error;
+mod key_check;
+mod loader;
+mod schema;
+mod suggest;
+mod validate;
+
+pub use error::ConfigError;
+pub use loader::{LoadedConfig, load_config, load_config_str};
+pub use schema::{
+    Backend, DataKind, DataSection, EncodingKind, EncodingSection, EvalSection, ModelKind,
+    ModelSection, RunConfig, TrainSection,
+};
+pub use suggest::edit_distance;

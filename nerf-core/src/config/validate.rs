@@ -1,0 +1,37 @@
+//! Semantic checks of a resolved config: values that parse but cannot run.
+
+use super::ConfigError;
+use super::schema::{EncodingKind, RunConfig};
+
+/// Checks ranges; `origin(key)` names where the offending value was set.
+pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result<(), ConfigError> {
+    let bad = |key: &str, message: String| ConfigError::Invalid {
+        origin: origin(key),
+        key: key.to_owned(),
+        message,
+    };
+    let positive = |key: &str, v: f64| -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(key, format!("{v} must be a finite number > 0"))) }
+    };
+    let at_least = |key: &str, v: usize, min: usize| -> Result<(), ConfigError> {
+        if v >= min { Ok(()) } else { Err(bad(key, format!("{v} must be at least {min}"))) }
+    };
+    positive("train.lr", c.train.lr)?;
+    positive("train.lr_final_ratio", c.train.lr_final_ratio)?;
+    at_least("train.steps", c.train.steps, 1)?;
+    at_least("train.log_every", c.train.log_every, 1)?;
+    if !(c.train.max_seconds.is_finite() && c.train.max_seconds >= 0.0) {
+        return Err(bad("train.max_seconds", format!("{} must be a finite number ≥ 0 (0 = no limit)", c.train.max_seconds)));
+    }
+    at_least("model.width", c.model.width, 1)?;
+    at_least("data.image_size", c.data.image_size, 2)?;
+    match c.model.encoding.kind {
+        EncodingKind::Frequency => at_least("model.encoding.num_frequencies", c.model.encoding.num_frequencies, 1)?,
+        EncodingKind::Gaussian => {
+            at_least("model.encoding.num_features", c.model.encoding.num_features, 1)?;
+            positive("model.encoding.scale", c.model.encoding.scale)?;
+        }
+        EncodingKind::None => {}
+    }
+    Ok(())
+}

@@ -1,0 +1,227 @@
+//! Fits a [`CoordinateField`] to one image: `(x, y) ↦ (r, g, b)` by Adam on the MSE.
+//!
+//! The fitter prints nothing: it reports progress as [`FitEvent`] values to an observer, and
+//! returns a typed [`ImageFit`]. Pixel batches are drawn on the CPU from the config's seed.
+
+use std::time::Instant;
+
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use nerf_data::ImageData;
+
+use crate::config::RunConfig;
+use crate::metrics::{psnr, psnr_from_mse, ssim};
+use crate::{CoordinateField, CoordinateFieldConfig, Rng};
+
+/// Pixels per forward pass when rendering the whole image (bounds memory).
+const RENDER_CHUNK: usize = 1 << 16;
+
+/// One logged training step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepReport {
+    /// 1-based count of completed steps.
+    pub step: usize,
+    pub total_steps: usize,
+    /// Training seconds so far (validation excluded).
+    pub elapsed_s: f64,
+    /// MSE of this step's batch.
+    pub loss: f64,
+    /// PSNR of this step's batch (dB).
+    pub psnr: f64,
+    pub lr: f64,
+    /// Full-image PSNR (dB) of the 8-bit render, when validation ran at this step.
+    pub val_psnr: Option<f64>,
+    /// Samples (pixels) per training second, averaged since the start.
+    pub samples_per_s: f64,
+}
+
+/// What the fitter reports while it runs.
+#[derive(Debug)]
+pub enum FitEvent<'a> {
+    /// A logged step (every `train.log_every` steps, validation steps, and the last step).
+    Step(StepReport),
+    /// A checkpoint is due (every `train.checkpoint_every` steps and at the end).
+    Checkpoint { step: usize, model: &'a CoordinateField },
+}
+
+/// Why training stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    Steps,
+    MaxSeconds,
+}
+
+/// Failures of a fit.
+#[derive(Debug, thiserror::Error)]
+pub enum FitError {
+    #[error(
+        "training diverged at step {step}: the loss is {loss} (not finite). Likely causes: a learning rate \
+         too high for this model (train.lr = {lr}), or an input with NaN values"
+    )]
+    Diverged { step: usize, loss: f64, lr: f64 },
+    #[error("the image is empty")]
+    EmptyImage,
+}
+
+/// The result of a fit.
+#[derive(Debug)]
+pub struct ImageFit {
+    pub model: CoordinateField,
+    /// The final reconstruction (float; save it as 8-bit PNG).
+    pub render: ImageData,
+    pub steps: usize,
+    pub train_seconds: f64,
+    pub eval_seconds: f64,
+    /// PSNR (dB) of the 8-bit round-tripped render against the target.
+    pub final_psnr: f64,
+    /// SSIM of the 8-bit render (None if the image is under 11×11).
+    pub final_ssim: Option<f64>,
+    pub params: usize,
+    pub samples_per_s: f64,
+    pub stop: StopReason,
+}
+
+/// Renders every pixel of a `width × height` image with `model` (no gradients).
+pub fn render_image(model: &CoordinateField, width: usize, height: usize, device: &Device) -> ImageData {
+    let coords = ImageData::new(width, height, vec![0.0; width * height * 3]).coordinates();
+    let n = width * height;
+    let mut pixels = Vec::with_capacity(n * 3);
+    let mut start = 0;
+    while start < n {
+        let len = RENDER_CHUNK.min(n - start);
+        let x = Tensor::<2>::from_data(
+            TensorData::new(coords[start * 2..(start + len) * 2].to_vec(), [len, 2]),
+            device,
+        );
+        let out = model.forward(x).into_data().convert::<f32>();
+        pixels.extend(out.iter::<f32>());
+        start += len;
+    }
+    ImageData::new(width, height, pixels)
+}
+
+/// PSNR and SSIM of `render` (8-bit round-tripped) against `target`.
+pub fn image_quality(render: &ImageData, target: &ImageData) -> (f64, Option<f64>) {
+    let r8 = render.round_trip_8bit();
+    let p = psnr(&r8.pixels, &target.pixels);
+    let s = ssim(&r8.pixels, &target.pixels, target.width, target.height, 3);
+    (p, s)
+}
+
+fn learning_rate(config: &RunConfig, step: usize) -> f64 {
+    let t = &config.train;
+    if t.steps <= 1 {
+        return t.lr;
+    }
+    t.lr * t.lr_final_ratio.powf(step as f64 / (t.steps - 1) as f64)
+}
+
+/// Fits the field `config` describes to `target` on `device` (a plain device; the fitter
+/// enables autodiff itself), reporting to `observer`.
+pub fn fit_image(
+    config: &RunConfig,
+    target: &ImageData,
+    device: &Device,
+    observer: &mut dyn FnMut(FitEvent<'_>),
+) -> Result<ImageFit, FitError> {
+    if target.is_empty() {
+        return Err(FitError::EmptyImage);
+    }
+    let train_device = device.clone().autodiff();
+    let model_config = CoordinateFieldConfig::from_run(config, 2, 3);
+    let mut model = model_config.init(&train_device);
+    let params = model.num_params();
+    let mut optim = AdamConfig::new().init();
+    let mut rng = Rng::new(config.seed, 0x6261_7463_68); // stream "batch"
+    let coords = target.coordinates();
+    let n = target.len();
+    let full_batch = config.train.batch_size == 0 || config.train.batch_size >= n;
+    let batch = if full_batch { n } else { config.train.batch_size };
+    let full_x = Tensor::<2>::from_data(TensorData::new(coords.clone(), [n, 2]), &train_device);
+    let full_y = Tensor::<2>::from_data(TensorData::new(target.pixels.clone(), [n, 3]), &train_device);
+
+    let t = &config.train;
+    let mut train_seconds = 0.0;
+    let mut eval_seconds = 0.0;
+    let mut steps_done = 0;
+    let mut stop = StopReason::Steps;
+    for step in 0..t.steps {
+        let started = Instant::now();
+        let (x, y) = if full_batch {
+            (full_x.clone(), full_y.clone())
+        } else {
+            let mut xs = Vec::with_capacity(batch * 2);
+            let mut ys = Vec::with_capacity(batch * 3);
+            for _ in 0..batch {
+                let i = rng.below(n);
+                xs.extend_from_slice(&coords[i * 2..i * 2 + 2]);
+                ys.extend_from_slice(&target.pixels[i * 3..i * 3 + 3]);
+            }
+            (
+                Tensor::<2>::from_data(TensorData::new(xs, [batch, 2]), &train_device),
+                Tensor::<2>::from_data(TensorData::new(ys, [batch, 3]), &train_device),
+            )
+        };
+        let lr = learning_rate(config, step);
+        let pred = model.forward(x); // [batch, 3]
+        let loss = (pred - y).powf_scalar(2.0).mean(); // [1]
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        let loss_value = f64::from(loss.into_scalar::<f32>());
+        if !loss_value.is_finite() {
+            return Err(FitError::Diverged { step: step + 1, loss: loss_value, lr });
+        }
+        model = optim.step(lr, model, grads);
+        train_seconds += started.elapsed().as_secs_f64();
+        steps_done = step + 1;
+
+        let last = steps_done == t.steps
+            || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
+        if last && steps_done < t.steps {
+            stop = StopReason::MaxSeconds;
+        }
+        let validate = last || (config.eval.every > 0 && steps_done % config.eval.every == 0);
+        let val_psnr = if validate {
+            let eval_start = Instant::now();
+            let render = render_image(&model.valid(), target.width, target.height, &device.clone());
+            eval_seconds += eval_start.elapsed().as_secs_f64();
+            Some(image_quality(&render, target).0)
+        } else {
+            None
+        };
+        if validate || steps_done % t.log_every == 0 || steps_done == 1 {
+            observer(FitEvent::Step(StepReport {
+                step: steps_done,
+                total_steps: t.steps,
+                elapsed_s: train_seconds,
+                loss: loss_value,
+                psnr: psnr_from_mse(loss_value),
+                lr,
+                val_psnr,
+                samples_per_s: (steps_done * batch) as f64 / train_seconds.max(1e-9),
+            }));
+        }
+        if t.checkpoint_every > 0 && steps_done % t.checkpoint_every == 0 && !last {
+            observer(FitEvent::Checkpoint { step: steps_done, model: &model });
+        }
+        if last {
+            break;
+        }
+    }
+    observer(FitEvent::Checkpoint { step: steps_done, model: &model });
+    let eval_start = Instant::now();
+    let render = render_image(&model.valid(), target.width, target.height, device);
+    let (final_psnr, final_ssim) = image_quality(&render, target);
+    eval_seconds += eval_start.elapsed().as_secs_f64();
+    Ok(ImageFit {
+        params,
+        samples_per_s: (steps_done * batch) as f64 / train_seconds.max(1e-9),
+        model,
+        render,
+        steps: steps_done,
+        train_seconds,
+        eval_seconds,
+        final_psnr,
+        final_ssim,
+        stop,
+    })
+}

@@ -1,0 +1,34 @@
+//! The NeRF system's core: encodings, fields, samplers, the volume renderer, metrics, configs
+//! and trainers, written once against Burn's runtime [`Device`](burn::prelude::Device) so the
+//! same code runs on every backend. Only `nerf-cli` names a backend.
+
+mod activation;
+pub mod camera;
+pub mod config;
+mod coordinate_field;
+mod encoding;
+mod image_fitter;
+pub mod metrics;
+mod mlp;
+mod nerf_field;
+mod nerf_model;
+pub mod renderer;
+mod rng;
+pub mod sampler;
+
+pub use activation::{Activation, OutputActivation};
+pub use camera::{Camera, Rays};
+pub use coordinate_field::{CoordinateField, CoordinateFieldConfig};
+pub use encoding::{
+    Encoding, EncodingConfig, FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding,
+    GaussianEncodingConfig, IdentityEncoding, IdentityEncodingConfig,
+};
+pub use image_fitter::{
+    FitError, FitEvent, ImageFit, StepReport, StopReason, fit_image, image_quality, render_image,
+};
+pub use mlp::{Mlp, MlpConfig};
+pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};
+pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
+pub use renderer::{Background, RenderOutput};
+pub use rng::Rng;
+pub use sampler::Spacing;

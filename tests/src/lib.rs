@@ -1,0 +1,5 @@
+//! Shared helpers for the cross-crate tests in `tests/tests/`.
+
+mod support;
+
+pub use support::{repo_root, require_wgpu, tensor_values};

@@ -1,0 +1,72 @@
+//! (c) Every preset parses; unknown keys, wrong types and bad backends give the documented errors;
+//! the key reference names every key of the schema.
+
+use nerf_core::config::{ConfigError, RunConfig, load_config, load_config_str};
+use nerf_tests::repo_root;
+
+#[test]
+fn every_file_in_configs_parses() {
+    let dir = repo_root().join("configs");
+    let mut count = 0;
+    let mut stack = vec![dir];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).expect("configs/ readable") {
+            let path = entry.expect("entry").path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().is_some_and(|e| e == "toml") {
+                load_config(&path, &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+                count += 1;
+            }
+        }
+    }
+    assert!(count >= 4, "expected the presets, found {count}");
+}
+
+#[test]
+fn the_image_experiment_halves_differ_only_in_the_encoding() {
+    let root = repo_root().join("configs");
+    let pe = load_config(&root.join("image-pe.toml"), &[]).expect("pe").config;
+    let mut naive = load_config(&root.join("image-naive.toml"), &[]).expect("naive").config;
+    assert_ne!(pe.model.encoding.kind, naive.model.encoding.kind);
+    naive.model.encoding = pe.model.encoding.clone();
+    assert_eq!(pe, naive);
+}
+
+#[test]
+fn documented_errors() {
+    let e = load_config_str("[model]\nwidht = 64\n", "u.toml", &[]).expect_err("unknown");
+    assert!(matches!(e, ConfigError::UnknownKey { .. }));
+    assert_eq!(e.to_string(), "u.toml line 2: unknown key `model.widht`; did you mean `model.width`?");
+
+    let e = load_config_str("[train]\nlr = \"fast\"\n", "t.toml", &[]).expect_err("type");
+    assert!(matches!(e, ConfigError::WrongType { .. }));
+    assert!(e.to_string().starts_with("t.toml line 2: wrong type for `train.lr`: invalid type: string \"fast\""), "{e}");
+
+    let e = load_config_str("backend = \"cuda\"\n", "b.toml", &[]).expect_err("backend");
+    assert!(matches!(e, ConfigError::WrongType { .. }));
+    assert_eq!(
+        e.to_string(),
+        "b.toml line 1: wrong type for `backend`: unknown variant `cuda`, expected one of `flex`, `ndarray`, `wgpu`"
+    );
+}
+
+#[test]
+fn the_reference_names_every_key() {
+    let doc = std::fs::read_to_string(repo_root().join("configs/README.md")).expect("configs/README.md");
+    fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+            match v {
+                toml::Value::Table(sub) => keys(sub, &p, out),
+                _ => out.push(p),
+            }
+        }
+    }
+    let mut all = Vec::new();
+    keys(&toml::Table::try_from(RunConfig::default()).expect("table"), "", &mut all);
+    assert!(all.len() > 15);
+    for k in all {
+        assert!(doc.contains(&format!("| `{k}` |")), "configs/README.md does not document `{k}`");
+    }
+}
