@@ -10,8 +10,12 @@ pub struct Summary {
     pub train_seconds: f64,
     /// Seconds spent on validation renders (not in `train_seconds`).
     pub eval_seconds: f64,
-    /// The last validation PSNR (dB, 8-bit round trip).
+    /// The last validation PSNR (dB, 8-bit round trip, on the validation pixels).
     pub final_psnr: f64,
+    /// PSNR on the training pixels (equal to `final_psnr` without a holdout).
+    pub train_psnr: f64,
+    pub train_pixels: usize,
+    pub val_pixels: usize,
     pub final_ssim: Option<f64>,
     pub params: usize,
     /// Training samples per second (pixels for an image fit).

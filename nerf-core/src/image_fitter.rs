@@ -9,7 +9,7 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use nerf_data::ImageData;
 
-use crate::config::RunConfig;
+use crate::config::{Holdout, RunConfig};
 use crate::metrics::{psnr, psnr_from_mse, ssim};
 use crate::{CoordinateField, CoordinateFieldConfig, Rng};
 
@@ -29,7 +29,8 @@ pub struct StepReport {
     /// PSNR of this step's batch (dB).
     pub psnr: f64,
     pub lr: f64,
-    /// Full-image PSNR (dB) of the 8-bit render, when validation ran at this step.
+    /// PSNR (dB) of the 8-bit render on the validation pixels (all pixels, or the held-out
+    /// ones with `data.holdout = "grid"`), when validation ran at this step.
     pub val_psnr: Option<f64>,
     /// Samples (pixels) per training second, averaged since the start.
     pub samples_per_s: f64,
@@ -59,7 +60,7 @@ pub enum FitError {
          too high for this model (train.lr = {lr}), or an input with NaN values"
     )]
     Diverged { step: usize, loss: f64, lr: f64 },
-    #[error("the image is empty")]
+    #[error("the image has no pixels to train or to validate on")]
     EmptyImage,
 }
 
@@ -72,9 +73,14 @@ pub struct ImageFit {
     pub steps: usize,
     pub train_seconds: f64,
     pub eval_seconds: f64,
-    /// PSNR (dB) of the 8-bit round-tripped render against the target.
+    /// PSNR (dB) of the 8-bit round-tripped render on the validation pixels.
     pub final_psnr: f64,
-    /// SSIM of the 8-bit render (None if the image is under 11×11).
+    /// PSNR (dB) of the 8-bit render on the training pixels.
+    pub train_psnr: f64,
+    /// Pixels trained on / validated on.
+    pub train_pixels: usize,
+    pub val_pixels: usize,
+    /// SSIM of the whole 8-bit render (None if the image is under 11×11).
     pub final_ssim: Option<f64>,
     pub params: usize,
     pub samples_per_s: f64,
@@ -100,12 +106,21 @@ pub fn render_image(model: &CoordinateField, width: usize, height: usize, device
     ImageData::new(width, height, pixels)
 }
 
-/// PSNR and SSIM of `render` (8-bit round-tripped) against `target`.
+/// PSNR and SSIM of `render` (8-bit round-tripped) against `target`, over all pixels.
 pub fn image_quality(render: &ImageData, target: &ImageData) -> (f64, Option<f64>) {
     let r8 = render.round_trip_8bit();
     let p = psnr(&r8.pixels, &target.pixels);
     let s = ssim(&r8.pixels, &target.pixels, target.width, target.height, 3);
     (p, s)
+}
+
+/// PSNR of the 8-bit round-tripped `render` on the pixels `indices` only.
+pub fn psnr_on(render: &ImageData, target: &ImageData, indices: &[usize]) -> f64 {
+    let r8 = render.round_trip_8bit();
+    let pick = |img: &ImageData| -> Vec<f32> {
+        indices.iter().flat_map(|&i| img.pixels[i * 3..i * 3 + 3].iter().copied()).collect()
+    };
+    psnr(&pick(&r8), &pick(target))
 }
 
 fn learning_rate(config: &RunConfig, step: usize) -> f64 {
@@ -133,12 +148,29 @@ pub fn fit_image(
     let params = model.num_params();
     let mut optim = AdamConfig::new().init();
     let mut rng = Rng::new(config.seed, 0x6261_7463_68); // stream "batch"
-    let coords = target.coordinates();
-    let n = target.len();
+    let all_coords = target.coordinates();
+    let (mut train_idx, mut val_idx) = (Vec::new(), Vec::new());
+    for row in 0..target.height {
+        for col in 0..target.width {
+            let i = row * target.width + col;
+            if config.data.holdout.is_train(row, col) {
+                train_idx.push(i);
+            }
+            if config.data.holdout == Holdout::None || !config.data.holdout.is_train(row, col) {
+                val_idx.push(i);
+            }
+        }
+    }
+    if train_idx.is_empty() || val_idx.is_empty() {
+        return Err(FitError::EmptyImage);
+    }
+    let coords: Vec<f32> = train_idx.iter().flat_map(|&i| [all_coords[i * 2], all_coords[i * 2 + 1]]).collect();
+    let colours: Vec<f32> = train_idx.iter().flat_map(|&i| target.pixels[i * 3..i * 3 + 3].iter().copied()).collect();
+    let n = train_idx.len();
     let full_batch = config.train.batch_size == 0 || config.train.batch_size >= n;
     let batch = if full_batch { n } else { config.train.batch_size };
     let full_x = Tensor::<2>::from_data(TensorData::new(coords.clone(), [n, 2]), &train_device);
-    let full_y = Tensor::<2>::from_data(TensorData::new(target.pixels.clone(), [n, 3]), &train_device);
+    let full_y = Tensor::<2>::from_data(TensorData::new(colours.clone(), [n, 3]), &train_device);
 
     let t = &config.train;
     let mut train_seconds = 0.0;
@@ -155,7 +187,7 @@ pub fn fit_image(
             for _ in 0..batch {
                 let i = rng.below(n);
                 xs.extend_from_slice(&coords[i * 2..i * 2 + 2]);
-                ys.extend_from_slice(&target.pixels[i * 3..i * 3 + 3]);
+                ys.extend_from_slice(&colours[i * 3..i * 3 + 3]);
             }
             (
                 Tensor::<2>::from_data(TensorData::new(xs, [batch, 2]), &train_device),
@@ -184,7 +216,7 @@ pub fn fit_image(
             let eval_start = Instant::now();
             let render = render_image(&model.valid(), target.width, target.height, &device.clone());
             eval_seconds += eval_start.elapsed().as_secs_f64();
-            Some(image_quality(&render, target).0)
+            Some(psnr_on(&render, target, &val_idx))
         } else {
             None
         };
@@ -210,7 +242,9 @@ pub fn fit_image(
     observer(FitEvent::Checkpoint { step: steps_done, model: &model });
     let eval_start = Instant::now();
     let render = render_image(&model.valid(), target.width, target.height, device);
-    let (final_psnr, final_ssim) = image_quality(&render, target);
+    let final_ssim = image_quality(&render, target).1;
+    let final_psnr = psnr_on(&render, target, &val_idx);
+    let train_psnr = psnr_on(&render, target, &train_idx);
     eval_seconds += eval_start.elapsed().as_secs_f64();
     Ok(ImageFit {
         params,
@@ -221,6 +255,9 @@ pub fn fit_image(
         train_seconds,
         eval_seconds,
         final_psnr,
+        train_psnr,
+        train_pixels: train_idx.len(),
+        val_pixels: val_idx.len(),
         final_ssim,
         stop,
     })

@@ -24,7 +24,8 @@ pub use encoding::{
     GaussianEncodingConfig, IdentityEncoding, IdentityEncodingConfig,
 };
 pub use image_fitter::{
-    FitError, FitEvent, ImageFit, StepReport, StopReason, fit_image, image_quality, render_image,
+    FitError, FitEvent, ImageFit, StepReport, StopReason, fit_image, image_quality, psnr_on,
+    render_image,
 };
 pub use mlp::{Mlp, MlpConfig};
 pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};

@@ -2,10 +2,11 @@
 //! ndarray against wgpu: forward within 1e-5, gradients within 1e-4, and 20 Adam steps within a
 //! measured loose tolerance. flex against ndarray always runs (no driver needed).
 //!
-//! Tolerances (measured on the 2-core CI machine, lavapipe 22.3.6): forward max |Δ| ≈ 2e-7,
-//! gradients max |Δ| ≈ 1e-6 relative to their scale; after 20 Adam steps at lr 5e-3 the
-//! outputs differ by max |Δ| of a few 1e-3 (float reduction order differs per backend and Adam
-//! amplifies it); the bar is 0.05 on outputs in [0, 1], and equal loss within 5 %.
+//! Measured on this project's 2-core machine (Mesa lavapipe 22.3.6, image-pe preset, 32×32
+//! inputs): forward max |Δ| 1.2e-7 (ndarray vs wgpu), 8.9e-8 (ndarray vs flex); after 20 Adam
+//! steps at lr 5e-3 the outputs differ by max |Δ| 9.6e-3 and the losses by 0.2 % (reduction
+//! order differs per backend and Adam's early, sign-like updates amplify it). The loose bars:
+//! 0.05 on outputs in [0, 1] (5× the measured drift) and equal loss within 5 %.
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams};

@@ -13,7 +13,7 @@ mod validate;
 pub use error::ConfigError;
 pub use loader::{LoadedConfig, load_config, load_config_str};
 pub use schema::{
-    Backend, DataKind, DataSection, EncodingKind, EncodingSection, EvalSection, ModelKind,
+    Backend, DataKind, DataSection, EncodingKind, EncodingSection, EvalSection, Holdout, ModelKind,
     ModelSection, RunConfig, TrainSection,
 };
 pub use suggest::edit_distance;

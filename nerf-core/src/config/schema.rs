@@ -96,11 +96,35 @@ pub struct DataSection {
     pub path: String,
     /// Side in pixels of the embedded procedural image (used when `path` is empty).
     pub image_size: usize,
+    /// Which pixels an image fit trains on; the rest are held out for validation.
+    pub holdout: Holdout,
 }
 
 impl Default for DataSection {
     fn default() -> Self {
-        Self { kind: DataKind::Image, path: String::new(), image_size: 64 }
+        Self { kind: DataKind::Image, path: String::new(), image_size: 64, holdout: Holdout::None }
+    }
+}
+
+/// `[data] holdout`: the train/validation split of an image's pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Holdout {
+    /// Train on every pixel and validate on every pixel (memorisation).
+    #[default]
+    None,
+    /// Train on pixels with even row and even column (¼ of them, Tancik et al.'s protocol);
+    /// validate on the other ¾ (generalisation between the training pixels).
+    Grid,
+}
+
+impl Holdout {
+    /// Whether pixel `(row, col)` is a training pixel.
+    pub fn is_train(self, row: usize, col: usize) -> bool {
+        match self {
+            Self::None => true,
+            Self::Grid => row % 2 == 0 && col % 2 == 0,
+        }
     }
 }
 
