@@ -3,7 +3,6 @@
 //! same code runs on every backend. Only `nerf-cli` names a backend.
 
 mod activation;
-pub mod camera;
 pub mod config;
 mod coordinate_field;
 mod encoding;
@@ -13,11 +12,10 @@ mod mlp;
 mod nerf_field;
 mod nerf_model;
 pub mod renderer;
-mod rng;
 pub mod sampler;
 
 pub use activation::{Activation, OutputActivation};
-pub use camera::{Camera, Rays};
+pub use nerf_data::{Camera, Distortion, IDENTITY_POSE, Rays, Rng, ndc_rays};
 pub use coordinate_field::{CoordinateField, CoordinateFieldConfig};
 pub use encoding::{
     Encoding, EncodingConfig, FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding,
@@ -31,5 +29,4 @@ pub use mlp::{Mlp, MlpConfig};
 pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};
 pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
 pub use renderer::{Background, RenderOutput};
-pub use rng::Rng;
 pub use sampler::Spacing;

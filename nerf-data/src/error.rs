@@ -29,6 +29,34 @@ pub enum DataError {
         #[source]
         source: std::io::Error,
     },
+    /// A scene's JSON could not be parsed (serde_json's message names line and column).
+    #[error("malformed JSON in {path}: {message}")]
+    Json { path: PathBuf, message: String },
+    /// A required key is absent or unusable.
+    #[error("{path}: {message}")]
+    BadKey { path: PathBuf, message: String },
+    /// A frame's transform is not a finite 4×4 matrix.
+    #[error("{path}: frame `{frame}`: transform_matrix {reason}")]
+    BadTransform { path: PathBuf, frame: String, reason: String },
+    /// Images listed by a scene are missing (all of them are named).
+    #[error(
+        "{path}: {count} of {total} frames have no image file: {list}{hint}",
+        count = missing.len(),
+        list = missing.join(", ")
+    )]
+    MissingImages { path: PathBuf, total: usize, missing: Vec<String>, hint: String },
+    /// A frame's image size differs from the first frame's.
+    #[error("{path}: frame `{frame}` is {got_w}x{got_h} but the first frame is {want_w}x{want_h}")]
+    MixedSizes { path: PathBuf, frame: String, want_w: usize, want_h: usize, got_w: usize, got_h: usize },
+    /// A split holds no frames.
+    #[error("{path}: the {split} split has no frames")]
+    EmptySplit { path: PathBuf, split: String },
+    /// A `.npy` file has the wrong magic, header, dtype or shape.
+    #[error("{path}: {message}")]
+    Npy { path: PathBuf, message: String },
+    /// No known scene layout was found in a folder.
+    #[error("{path}: not a scene folder (expected transforms_train.json, transforms.json or poses_bounds.npy)")]
+    UnknownLayout { path: PathBuf },
     /// Encoding an image for writing failed.
     #[error("cannot encode image {path}: {message}")]
     Encode { path: PathBuf, message: String },

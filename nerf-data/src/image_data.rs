@@ -41,16 +41,7 @@ impl ImageData {
 
     /// Loads a PNG or JPEG. Alpha is composited on white. Errors name the file.
     pub fn load(path: &Path) -> Result<Self, DataError> {
-        let bytes = match std::fs::read(path) {
-            Ok(b) => b,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                return Err(DataError::NotFound { path: path.to_path_buf() });
-            }
-            Err(source) => return Err(DataError::Io { path: path.to_path_buf(), source }),
-        };
-        if bytes.is_empty() {
-            return Err(DataError::Empty { path: path.to_path_buf() });
-        }
+        let bytes = read_image_bytes(path)?;
         let decoded = image::load_from_memory(&bytes)
             .map_err(|e| DataError::Decode { path: path.to_path_buf(), message: e.to_string() })?;
         let rgba = decoded.to_rgba8();
@@ -105,6 +96,21 @@ impl ImageData {
             .map_err(|e| DataError::Encode { path: path.to_path_buf(), message: e.to_string() })?;
         crate::atomic_write(path, &bytes)
     }
+}
+
+/// Reads an image file's bytes: typed errors for a missing, unreadable or empty file.
+pub(crate) fn read_image_bytes(path: &Path) -> Result<Vec<u8>, DataError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(DataError::NotFound { path: path.to_path_buf() });
+        }
+        Err(source) => return Err(DataError::Io { path: path.to_path_buf(), source }),
+    };
+    if bytes.is_empty() {
+        return Err(DataError::Empty { path: path.to_path_buf() });
+    }
+    Ok(bytes)
 }
 
 fn quantize(v: f32) -> u8 {

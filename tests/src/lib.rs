@@ -2,4 +2,4 @@
 
 mod support;
 
-pub use support::{repo_root, require_wgpu, tensor_values};
+pub use support::{repo_root, require_wgpu, shared_data, tensor_values};

@@ -27,3 +27,17 @@ pub fn require_wgpu(test: &str) -> bool {
 pub fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().iter::<f32>().collect()
 }
+
+/// `../shared/data` beside the checkout, or `None` (with a loud message) when it is absent.
+/// With `NERF_REQUIRE_DATA=1` (set by `.ci/run`) a missing folder fails the test instead.
+pub fn shared_data(test: &str, sub: &str) -> Option<PathBuf> {
+    let path = repo_root().join("../shared/data").join(sub);
+    if path.exists() {
+        return Some(path);
+    }
+    if std::env::var("NERF_REQUIRE_DATA").as_deref() == Ok("1") {
+        panic!("{test}: NERF_REQUIRE_DATA=1 but {} is missing", path.display());
+    }
+    eprintln!("\n!!!!!!!! SKIPPED {test}: {} is absent !!!!!!!!\n", path.display());
+    None
+}

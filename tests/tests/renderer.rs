@@ -170,3 +170,46 @@ fn nerf_model_flex_vs_ndarray() {
         assert!(max_diff(ga, gb) < 1e-4);
     }
 }
+
+/// Training wiring: Adam through both passes (jittered samples, importance sampling, the
+/// renderer) fits a constant colour in front of a white background: the fine loss must fall
+/// by over 10× and both fields must learn.
+#[test]
+fn nerf_model_fits_a_constant_colour_through_both_passes() {
+    use burn::optim::{AdamConfig, GradientsParams};
+    let device = Device::flex().autodiff();
+    let config = NerfModelConfig {
+        field: NerfFieldConfig::new().with_width(32).with_depth(2).with_skips(vec![]).with_seed(1),
+        coarse_samples: 16,
+        fine_samples: 16,
+        ..NerfModelConfig::default()
+    };
+    let mut model = config.init(&device);
+    let rays = 64;
+    let mut rng = Rng::new(4, 0);
+    let d: Vec<f32> = (0..rays).flat_map(|_| [0.0f32, 0.0, -1.0]).collect();
+    let o: Vec<f32> = (0..rays * 3).map(|_| rng.uniform_in(-0.5, 0.5) as f32).collect();
+    let batch = RayBatch {
+        origins: Tensor::from_data(TensorData::new(o, [rays, 3]), &device),
+        directions: Tensor::from_data(TensorData::new(d, [rays, 3]), &device),
+        near: Tensor::full([rays, 1], 0.5, &device),
+        far: Tensor::full([rays, 1], 2.0, &device),
+    };
+    let target = Tensor::<2>::from_data(TensorData::new(vec![0.2f32, 0.4, 0.6], [1, 3]), &device).expand([rays, 3]);
+    let eval_loss = |m: &nerf_core::NerfModel| -> (f32, f32) {
+        let out = m.forward(&batch, None);
+        let mse = |r: &nerf_core::RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean().into_scalar::<f32>();
+        (mse(&out.coarse), mse(out.fine.as_ref().expect("fine pass")))
+    };
+    let (c0, f0) = eval_loss(&model);
+    let mut optim = AdamConfig::new().init();
+    let mut train_rng = Rng::new(9, 1);
+    for _ in 0..150 {
+        let out = model.forward(&batch, Some(&mut train_rng));
+        let grads = GradientsParams::from_grads(out.loss(target.clone()).backward(), &model);
+        model = optim.step(5e-3, model, grads);
+    }
+    let (c1, f1) = eval_loss(&model);
+    eprintln!("coarse {c0:.4} → {c1:.5}, fine {f0:.4} → {f1:.5}");
+    assert!(f1 < f0 / 10.0 && c1 < c0 / 10.0, "coarse {c0} → {c1}, fine {f0} → {f1}");
+}

@@ -10,6 +10,55 @@
 //! - **Direction**: `d = R·((u − cx)/fx, −(v − cy)/fy, −1)` is *not* normalised: its camera-z
 //!   component is −1, so a ray parameter `t` is the depth along the optical axis, and `near`/`far`
 //!   are depths (the NeRF convention). Colour heads receive `d/|d|`.
+//! - **Lens distortion** (optional): OpenCV's radial-tangential model on normalised image
+//!   coordinates with y down, `x_d = x(1 + k₁r² + k₂r⁴) + 2p₁xy + p₂(r² + 2x²)`,
+//!   `y_d = y(1 + k₁r² + k₂r⁴) + p₁(r² + 2y²) + 2p₂xy` (instant-ngp's `k1 k2 p1 p2`). Rays are
+//!   undistorted by Newton iterations; `project` applies the distortion.
+
+/// Radial-tangential lens distortion coefficients.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Distortion {
+    pub k1: f32,
+    pub k2: f32,
+    pub p1: f32,
+    pub p2: f32,
+}
+
+impl Distortion {
+    /// Distorts normalised coordinates (y down).
+    pub fn apply(&self, x: f32, y: f32) -> (f32, f32) {
+        let r2 = x * x + y * y;
+        let radial = 1.0 + self.k1 * r2 + self.k2 * r2 * r2;
+        (
+            x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x),
+            y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y,
+        )
+    }
+
+    /// Inverts [`Distortion::apply`] by Newton's method (10 iterations, from the distorted point).
+    pub fn undistort(&self, xd: f32, yd: f32) -> (f32, f32) {
+        let (mut x, mut y) = (f64::from(xd), f64::from(yd));
+        let (k1, k2, p1, p2) = (f64::from(self.k1), f64::from(self.k2), f64::from(self.p1), f64::from(self.p2));
+        for _ in 0..10 {
+            let r2 = x * x + y * y;
+            let radial = 1.0 + k1 * r2 + k2 * r2 * r2;
+            let fx = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x) - f64::from(xd);
+            let fy = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y - f64::from(yd);
+            let dradial = |c: f64| (2.0 * k1 + 4.0 * k2 * r2) * c; // ∂radial/∂c = dradial(c)
+            let j00 = radial + x * dradial(x) + 2.0 * p1 * y + 6.0 * p2 * x;
+            let j01 = x * dradial(y) + 2.0 * p1 * x + 2.0 * p2 * y;
+            let j10 = y * dradial(x) + 2.0 * p1 * x + 2.0 * p2 * y;
+            let j11 = radial + y * dradial(y) + 6.0 * p1 * y + 2.0 * p2 * x;
+            let det = j00 * j11 - j01 * j10;
+            if det.abs() < 1e-12 {
+                break;
+            }
+            x -= (fx * j11 - fy * j01) / det;
+            y -= (fy * j00 - fx * j10) / det;
+        }
+        (x as f32, y as f32)
+    }
+}
 
 /// A pinhole camera with a camera-to-world pose.
 #[derive(Debug, Clone, PartialEq)]
@@ -22,6 +71,8 @@ pub struct Camera {
     pub height: usize,
     /// Row-major 3×4 `[R | t]`, camera to world.
     pub c2w: [[f32; 4]; 3],
+    /// Lens distortion, if any.
+    pub distortion: Option<Distortion>,
 }
 
 /// Rays on the CPU, row-major `[n, 3]` origins and directions.
@@ -51,7 +102,7 @@ impl Camera {
     /// principal point (`cx = width/2`, `cy = height/2`).
     pub fn from_fov(width: usize, height: usize, fov_x: f32, c2w: [[f32; 4]; 3]) -> Self {
         let f = 0.5 * width as f32 / (0.5 * fov_x).tan();
-        Self { fx: f, fy: f, cx: width as f32 / 2.0, cy: height as f32 / 2.0, width, height, c2w }
+        Self { fx: f, fy: f, cx: width as f32 / 2.0, cy: height as f32 / 2.0, width, height, c2w, distortion: None }
     }
 
     /// The camera centre in world coordinates.
@@ -70,7 +121,11 @@ impl Camera {
 
     /// The ray through image point `(u, v)` (pixel units, origin at the top-left corner).
     pub fn ray_at(&self, u: f32, v: f32) -> ([f32; 3], [f32; 3]) {
-        let d_cam = [(u - self.cx) / self.fx, -(v - self.cy) / self.fy, -1.0];
+        let (mut x, mut y) = ((u - self.cx) / self.fx, (v - self.cy) / self.fy);
+        if let Some(d) = &self.distortion {
+            (x, y) = d.undistort(x, y);
+        }
+        let d_cam = [x, -y, -1.0];
         (self.centre(), self.rotate(d_cam))
     }
 
@@ -107,7 +162,11 @@ impl Camera {
         if depth <= 0.0 {
             return None;
         }
-        Some((self.cx + self.fx * x[0] / depth, self.cy - self.fy * x[1] / depth, depth))
+        let (mut nx, mut ny) = (x[0] / depth, -x[1] / depth);
+        if let Some(d) = &self.distortion {
+            (nx, ny) = d.apply(nx, ny);
+        }
+        Some((self.cx + self.fx * nx, self.cy + self.fy * ny, depth))
     }
 }
 
@@ -167,14 +226,30 @@ mod tests {
         // A rotated, translated camera: 30° about y, then moved.
         let (s, c) = (0.5f32, 0.75f32.sqrt());
         let pose = [[c, 0.0, s, 1.0], [0.0, 1.0, 0.0, -2.0], [-s, 0.0, c, 3.0]];
-        let cam = Camera { fx: 50.0, fy: 55.0, cx: 31.0, cy: 24.5, width: 64, height: 48, c2w: pose };
-        for p in [[0.3f32, -1.7, 0.2], [2.0, -2.5, -1.0], [1.2, -1.0, 0.5]] {
-            let (u, v, depth) = cam.project(p).expect("in front");
-            let (o, d) = cam.ray_at(u, v);
-            let q = [o[0] + depth * d[0], o[1] + depth * d[1], o[2] + depth * d[2]];
-            assert!(close(q, p, 1e-4), "{q:?} vs {p:?}");
+        let mut cam = Camera { fx: 50.0, fy: 55.0, cx: 31.0, cy: 24.5, width: 64, height: 48, c2w: pose, distortion: None };
+        for distortion in [None, Some(Distortion { k1: 0.0578, k2: -0.0805, p1: -0.00098, p2: 0.00016 })] {
+            cam.distortion = distortion;
+            for p in [[0.3f32, -1.7, 0.2], [2.0, -2.5, -1.0], [1.2, -1.0, 0.5]] {
+                let (u, v, depth) = cam.project(p).expect("in front");
+                let (o, d) = cam.ray_at(u, v);
+                let q = [o[0] + depth * d[0], o[1] + depth * d[1], o[2] + depth * d[2]];
+                assert!(close(q, p, 1e-4), "{distortion:?}: {q:?} vs {p:?}");
+            }
         }
         assert!(cam.project([1.0 + 10.0 * s, -2.0, 3.0 + 10.0 * c]).is_none(), "behind the camera");
+    }
+
+    #[test]
+    fn undistort_inverts_distort() {
+        let d = Distortion { k1: 0.0578, k2: -0.0805, p1: -0.00098, p2: 0.00016 };
+        for (x, y) in [(0.0f32, 0.0f32), (0.3, -0.2), (-0.45, 0.6), (0.7, 0.1)] {
+            let (xd, yd) = d.apply(x, y);
+            let (ux, uy) = d.undistort(xd, yd);
+            assert!((ux - x).abs() < 1e-6 && (uy - y).abs() < 1e-6, "{x},{y} -> {ux},{uy}");
+        }
+        // A pure radial k1 moves a point at r = 0.5 outwards by k1·r³.
+        let r = Distortion { k1: 0.1, ..Distortion::default() };
+        assert!((r.apply(0.5, 0.0).0 - (0.5 + 0.1 * 0.125)).abs() < 1e-7);
     }
 
     #[test]

@@ -1,0 +1,137 @@
+//! Ray batches from a scene split. Nothing per ray is stored: each batch picks pixels
+//! (seeded), builds their rays from the frame's camera, and composites the pixel colours on
+//! the background, so memory is the 8-bit images alone.
+
+use crate::{Rng, SceneSplit, ndc_rays, Rays};
+
+/// A batch of rays with their target colours, row-major on the CPU.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RayBatchCpu {
+    /// `[n, 3]`
+    pub origins: Vec<f32>,
+    /// `[n, 3]` unnormalised (see `camera`)
+    pub directions: Vec<f32>,
+    /// `[n]`
+    pub near: Vec<f32>,
+    /// `[n]`
+    pub far: Vec<f32>,
+    /// `[n, 3]` pixel colours composited on `background`
+    pub colors: Vec<f32>,
+    /// `[n, 3]` the background each ray was composited on (the renderer must use the same)
+    pub background: Vec<f32>,
+}
+
+impl RayBatchCpu {
+    /// Number of rays.
+    pub fn len(&self) -> usize {
+        self.near.len()
+    }
+
+    /// True for an empty batch.
+    pub fn is_empty(&self) -> bool {
+        self.near.is_empty()
+    }
+}
+
+/// How training batches are drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BatchOptions {
+    /// Fraction of each image's height and width, centred, to draw from (1 = whole image).
+    /// The NeRF code's `precrop_frac` for the first iterations on Blender scenes.
+    pub crop_fraction: f32,
+    /// Composite each ray on a uniformly random colour instead of the split's background.
+    pub random_background: bool,
+}
+
+impl Default for BatchOptions {
+    fn default() -> Self {
+        Self { crop_fraction: 1.0, random_background: false }
+    }
+}
+
+impl SceneSplit {
+    fn push_ray(&self, out: &mut RayBatchCpu, frame: usize, pixel: usize, background: [f32; 3]) {
+        let f = &self.frames[frame];
+        let (row, col) = (pixel / f.image.width, pixel % f.image.width);
+        let (o, d) = f.camera.pixel_ray(row, col);
+        let (o, d) = match &self.ndc {
+            Some(n) => {
+                let r = ndc_rays(&Rays { origins: o.to_vec(), directions: d.to_vec() }, n.fx, n.fy, n.width, n.height, n.near);
+                ([r.origins[0], r.origins[1], r.origins[2]], [r.directions[0], r.directions[1], r.directions[2]])
+            }
+            None => (o, d),
+        };
+        out.origins.extend_from_slice(&o);
+        out.directions.extend_from_slice(&d);
+        out.near.push(self.near);
+        out.far.push(self.far);
+        out.colors.extend_from_slice(&f.image.rgb(pixel, background));
+        out.background.extend_from_slice(&background);
+    }
+
+    /// `n` random rays across all frames (uniform over pixels of the crop), seeded by `rng`.
+    pub fn sample_rays(&self, rng: &mut Rng, n: usize, options: BatchOptions) -> RayBatchCpu {
+        let mut out = RayBatchCpu::default();
+        if self.frames.is_empty() {
+            return out;
+        }
+        let (w, h) = (self.frames[0].image.width, self.frames[0].image.height);
+        let frac = options.crop_fraction.clamp(0.0, 1.0);
+        let (cw, ch) = (((w as f32 * frac).round() as usize).clamp(1, w), ((h as f32 * frac).round() as usize).clamp(1, h));
+        let (c0, r0) = ((w - cw) / 2, (h - ch) / 2);
+        for _ in 0..n {
+            let frame = rng.below(self.frames.len());
+            let pixel = (r0 + rng.below(ch)) * w + c0 + rng.below(cw);
+            let background = if options.random_background {
+                [rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32]
+            } else {
+                self.background
+            };
+            self.push_ray(&mut out, frame, pixel, background);
+        }
+        out
+    }
+
+    /// The rays of pixels `start .. start + len` of frame `frame` (row-major), on the split's
+    /// background: evaluation renders an image chunk by chunk.
+    pub fn image_rays(&self, frame: usize, start: usize, len: usize) -> RayBatchCpu {
+        let mut out = RayBatchCpu::default();
+        let total = self.frames[frame].image.len();
+        for pixel in start..(start + len).min(total) {
+            self.push_ray(&mut out, frame, pixel, self.background);
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::{BatchOptions, ProceduralScene, Rng, Split};
+
+    #[test]
+    fn batches_are_seeded_cropped_and_consistent_with_the_image() {
+        let split = ProceduralScene::default().split(Split::Train, 4, 16, [1.0; 3]);
+        let a = split.sample_rays(&mut Rng::new(1, 0), 64, BatchOptions::default());
+        let b = split.sample_rays(&mut Rng::new(1, 0), 64, BatchOptions::default());
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 64);
+        // Central crop of 0.5: every ray goes through the middle 8×8 pixels, whose centres are
+        // within 3.5 px of the principal point on each axis; the camera-z component of a
+        // direction is −1, so 1/|d| bounds the angle to the optical axis.
+        let f = split.frames[0].camera.fx;
+        let min_cos = 1.0 / (1.0 + 2.0 * (3.5 / f).powi(2)).sqrt();
+        let cos_axis = |b: &crate::RayBatchCpu, i: usize| {
+            let d = &b.directions[i * 3..i * 3 + 3];
+            1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+        };
+        let crop = BatchOptions { crop_fraction: 0.5, random_background: false };
+        let c = split.sample_rays(&mut Rng::new(2, 0), 200, crop);
+        assert!((0..c.len()).all(|i| cos_axis(&c, i) >= min_cos - 1e-6), "a ray outside the crop");
+        let full = split.sample_rays(&mut Rng::new(2, 0), 200, BatchOptions::default());
+        assert!((0..full.len()).any(|i| cos_axis(&full, i) < min_cos - 1e-3), "uncropped rays should leave it");
+        // Eval rays of frame 0 reproduce its composited pixels in order.
+        let e = split.image_rays(0, 0, 16 * 16);
+        let img = split.frames[0].image.composite([1.0; 3]);
+        assert_eq!(e.colors, img.pixels);
+    }
+}
