@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Train a model from a TOML config; writes a run directory.
     Fit(FitArgs),
+    /// Print a scene's summary and draw its cameras (the first check when poses look wrong).
+    Inspect(crate::commands::inspect::InspectArgs),
 }
 
 #[derive(Debug, Args)]
@@ -52,6 +54,7 @@ where
     };
     let result = match cli.command {
         Command::Fit(args) => crate::commands::fit::fit_command(&args),
+        Command::Inspect(args) => crate::commands::inspect::inspect_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

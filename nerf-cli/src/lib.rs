@@ -2,6 +2,7 @@
 //! This crate is the only one that names a backend ([`backend`]).
 
 pub mod backend;
+mod camera_plot;
 mod checkpoint;
 mod cli;
 mod commands;

@@ -156,3 +156,33 @@ fn bad_input_gets_one_clear_line() {
     assert_one_line_error(&out, "missing.toml");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn inspect_prints_the_scene_and_draws_its_cameras() {
+    let dir = scratch("inspect");
+    let cfg = dir.join("procedural.toml");
+    std::fs::write(&cfg, "[data]\nkind = \"procedural\"\nimage_size = 16\nviews = 5\nval_views = 3\n").expect("write");
+    let png = dir.join("cams.png");
+    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .args(["inspect", "--config", cfg.to_str().expect("utf8"), "--out", png.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("train    5 frames  16x16") && stdout.contains("val      3 frames"), "{stdout}");
+    assert!(stdout.contains("near 1.000 far 5.000"), "{stdout}");
+    let img = nerf_data::ImageData::load(&png).expect("png written");
+    assert_eq!((img.width, img.height), (960, 480));
+    // Something was drawn in each split's colour: train blue (31, 119, 180).
+    let rgb8 = img.to_rgb8();
+    assert!(rgb8.chunks(3).any(|p| p == [31, 119, 180]) && rgb8.chunks(3).any(|p| p == [255, 127, 14]));
+
+    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .args(["inspect", "--data", dir.join("no-such-scene").to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert_one_line_error(&out, "no-such-scene");
+    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli")).args(["inspect", "--data", dir.to_str().expect("utf8")]).output().expect("runs");
+    assert_one_line_error(&out, "not a scene folder");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -13,6 +13,7 @@ mod nerf_field;
 mod nerf_model;
 pub mod renderer;
 pub mod sampler;
+pub mod scene_source;
 
 pub use activation::{Activation, OutputActivation};
 pub use nerf_data::{Camera, Distortion, IDENTITY_POSE, Rays, Rng, ndc_rays};

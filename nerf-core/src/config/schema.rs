@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Activation, OutputActivation};
+use crate::{Activation, Background, OutputActivation};
 
 /// Which Burn backend runs the model, chosen at runtime (`backend = "..."`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -98,11 +98,39 @@ pub struct DataSection {
     pub image_size: usize,
     /// Which pixels an image fit trains on; the rest are held out for validation.
     pub holdout: Holdout,
+    /// Colour composited behind transparent pixels and rendered where rays end empty.
+    pub background: Background,
+    /// Integer downscale of scene images on load (area filter); 1 = full size.
+    pub downscale: usize,
+    /// Skip frames whose image file is missing (with a warning) instead of failing.
+    pub skip_missing: bool,
+    /// instant-ngp and LLFF: frame `i` is held out when `i % holdout_every == 0`.
+    pub holdout_every: usize,
+    /// LLFF: read `images_<llff_factor>` (1 reads `images`).
+    pub llff_factor: usize,
+    /// LLFF: normalised device coordinates (forward-facing scenes).
+    pub ndc: bool,
+    /// Procedural scene: training views (val/test get `val_views`).
+    pub views: usize,
+    pub val_views: usize,
 }
 
 impl Default for DataSection {
     fn default() -> Self {
-        Self { kind: DataKind::Image, path: String::new(), image_size: 64, holdout: Holdout::None }
+        Self {
+            kind: DataKind::Image,
+            path: String::new(),
+            image_size: 64,
+            holdout: Holdout::None,
+            background: Background::White,
+            downscale: 1,
+            skip_missing: false,
+            holdout_every: 8,
+            llff_factor: 8,
+            ndc: true,
+            views: 24,
+            val_views: 8,
+        }
     }
 }
 

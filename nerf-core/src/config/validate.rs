@@ -25,6 +25,15 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
     }
     at_least("model.width", c.model.width, 1)?;
     at_least("data.image_size", c.data.image_size, 2)?;
+    at_least("data.downscale", c.data.downscale, 1)?;
+    at_least("data.holdout_every", c.data.holdout_every, 2)?;
+    at_least("data.views", c.data.views, 1)?;
+    at_least("data.val_views", c.data.val_views, 1)?;
+    if let crate::Background::Color(rgb) = c.data.background {
+        if !rgb.iter().all(|v| (0.0..=1.0).contains(v)) {
+            return Err(bad("data.background", format!("colour {rgb:?} must lie in [0, 1]")));
+        }
+    }
     match c.model.encoding.kind {
         EncodingKind::Frequency => at_least("model.encoding.num_frequencies", c.model.encoding.num_frequencies, 1)?,
         EncodingKind::Gaussian => {

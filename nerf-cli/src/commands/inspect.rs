@@ -1,0 +1,136 @@
+//! `nerf-cli inspect (--config FILE | --data PATH) [--out FILE.png]`: what a scene holds and
+//! where its cameras are.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use nerf_core::config::{DataKind, DataSection, load_config};
+use nerf_core::scene_source::load_scene_split;
+use nerf_data::{SceneFormat, SceneSplit, Split, detect_format};
+
+use crate::camera_plot::{SPLIT_COLOURS, plot_cameras};
+
+/// Arguments of `inspect`.
+#[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["config", "data"])))]
+pub struct InspectArgs {
+    /// A config whose [data] section names the scene.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// A scene folder (Blender, instant-ngp or LLFF layout, detected).
+    #[arg(long, value_name = "PATH")]
+    pub data: Option<PathBuf>,
+    /// Where to write the camera picture (default: inspect-<scene>.png).
+    #[arg(long, value_name = "FILE.png")]
+    pub out: Option<PathBuf>,
+    /// Config overrides, as for fit.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+fn data_section(args: &InspectArgs) -> Result<DataSection> {
+    if let Some(config) = &args.config {
+        return Ok(load_config(config, &args.sets)?.config.data);
+    }
+    let path = args.data.as_deref().context("--config or --data is required")?;
+    let kind = match detect_format(path)? {
+        SceneFormat::Blender => DataKind::Blender,
+        SceneFormat::InstantNgp => DataKind::InstantNgp,
+        SceneFormat::Llff => DataKind::Llff,
+    };
+    Ok(DataSection { kind, path: path.display().to_string(), ..DataSection::default() })
+}
+
+fn describe(s: &SceneSplit) -> String {
+    let f = &s.frames[0];
+    let c = &f.camera;
+    let b = s.camera_bounds().unwrap_or(s.scene_box);
+    let fmt = |v: [f32; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
+    format!(
+        "  {:<5} {:>4} frames  {}x{}  fx {:.2} fy {:.2} cx {:.1} cy {:.1}{}\n        near {:.3} far {:.3}{}  camera centres {} .. {}\n        memory {} ({} rays)",
+        s.split.name(),
+        s.frames.len(),
+        c.width,
+        c.height,
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        if c.distortion.is_some() { "  (lens distortion)" } else { "" },
+        s.near,
+        s.far,
+        if s.ndc.is_some() { " (NDC)" } else { "" },
+        fmt(b.min),
+        fmt(b.max),
+        human_bytes(s.memory_bytes()),
+        s.num_rays(),
+    )
+}
+
+fn human_bytes(b: usize) -> String {
+    let b = b as f64;
+    if b >= 1024.0 * 1024.0 { format!("{:.1} MiB", b / (1024.0 * 1024.0)) } else { format!("{:.1} KiB", b / 1024.0) }
+}
+
+pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
+    let mut data = data_section(args)?;
+    if data.kind == DataKind::Image {
+        bail!("data.kind = \"image\" has no cameras to inspect; inspect takes a scene");
+    }
+    // Inspecting is for diagnosing: report missing images instead of stopping at them.
+    data.skip_missing = true;
+    let mut splits = Vec::new();
+    let mut absent = Vec::new();
+    for split in [Split::Train, Split::Val, Split::Test] {
+        match load_scene_split(&data, split) {
+            Ok(s) => splits.push(s),
+            Err(nerf_data::DataError::NotFound { path }) if split != Split::Train && path.extension().is_some_and(|e| e == "json") => {
+                absent.push(format!("  {:<5} (no {})", split.name(), path.display()));
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
+    let source = if data.path.is_empty() { "(procedural scene)".to_owned() } else { data.path.clone() };
+    println!("scene {source}: {}", data.kind.name());
+    let mut warnings: Vec<&String> = Vec::new();
+    for s in &splits {
+        println!("{}", describe(s));
+        for w in &s.warnings {
+            if !warnings.contains(&w) {
+                warnings.push(w);
+            }
+        }
+    }
+    for line in &absent {
+        println!("{line}");
+    }
+    for w in warnings {
+        println!("  warning: {w}");
+    }
+    if let Some(s) = splits.first() {
+        let b = s.scene_box;
+        println!("  scene box ({:.3}, {:.3}, {:.3}) .. ({:.3}, {:.3}, {:.3})", b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
+    }
+    // Where test is the same frames as val (LLFF, procedural, instant-ngp), draw it once.
+    let same = |a: &SceneSplit, b: &SceneSplit| {
+        a.frames.len() == b.frames.len() && a.frames.iter().zip(&b.frames).all(|(x, y)| x.camera == y.camera)
+    };
+    if splits.len() == 3 && same(&splits[1], &splits[2]) {
+        println!("  (test holds the same frames as val; drawn as val)");
+        splits.truncate(2);
+    }
+    let legend: Vec<String> = splits
+        .iter()
+        .zip(SPLIT_COLOURS)
+        .map(|(s, c)| format!("{} = rgb({}, {}, {})", s.split.name(), c[0], c[1], c[2]))
+        .collect();
+    let with_colours: Vec<_> = splits.iter().zip(SPLIT_COLOURS).collect();
+    let (w, h, pixels) = plot_cameras(&with_colours);
+    let name = Path::new(&source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+    let name = name.trim_matches(['(', ')']).replace(' ', "-");
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("inspect-{name}.png")));
+    let pixels = pixels.iter().map(|&v| f32::from(v) / 255.0).collect();
+    nerf_data::ImageData::new(w, h, pixels).save_png(&out)?;
+    println!("cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box)", out.display(), legend.join(", "));
+    Ok(())
+}
