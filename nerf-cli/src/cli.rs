@@ -20,13 +20,24 @@ pub enum Command {
     Fit(FitArgs),
     /// Print a scene's summary and draw its cameras (the first check when poses look wrong).
     Inspect(crate::commands::inspect::InspectArgs),
+    /// Score a trained run on a split: PSNR and SSIM per image, as JSON.
+    Eval(crate::commands::eval::EvalArgs),
+    /// Render a trained run along a camera path: RGB, depth and opacity images and a GIF.
+    Render(crate::commands::render::RenderArgs),
 }
 
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("start").required(true).args(["config", "resume"])))]
 pub struct FitArgs {
     /// The TOML config (see configs/README.md for every key).
     #[arg(long, value_name = "FILE")]
-    pub config: PathBuf,
+    pub config: Option<PathBuf>,
+    /// Continue the run in RUN_DIR from its last checkpoint (extend it with --set train.steps=N).
+    #[arg(long, value_name = "RUN_DIR", conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
+    /// With --resume: go on even though the config differs from the checkpoint's.
+    #[arg(long, requires = "resume")]
+    pub force: bool,
     /// Run directory to create (default: runs/<config name>, numbered if taken).
     #[arg(long, value_name = "RUN_DIR")]
     pub out: Option<PathBuf>,
@@ -55,6 +66,8 @@ where
     let result = match cli.command {
         Command::Fit(args) => crate::commands::fit::fit_command(&args),
         Command::Inspect(args) => crate::commands::inspect::inspect_command(&args),
+        Command::Eval(args) => crate::commands::eval::eval_command(&args),
+        Command::Render(args) => crate::commands::render::render_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

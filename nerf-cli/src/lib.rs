@@ -8,10 +8,12 @@ mod cli;
 mod commands;
 mod progress;
 mod run_dir;
+mod scene_checkpoint;
 mod summary;
 
 pub use checkpoint::{CheckpointInfo, load_checkpoint_model, write_checkpoint};
 pub use cli::{Cli, Command, FitArgs, main_with_args};
-pub use commands::fit::{FitOutcome, run_fit};
+pub use commands::fit::{FitOutcome, config_differences, run_fit};
+pub use scene_checkpoint::{SceneCheckpointInfo, load_scene_checkpoint, load_scene_model, write_scene_checkpoint};
 pub use run_dir::RunDir;
 pub use summary::Summary;

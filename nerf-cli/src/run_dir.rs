@@ -38,6 +38,19 @@ impl RunDir {
         Ok(Self { path, metrics: std::io::BufWriter::new(file) })
     }
 
+    /// Reopens an existing run directory to continue it (`metrics.jsonl` is appended to).
+    pub fn open_existing(path: &Path) -> Result<Self> {
+        if !path.join("config.toml").is_file() {
+            bail!("{} is not a run directory (no config.toml)", path.display());
+        }
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(path.join("metrics.jsonl"))
+            .with_context(|| format!("cannot open {}", path.join("metrics.jsonl").display()))?;
+        Ok(Self { path: path.to_path_buf(), metrics: std::io::BufWriter::new(file) })
+    }
+
     /// A path inside the run directory.
     pub fn file(&self, name: &str) -> PathBuf {
         self.path.join(name)

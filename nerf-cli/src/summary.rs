@@ -12,8 +12,8 @@ pub struct Summary {
     pub eval_seconds: f64,
     /// The last validation PSNR (dB, 8-bit round trip, on the validation pixels).
     pub final_psnr: f64,
-    /// PSNR on the training pixels (equal to `final_psnr` without a holdout).
-    pub train_psnr: f64,
+    /// Image fits: PSNR on the training pixels (equal to `final_psnr` without a holdout).
+    pub train_psnr: Option<f64>,
     pub train_pixels: usize,
     pub val_pixels: usize,
     pub final_ssim: Option<f64>,

@@ -56,10 +56,10 @@ pub enum StopReason {
 #[derive(Debug, thiserror::Error)]
 pub enum FitError {
     #[error(
-        "training diverged at step {step}: the loss is {loss} (not finite). Likely causes: a learning rate \
-         too high for this model (train.lr = {lr}), or an input with NaN values"
+        "training diverged at step {step}: {reason}. Likely causes: a learning rate too high for this \
+         model (lr = {lr:e} at this step), or an input with NaN values"
     )]
-    Diverged { step: usize, loss: f64, lr: f64 },
+    Diverged { step: usize, reason: String, lr: f64 },
     #[error("the image has no pixels to train or to validate on")]
     EmptyImage,
 }
@@ -121,14 +121,6 @@ pub fn psnr_on(render: &ImageData, target: &ImageData, indices: &[usize]) -> f64
         indices.iter().flat_map(|&i| img.pixels[i * 3..i * 3 + 3].iter().copied()).collect()
     };
     psnr(&pick(&r8), &pick(target))
-}
-
-fn learning_rate(config: &RunConfig, step: usize) -> f64 {
-    let t = &config.train;
-    if t.steps <= 1 {
-        return t.lr;
-    }
-    t.lr * t.lr_final_ratio.powf(step as f64 / (t.steps - 1) as f64)
 }
 
 /// Fits the field `config` describes to `target` on `device` (a plain device; the fitter
@@ -194,13 +186,13 @@ pub fn fit_image(
                 Tensor::<2>::from_data(TensorData::new(ys, [batch, 3]), &train_device),
             )
         };
-        let lr = learning_rate(config, step);
+        let lr = config.train.learning_rate(step);
         let pred = model.forward(x); // [batch, 3]
         let loss = (pred - y).powf_scalar(2.0).mean(); // [1]
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         let loss_value = f64::from(loss.into_scalar::<f32>());
         if !loss_value.is_finite() {
-            return Err(FitError::Diverged { step: step + 1, loss: loss_value, lr });
+            return Err(FitError::Diverged { step: step + 1, reason: format!("the loss is {loss_value}"), lr });
         }
         model = optim.step(lr, model, grads);
         train_seconds += started.elapsed().as_secs_f64();

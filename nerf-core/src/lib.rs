@@ -13,6 +13,7 @@ mod nerf_field;
 mod nerf_model;
 pub mod renderer;
 pub mod sampler;
+mod scene_fitter;
 pub mod scene_source;
 
 pub use activation::{Activation, OutputActivation};
@@ -31,3 +32,6 @@ pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig}
 pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
 pub use renderer::{Background, RenderOutput};
 pub use sampler::Spacing;
+pub use scene_fitter::{
+    FrameRender, SceneEvent, SceneFit, TrainState, fit_scene, frame_quality, render_batch, render_frame, validate,
+};

@@ -3,7 +3,8 @@
 
 use burn::prelude::*;
 
-use crate::renderer::{Background, RenderOutput, render_rays};
+use crate::config::RunConfig;
+use crate::renderer::{RenderOutput, render_rays};
 use crate::sampler::{Spacing, sample_pdf, stratified};
 use crate::{NerfField, NerfFieldConfig, Rng};
 
@@ -16,7 +17,6 @@ pub struct NerfModelConfig {
     /// Importance samples per ray for the fine field (NeRF: 128); 0 = coarse only.
     pub fine_samples: usize,
     pub spacing: Spacing,
-    pub background: Background,
     /// Std of the noise added to raw density in training (NeRF: 1.0 on LLFF, 0 on Blender).
     pub raw_noise_std: f32,
 }
@@ -28,8 +28,29 @@ impl Default for NerfModelConfig {
             coarse_samples: 64,
             fine_samples: 128,
             spacing: Spacing::Depth,
-            background: Background::White,
             raw_noise_std: 0.0,
+        }
+    }
+}
+
+impl NerfModelConfig {
+    /// The model `[model.nerf]` describes, seeded from `config.seed`.
+    pub fn from_run(config: &RunConfig) -> Self {
+        let n = &config.model.nerf;
+        Self {
+            field: NerfFieldConfig::new()
+                .with_position_frequencies(n.position_frequencies)
+                .with_direction_frequencies(n.direction_frequencies)
+                .with_width(n.width)
+                .with_depth(n.depth)
+                .with_skips(n.skips.clone())
+                .with_color_width(n.color_width)
+                .with_density_activation(n.density_activation)
+                .with_seed(config.seed),
+            coarse_samples: n.coarse_samples,
+            fine_samples: n.fine_samples,
+            spacing: n.spacing,
+            raw_noise_std: n.raw_noise_std,
         }
     }
 }
@@ -45,7 +66,6 @@ impl NerfModelConfig {
             coarse_samples: self.coarse_samples,
             fine_samples: self.fine_samples,
             spacing: self.spacing,
-            background: self.background,
             raw_noise_std: self.raw_noise_std,
         }
     }
@@ -62,6 +82,26 @@ pub struct RayBatch {
     pub near: Tensor<2>,
     /// `[rays, 1]`
     pub far: Tensor<2>,
+    /// `[rays, 3]` the colour behind each ray (the data composited its target on the same).
+    pub background: Tensor<2>,
+}
+
+impl RayBatch {
+    /// Uploads a CPU batch; returns the rays and the target colours `[rays, 3]`.
+    pub fn from_cpu(batch: &nerf_data::RayBatchCpu, device: &Device) -> (Self, Tensor<2>) {
+        let n = batch.len();
+        let t2 = |v: &[f32], cols: usize| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [n, cols]), device);
+        (
+            Self {
+                origins: t2(&batch.origins, 3),
+                directions: t2(&batch.directions, 3),
+                near: t2(&batch.near, 1),
+                far: t2(&batch.far, 1),
+                background: t2(&batch.background, 3),
+            },
+            t2(&batch.colors, 3),
+        )
+    }
 }
 
 /// Typed output of [`NerfModel::forward`].
@@ -100,25 +140,10 @@ pub struct NerfModel {
     fine_samples: usize,
     #[module(skip)]
     spacing: Spacing,
-    #[module(skip)]
-    background: Background,
     raw_noise_std: f32,
 }
 
 impl NerfModel {
-    fn background_colors(&self, rays: usize, device: &Device, rng: Option<&mut Rng>) -> Tensor<2> {
-        let c = match (self.background, rng) {
-            (Background::Random, Some(rng)) => {
-                let v: Vec<f32> = (0..rays * 3).map(|_| rng.uniform() as f32).collect();
-                return Tensor::from_data(TensorData::new(v, [rays, 3]), device);
-            }
-            (Background::White | Background::Random, _) => [1.0, 1.0, 1.0],
-            (Background::Black, _) => [0.0, 0.0, 0.0],
-            (Background::Color(c), _) => c,
-        };
-        Tensor::<2>::from_data(TensorData::new(c.to_vec(), [1, 3]), device).expand([rays, 3])
-    }
-
     fn render_pass(&self, field: &NerfField, rays: &RayBatch, t: Tensor<2>, background: Tensor<2>, rng: Option<&mut Rng>) -> RenderOutput {
         let [n, s] = t.dims();
         let device = t.device();
@@ -140,12 +165,9 @@ impl NerfModel {
 
     /// Renders a batch: coarse pass, then (with a fine field) importance samples from the
     /// coarse weights, merged and sorted, through the fine field. `rng = Some` in training
-    /// (jittered samples, random background, density noise), `None` at evaluation
-    /// (deterministic).
+    /// (jittered samples, density noise), `None` at evaluation (deterministic).
     pub fn forward(&self, rays: &RayBatch, mut rng: Option<&mut Rng>) -> NerfOutput {
-        let [n, _] = rays.origins.dims();
-        let device = rays.origins.device();
-        let background = self.background_colors(n, &device, rng.as_deref_mut());
+        let background = rays.background.clone();
         let coarse_t = stratified(rays.near.clone(), rays.far.clone(), self.coarse_samples, self.spacing, rng.as_deref_mut());
         let coarse = self.render_pass(&self.coarse, rays, coarse_t.clone(), background.clone(), rng.as_deref_mut());
         let Some(fine_field) = &self.fine else {

@@ -94,6 +94,28 @@ impl Rays {
     }
 }
 
+/// The camera-to-world pose of a camera at `eye` looking at `target`, with `up` projected to
+/// the image's up direction (OpenGL: the camera looks down its −z).
+pub fn look_at(eye: [f32; 3], target: [f32; 3], up: [f32; 3]) -> [[f32; 4]; 3] {
+    let norm = |v: [f32; 3]| {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-12);
+        v.map(|x| x / n)
+    };
+    let cross = |a: [f32; 3], b: [f32; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let back = norm([eye[0] - target[0], eye[1] - target[1], eye[2] - target[2]]);
+    let mut right = cross(up, back);
+    if right.iter().map(|v| v * v).sum::<f32>() < 1e-10 {
+        right = cross([0.0, 1.0, 0.0], back); // `up` parallel to the view: pick another
+    }
+    let right = norm(right);
+    let up = cross(back, right);
+    [
+        [right[0], up[0], back[0], eye[0]],
+        [right[1], up[1], back[1], eye[1]],
+        [right[2], up[2], back[2], eye[2]],
+    ]
+}
+
 /// The identity pose.
 pub const IDENTITY_POSE: [[f32; 4]; 3] = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]];
 

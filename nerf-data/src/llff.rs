@@ -167,7 +167,14 @@ pub fn load_llff(root: &Path, split: Split, options: &LoadOptions) -> Result<Sce
         (true, Some(c)) => (
             0.0,
             1.0,
-            Some(NdcSpace { fx: c.fx, fy: c.fy, width: c.width, height: c.height, near: 1.0 }),
+            Some(NdcSpace {
+                fx: c.fx,
+                fy: c.fy,
+                width: c.width,
+                height: c.height,
+                near: 1.0,
+                depth_bounds: ((min_bound * sc) as f32, (max_bound * sc) as f32),
+            }),
             Aabb::cube(1.0),
         ),
         _ => {

@@ -9,7 +9,7 @@
 
 use std::path::PathBuf;
 
-use crate::{Aabb, ByteImage, Camera, Frame, SceneSplit, Split};
+use crate::{Aabb, ByteImage, Camera, Frame, SceneSplit, Split, look_at};
 
 /// A ball of constant density and colour.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -42,23 +42,6 @@ impl Default for ProceduralScene {
             ],
         }
     }
-}
-
-fn look_at(eye: [f32; 3]) -> [[f32; 4]; 3] {
-    let norm = |v: [f32; 3]| {
-        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        v.map(|x| x / n)
-    };
-    let cross = |a: [f32; 3], b: [f32; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-    let back = norm(eye); // camera z points away from the target
-    let up = if back[2].abs() > 0.999 { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
-    let right = norm(cross(up, back));
-    let up = cross(back, right);
-    [
-        [right[0], up[0], back[0], eye[0]],
-        [right[1], up[1], back[1], eye[1]],
-        [right[2], up[2], back[2], eye[2]],
-    ]
 }
 
 impl ProceduralScene {
@@ -136,7 +119,7 @@ impl ProceduralScene {
                     CAMERA_RADIUS * elevation.cos() * azimuth.sin(),
                     CAMERA_RADIUS * elevation.sin(),
                 ];
-                look_at(eye)
+                look_at(eye, [0.0; 3], [0.0, 0.0, 1.0])
             })
             .collect()
     }

@@ -2,7 +2,7 @@
 //! (seeded), builds their rays from the frame's camera, and composites the pixel colours on
 //! the background, so memory is the 8-bit images alone.
 
-use crate::{Rng, SceneSplit, ndc_rays, Rays};
+use crate::{Camera, NdcSpace, Rays, Rng, SceneSplit, ndc_rays};
 
 /// A batch of rays with their target colours, row-major on the CPU.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -49,18 +49,40 @@ impl Default for BatchOptions {
     }
 }
 
+/// The ray through pixel `(row, col)` of `camera`, mapped to NDC when `ndc` is given.
+fn pixel_ray(camera: &Camera, row: usize, col: usize, ndc: Option<&NdcSpace>) -> ([f32; 3], [f32; 3]) {
+    let (o, d) = camera.pixel_ray(row, col);
+    match ndc {
+        Some(n) => {
+            let r = ndc_rays(&Rays { origins: o.to_vec(), directions: d.to_vec() }, n.fx, n.fy, n.width, n.height, n.near);
+            ([r.origins[0], r.origins[1], r.origins[2]], [r.directions[0], r.directions[1], r.directions[2]])
+        }
+        None => (o, d),
+    }
+}
+
+/// Every pixel ray of a (novel) camera, row-major, with `near`/`far` and a fixed background;
+/// `colors` is the background (there is no target).
+pub fn camera_rays(camera: &Camera, near: f32, far: f32, ndc: Option<&NdcSpace>, background: [f32; 3]) -> RayBatchCpu {
+    let mut out = RayBatchCpu::default();
+    for row in 0..camera.height {
+        for col in 0..camera.width {
+            let (o, d) = pixel_ray(camera, row, col, ndc);
+            out.origins.extend_from_slice(&o);
+            out.directions.extend_from_slice(&d);
+            out.near.push(near);
+            out.far.push(far);
+            out.colors.extend_from_slice(&background);
+            out.background.extend_from_slice(&background);
+        }
+    }
+    out
+}
+
 impl SceneSplit {
     fn push_ray(&self, out: &mut RayBatchCpu, frame: usize, pixel: usize, background: [f32; 3]) {
         let f = &self.frames[frame];
-        let (row, col) = (pixel / f.image.width, pixel % f.image.width);
-        let (o, d) = f.camera.pixel_ray(row, col);
-        let (o, d) = match &self.ndc {
-            Some(n) => {
-                let r = ndc_rays(&Rays { origins: o.to_vec(), directions: d.to_vec() }, n.fx, n.fy, n.width, n.height, n.near);
-                ([r.origins[0], r.origins[1], r.origins[2]], [r.directions[0], r.directions[1], r.directions[2]])
-            }
-            None => (o, d),
-        };
+        let (o, d) = pixel_ray(&f.camera, pixel / f.image.width, pixel % f.image.width, self.ndc.as_ref());
         out.origins.extend_from_slice(&o);
         out.directions.extend_from_slice(&d);
         out.near.push(self.near);

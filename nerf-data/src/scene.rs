@@ -83,6 +83,8 @@ pub struct NdcSpace {
     pub width: usize,
     pub height: usize,
     pub near: f32,
+    /// The scene's depth bounds in the (rescaled) world, before NDC: for render paths.
+    pub depth_bounds: (f32, f32),
 }
 
 /// One split of a scene, ready for ray batching.

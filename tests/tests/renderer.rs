@@ -130,6 +130,7 @@ fn nerf_probe(device: &Device) -> (Vec<f32>, Vec<f32>, Vec<Vec<f32>>) {
         directions: Tensor::from_data(TensorData::new(d, [rays, 3]), &device),
         near: Tensor::full([rays, 1], 0.5, &device),
         far: Tensor::full([rays, 1], 2.5, &device),
+        background: Tensor::ones([rays, 3], &device),
     };
     let out = model.forward(&batch, None);
     let target = Tensor::<2>::full([rays, 3], 0.3, &device);
@@ -194,6 +195,7 @@ fn nerf_model_fits_a_constant_colour_through_both_passes() {
         directions: Tensor::from_data(TensorData::new(d, [rays, 3]), &device),
         near: Tensor::full([rays, 1], 0.5, &device),
         far: Tensor::full([rays, 1], 2.0, &device),
+        background: Tensor::ones([rays, 3], &device),
     };
     let target = Tensor::<2>::from_data(TensorData::new(vec![0.2f32, 0.4, 0.6], [1, 3]), &device).expand([rays, 3]);
     let eval_loss = |m: &nerf_core::NerfModel| -> (f32, f32) {

@@ -1,14 +1,18 @@
-//! `nerf-cli fit --config FILE [--out RUN_DIR] [--set KEY=VALUE]...`
+//! `nerf-cli fit --config FILE [--out RUN_DIR] [--set KEY=VALUE]...` and
+//! `nerf-cli fit --resume RUN_DIR [--set train.steps=N] [--force]`.
 
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{DataKind, LoadedConfig, RunConfig, load_config};
-use nerf_core::{FitEvent, ImageFit, StopReason, fit_image};
-use nerf_data::{ImageData, procedural_image};
+use burn::module::Module;
+use nerf_core::config::{DataKind, LoadedConfig, ModelKind, RunConfig, load_config};
+use nerf_core::scene_source::load_scene_split;
+use nerf_core::{FitEvent, ImageFit, SceneEvent, StepReport, StopReason, TrainState, fit_image, fit_scene};
+use nerf_data::{ImageData, Split, procedural_image};
 use serde_json::json;
 
 use crate::progress::Progress;
+use crate::scene_checkpoint::{load_scene_checkpoint, write_scene_checkpoint};
 use crate::{FitArgs, RunDir, Summary, backend, write_checkpoint};
 
 /// A finished fit: the run directory and its summary.
@@ -19,17 +23,26 @@ pub struct FitOutcome {
 }
 
 pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
-    let loaded = load_config(&args.config, &args.sets)?;
-    let stem = args.config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
-    let outcome = run_fit(&loaded, args.out.as_deref(), &stem, args.quiet)?;
+    let outcome = match (&args.config, &args.resume) {
+        (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet)?,
+        (Some(config), None) => {
+            let loaded = load_config(config, &args.sets)?;
+            let stem = config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
+            run_fit(&loaded, args.out.as_deref(), &stem, args.quiet)?
+        }
+        (None, None) => bail!("fit needs --config FILE or --resume RUN_DIR"),
+    };
     let s = &outcome.summary;
     let ssim = s.final_ssim.map(|v| format!(", SSIM {v:.4}")).unwrap_or_default();
+    let rate = match s.rays_per_s {
+        Some(r) => format!("{r:.0} rays/s"),
+        None => format!("{:.0} samples/s", s.samples_per_s),
+    };
     println!(
-        "fit: {} steps in {:.1} s on {} ({:.0} samples/s), PSNR {:.2} dB{ssim}, {} params -> {}",
+        "fit: {} steps in {:.1} s on {} ({rate}), PSNR {:.2} dB{ssim}, {} params -> {}",
         s.steps,
         s.train_seconds,
         s.backend,
-        s.samples_per_s,
         s.final_psnr,
         s.params,
         outcome.run_dir.display()
@@ -44,16 +57,40 @@ fn load_image(config: &RunConfig) -> Result<ImageData> {
     Ok(ImageData::load(Path::new(&config.data.path))?)
 }
 
+fn metrics_line(r: &StepReport, rays: bool) -> serde_json::Value {
+    let mut line = json!({
+        "step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr, "lr": r.lr,
+    });
+    line[if rays { "rays_per_s" } else { "samples_per_s" }] = json!(r.samples_per_s);
+    if let Some(v) = r.val_psnr {
+        line["val_psnr"] = json!(v);
+    }
+    line
+}
+
+fn check_pairing(loaded: &LoadedConfig) -> Result<()> {
+    let c = &loaded.config;
+    match (c.data.kind, c.model.kind) {
+        (DataKind::Image, ModelKind::Mlp) => Ok(()),
+        (DataKind::Image, ModelKind::Nerf) => {
+            bail!("model.kind = \"nerf\" ({}) needs a posed scene, but data.kind = \"image\"", loaded.origin("model.kind"))
+        }
+        (kind, ModelKind::Mlp) => bail!(
+            "data.kind = \"{}\" is a posed scene: set model.kind = \"nerf\" ({} sets \"mlp\")",
+            kind.name(),
+            loaded.origin("model.kind")
+        ),
+        (_, ModelKind::Nerf) => Ok(()),
+    }
+}
+
 /// Runs a fit for a loaded config, writing the run directory (`out`, or `runs/<stem>`).
 pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: bool) -> Result<FitOutcome> {
-    let config = &loaded.config;
-    if config.data.kind != DataKind::Image {
-        bail!(
-            "data.kind = \"{}\" ({}) is not supported by `fit` yet; this build fits kind = \"image\"",
-            config.data.kind.name(),
-            loaded.origin("data.kind")
-        );
+    check_pairing(loaded)?;
+    if loaded.config.model.kind == ModelKind::Nerf {
+        return run_scene_fit(&loaded.config, Target::New { out, stem }, None, quiet);
     }
+    let config = &loaded.config;
     let target = load_image(config)?;
     backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
     let device = backend::device(config.backend);
@@ -67,14 +104,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
     let fit: Result<ImageFit, _> = fit_image(config, &target, &device, &mut |event| match event {
         FitEvent::Step(r) => {
             progress.update(&r);
-            let mut line = json!({
-                "step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr,
-                "lr": r.lr, "samples_per_s": r.samples_per_s,
-            });
-            if let Some(v) = r.val_psnr {
-                line["val_psnr"] = json!(v);
-            }
-            if let Err(e) = run.log_metrics(&line) {
+            if let Err(e) = run.log_metrics(&metrics_line(&r, false)) {
                 failure.get_or_insert(e);
             }
         }
@@ -96,17 +126,14 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
         train_seconds: fit.train_seconds,
         eval_seconds: fit.eval_seconds,
         final_psnr: fit.final_psnr,
-        train_psnr: fit.train_psnr,
+        train_psnr: Some(fit.train_psnr),
         train_pixels: fit.train_pixels,
         val_pixels: fit.val_pixels,
         final_ssim: fit.final_ssim,
         params: fit.params,
         samples_per_s: fit.samples_per_s,
         rays_per_s: None,
-        stopped_by: match fit.stop {
-            StopReason::Steps => "steps".into(),
-            StopReason::MaxSeconds => "max_seconds".into(),
-        },
+        stopped_by: stop_name(fit.stop),
         data_kind: config.data.kind.name().into(),
         data_path: if config.data.path.is_empty() { "(embedded procedural image)".into() } else { config.data.path.clone() },
         width: target.width,
@@ -116,4 +143,154 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(FitOutcome { run_dir: run.path.clone(), summary })
+}
+
+fn stop_name(s: StopReason) -> String {
+    match s {
+        StopReason::Steps => "steps".into(),
+        StopReason::MaxSeconds => "max_seconds".into(),
+    }
+}
+
+enum Target<'a> {
+    New { out: Option<&'a Path>, stem: &'a str },
+    Existing(&'a Path),
+}
+
+fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainState>, quiet: bool) -> Result<FitOutcome> {
+    let train = load_scene_split(&config.data, Split::Train)?;
+    let val = match load_scene_split(&config.data, Split::Val) {
+        Ok(v) => Some(v),
+        Err(nerf_data::DataError::NotFound { .. }) => None,
+        Err(e) => return Err(e.into()),
+    };
+    for w in train.warnings.iter() {
+        eprintln!("warning: {w}");
+    }
+    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
+    let device = backend::device(config.backend);
+    let mut run = match target {
+        Target::New { out, stem } => RunDir::create(out, stem)?,
+        Target::Existing(path) => RunDir::open_existing(path)?,
+    };
+    run.write("config.toml", config.to_toml().as_bytes())?;
+    let params = nerf_core::NerfModelConfig::from_run(config).init(&device).num_params();
+    if !quiet {
+        eprintln!(
+            "{} train frames ({} rays, {:.1} MiB), {} params",
+            train.frames.len(),
+            train.num_rays(),
+            train.memory_bytes() as f64 / (1024.0 * 1024.0),
+            params
+        );
+    }
+    let progress = Progress::new(config.train.steps, quiet);
+    let mut failure: Option<anyhow::Error> = None;
+    let fit = fit_scene(config, &train, val.as_ref(), &device, resume, &mut |event| match event {
+        SceneEvent::Step(r) => {
+            progress.update(&r);
+            if let Err(e) = run.log_metrics(&metrics_line(&r, true)) {
+                failure.get_or_insert(e);
+            }
+        }
+        SceneEvent::Checkpoint(state) => {
+            if let Err(e) = write_scene_checkpoint(&run, config, state) {
+                failure.get_or_insert(e);
+            }
+        }
+        SceneEvent::Rollback { at_step, to_step, lr_scale, reason } => {
+            progress.println(&format!(
+                "warning: {reason} at step {at_step}; rolled back to step {to_step} with the learning rate scaled by {lr_scale}"
+            ));
+        }
+    });
+    progress.finish();
+    let fit = fit.with_context(|| {
+        format!("run directory {} keeps its last good checkpoint (checkpoint.json)", run.path.display())
+    })?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let (w, h) = (train.frames[0].image.width, train.frames[0].image.height);
+    let summary = Summary {
+        backend: config.backend.name().into(),
+        steps: fit.state.step,
+        train_seconds: fit.train_seconds,
+        eval_seconds: fit.eval_seconds,
+        final_psnr: fit.final_psnr,
+        train_psnr: None,
+        train_pixels: train.num_rays(),
+        val_pixels: val.as_ref().map(|v| v.num_rays()).unwrap_or(0),
+        final_ssim: fit.final_ssim,
+        params: fit.params,
+        samples_per_s: fit.rays_per_s,
+        rays_per_s: Some(fit.rays_per_s),
+        stopped_by: stop_name(fit.stop),
+        data_kind: config.data.kind.name().into(),
+        data_path: if config.data.path.is_empty() { "(procedural scene)".into() } else { config.data.path.clone() },
+        width: w,
+        height: h,
+        config_hash: format!("{:016x}", config.hash()),
+        nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
+    };
+    run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    Ok(FitOutcome { run_dir: run.path.clone(), summary })
+}
+
+fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                flatten(&p, v, out);
+            }
+        }
+        other => out.push((prefix.to_owned(), other.to_string())),
+    }
+}
+
+/// Keys whose values differ between two configs, except those a resume may change.
+pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
+    let (mut a, mut b) = (Vec::new(), Vec::new());
+    flatten("", &toml::Value::try_from(old).unwrap_or(toml::Value::Boolean(false)), &mut a);
+    flatten("", &toml::Value::try_from(new).unwrap_or(toml::Value::Boolean(false)), &mut b);
+    let allowed = ["train.steps", "train.max_seconds"];
+    a.iter()
+        .zip(&b)
+        .filter(|((ka, va), (_, vb))| va != vb && !allowed.contains(&ka.as_str()))
+        .map(|((k, va), (_, vb))| format!("{k}: {va} -> {vb}"))
+        .collect()
+}
+
+fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOutcome> {
+    let config_path = run.join("config.toml");
+    let old = load_config(&config_path, &[])?.config;
+    let new = load_config(&config_path, sets)?.config;
+    if new.model.kind != ModelKind::Nerf {
+        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
+    }
+    let diffs = config_differences(&old, &new);
+    if !diffs.is_empty() && !force {
+        bail!(
+            "the config differs from the checkpoint's in {} key(s): {}; pass --force to resume anyway",
+            diffs.len(),
+            diffs.join("; ")
+        );
+    }
+    backend::available(new.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", new.backend.name()))?;
+    let device = backend::device(new.backend);
+    let (state, info) = load_scene_checkpoint(run, &old, &device)?;
+    if info.config_hash != format!("{:016x}", old.hash()) {
+        bail!("{}: checkpoint.json does not belong to config.toml (hash mismatch)", run.display());
+    }
+    if state.step >= new.train.steps {
+        bail!(
+            "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
+            run.display(),
+            state.step,
+            new.train.steps,
+            state.step
+        );
+    }
+    run_scene_fit(&new, Target::Existing(run), Some(state), quiet)
 }

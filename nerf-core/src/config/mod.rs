@@ -13,7 +13,9 @@ mod validate;
 pub use error::ConfigError;
 pub use loader::{LoadedConfig, load_config, load_config_str};
 pub use schema::{
-    Backend, DataKind, DataSection, EncodingKind, EncodingSection, EvalSection, Holdout, ModelKind,
-    ModelSection, RunConfig, TrainSection,
+    Backend, DataKind, DataSection, DivergencePolicy, EncodingKind, EncodingSection, EvalSection, Holdout,
+    ModelKind, ModelSection, NerfSection, RunConfig, TrainSection,
 };
 pub use suggest::edit_distance;
+
+pub use crate::renderer::Background;

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Activation, Background, OutputActivation};
+use crate::{Activation, Background, DensityActivation, OutputActivation, Spacing};
 
 /// Which Burn backend runs the model, chosen at runtime (`backend = "..."`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -163,6 +163,60 @@ pub enum ModelKind {
     /// A coordinate MLP (encoding + MLP), e.g. for the 2D image fit.
     #[default]
     Mlp,
+    /// NeRF: coarse + fine fields, stratified and importance sampling, volume rendering
+    /// (`[model.nerf]`).
+    Nerf,
+}
+
+/// `[model.nerf]`: the NeRF model (used with `model.kind = "nerf"`). Defaults are the paper's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NerfSection {
+    pub position_frequencies: usize,
+    pub direction_frequencies: usize,
+    pub width: usize,
+    pub depth: usize,
+    /// Trunk layers (0-based) after which the encoded position is concatenated again.
+    pub skips: Vec<usize>,
+    pub color_width: usize,
+    pub density_activation: DensityActivation,
+    /// Stratified samples per ray.
+    pub coarse_samples: usize,
+    /// Importance samples per ray for the fine field (0 = coarse only).
+    pub fine_samples: usize,
+    pub spacing: Spacing,
+    /// Std of noise added to raw density in training.
+    pub raw_noise_std: f32,
+}
+
+impl Default for NerfSection {
+    fn default() -> Self {
+        Self {
+            position_frequencies: 10,
+            direction_frequencies: 4,
+            width: 256,
+            depth: 8,
+            skips: vec![4],
+            color_width: 128,
+            density_activation: DensityActivation::Relu,
+            coarse_samples: 64,
+            fine_samples: 128,
+            spacing: Spacing::Depth,
+            raw_noise_std: 0.0,
+        }
+    }
+}
+
+/// What the trainer does when the loss or a gradient is not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DivergencePolicy {
+    /// Stop with an error naming the step; the last good checkpoint is kept.
+    #[default]
+    Stop,
+    /// Return to the last good state (the last checkpoint, or the start), halve the learning
+    /// rate and go on; stop after 3 rollbacks.
+    Rollback,
 }
 
 /// `[model]`
@@ -177,6 +231,7 @@ pub struct ModelSection {
     pub activation: Activation,
     pub output_activation: OutputActivation,
     pub encoding: EncodingSection,
+    pub nerf: NerfSection,
 }
 
 impl Default for ModelSection {
@@ -188,6 +243,7 @@ impl Default for ModelSection {
             activation: Activation::Relu,
             output_activation: OutputActivation::Sigmoid,
             encoding: EncodingSection::default(),
+            nerf: NerfSection::default(),
         }
     }
 }
@@ -240,8 +296,12 @@ pub struct TrainSection {
     pub steps: usize,
     /// Adam learning rate at step 0.
     pub lr: f64,
-    /// Learning rate at the last step divided by `lr` (exponential decay; 1 = constant).
+    /// Learning rate after `lr_decay_steps` steps divided by `lr`: `lr·ratio^(step/decay_steps)`
+    /// (exponential decay as in NeRF; 1 = constant).
     pub lr_final_ratio: f64,
+    /// Steps over which the learning rate falls by `lr_final_ratio`; 0 = `steps`. Set it to
+    /// keep the schedule when a resumed run extends `steps`.
+    pub lr_decay_steps: usize,
     /// Samples (pixels or rays) per step; 0 = all pixels of the image.
     pub batch_size: usize,
     /// Wall-clock budget in seconds; 0 = none. Training stops when it is reached and still
@@ -251,6 +311,12 @@ pub struct TrainSection {
     pub log_every: usize,
     /// Write a checkpoint every this many steps (0 = only at the end).
     pub checkpoint_every: usize,
+    /// Scenes: draw rays from the central `precrop_fraction` of each image for the first
+    /// `precrop_steps` steps (the known fix for NeRF collapsing to the background on lego).
+    pub precrop_steps: usize,
+    pub precrop_fraction: f32,
+    /// Non-finite loss or gradients: `"stop"` or `"rollback"`.
+    pub divergence: DivergencePolicy,
 }
 
 impl Default for TrainSection {
@@ -263,7 +329,21 @@ impl Default for TrainSection {
             max_seconds: 0.0,
             log_every: 25,
             checkpoint_every: 0,
+            lr_decay_steps: 0,
+            precrop_steps: 0,
+            precrop_fraction: 0.5,
+            divergence: DivergencePolicy::Stop,
         }
+    }
+}
+
+impl TrainSection {
+    /// The learning rate at `step` (0-based): `lr · lr_final_ratio^(step / decay)`, with
+    /// `decay = lr_decay_steps`, or `steps − 1` when that is 0 (so the last step has
+    /// `lr · lr_final_ratio`).
+    pub fn learning_rate(&self, step: usize) -> f64 {
+        let decay = if self.lr_decay_steps > 0 { self.lr_decay_steps } else { self.steps.saturating_sub(1).max(1) };
+        self.lr * self.lr_final_ratio.powf(step as f64 / decay as f64)
     }
 }
 
@@ -273,10 +353,15 @@ impl Default for TrainSection {
 pub struct EvalSection {
     /// Validate every this many steps (0 = only at the end).
     pub every: usize,
+    /// Scenes: validation images rendered at each validation (evenly spaced through the val
+    /// split; 0 = all). `nerf-cli eval` always renders the whole split.
+    pub val_images: usize,
+    /// Rays per forward pass when rendering whole images (bounds memory).
+    pub chunk: usize,
 }
 
 impl Default for EvalSection {
     fn default() -> Self {
-        Self { every: 250 }
+        Self { every: 250, val_images: 2, chunk: 4096 }
     }
 }

@@ -34,6 +34,24 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             return Err(bad("data.background", format!("colour {rgb:?} must lie in [0, 1]")));
         }
     }
+    if c.model.kind == crate::config::ModelKind::Nerf {
+        let n = &c.model.nerf;
+        at_least("model.nerf.width", n.width, 1)?;
+        at_least("model.nerf.depth", n.depth, 1)?;
+        at_least("model.nerf.color_width", n.color_width, 1)?;
+        at_least("model.nerf.coarse_samples", n.coarse_samples, if n.fine_samples > 0 { 3 } else { 2 })?;
+        if let Some(s) = n.skips.iter().find(|s| **s >= n.depth) {
+            return Err(bad("model.nerf.skips", format!("layer {s} does not exist (depth {})", n.depth)));
+        }
+        if !(n.raw_noise_std.is_finite() && n.raw_noise_std >= 0.0) {
+            return Err(bad("model.nerf.raw_noise_std", format!("{} must be finite and ≥ 0", n.raw_noise_std)));
+        }
+        at_least("train.batch_size", c.train.batch_size, 1)?;
+        at_least("eval.chunk", c.eval.chunk, 1)?;
+        if !(c.train.precrop_fraction > 0.0 && c.train.precrop_fraction <= 1.0) {
+            return Err(bad("train.precrop_fraction", format!("{} must lie in (0, 1]", c.train.precrop_fraction)));
+        }
+    }
     match c.model.encoding.kind {
         EncodingKind::Frequency => at_least("model.encoding.num_frequencies", c.model.encoding.num_frequencies, 1)?,
         EncodingKind::Gaussian => {

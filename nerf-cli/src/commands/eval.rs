@@ -1,0 +1,102 @@
+//! `nerf-cli eval --run RUN_DIR [--split val|test] [--data PATH] [--out FILE.json]`
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use nerf_core::config::{ModelKind, load_config};
+use nerf_core::scene_source::load_scene_split;
+use nerf_core::{frame_quality, image_quality, render_frame, render_image};
+use nerf_data::{ImageData, Split, procedural_image};
+use serde::{Deserialize, Serialize};
+
+use crate::{backend, load_checkpoint_model, load_scene_model};
+
+/// Arguments of `eval`.
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// The run directory (config.toml + checkpoint).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub run: PathBuf,
+    /// Which split to score.
+    #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
+    pub split: String,
+    /// Point the model at another copy of its scene (same format); only that split's files are read.
+    #[arg(long, value_name = "PATH")]
+    pub data: Option<PathBuf>,
+    /// Where to write the JSON (default: RUN_DIR/eval-<split>.json); it is printed too.
+    #[arg(long, value_name = "FILE.json")]
+    pub out: Option<PathBuf>,
+}
+
+/// One image's scores.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ImageScore {
+    pub name: String,
+    pub psnr: f64,
+    pub ssim: Option<f64>,
+}
+
+/// eval's JSON (the CLI contract's fields, plus timing).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EvalReport {
+    pub split: String,
+    pub psnr: f64,
+    pub ssim: Option<f64>,
+    pub images: Vec<ImageScore>,
+    pub seconds: f64,
+}
+
+fn file_name(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect()
+}
+
+pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
+    let started = std::time::Instant::now();
+    let mut config = load_config(&args.run.join("config.toml"), &[])?.config;
+    if let Some(d) = &args.data {
+        config.data.path = d.display().to_string();
+    }
+    let split = Split::parse(&args.split).with_context(|| format!("unknown split {}", args.split))?;
+    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
+    let device = backend::device(config.backend);
+    let out_dir = args.run.join(format!("eval-{}", split.name()));
+    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let mut images = Vec::new();
+    match config.model.kind {
+        ModelKind::Mlp => {
+            let (_, model, _) = load_checkpoint_model(&args.run, &device)?;
+            let target = if config.data.path.is_empty() {
+                procedural_image(config.data.image_size)
+            } else {
+                ImageData::load(std::path::Path::new(&config.data.path))?
+            };
+            let render = render_image(&model, target.width, target.height, &device);
+            let (psnr, ssim) = image_quality(&render, &target);
+            render.save_png(&out_dir.join("image.png"))?;
+            images.push(ImageScore { name: "image".into(), psnr, ssim });
+        }
+        ModelKind::Nerf => {
+            let (model, _) = load_scene_model(&args.run, &config, &device)?;
+            let scene = load_scene_split(&config.data, split)?;
+            for (i, frame) in scene.frames.iter().enumerate() {
+                let render = render_frame(&model, &scene, i, config.eval.chunk, &device);
+                let (psnr, ssim) = frame_quality(&render, &scene, i);
+                render.rgb.save_png(&out_dir.join(format!("{}.png", file_name(&frame.name))))?;
+                images.push(ImageScore { name: frame.name.clone(), psnr, ssim });
+            }
+        }
+    }
+    if images.is_empty() {
+        bail!("the {} split has no images", split.name());
+    }
+    let n = images.len() as f64;
+    let psnr = images.iter().map(|i| i.psnr).sum::<f64>() / n;
+    let ssims: Vec<f64> = images.iter().filter_map(|i| i.ssim).collect();
+    let ssim = (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64);
+    let report = EvalReport { split: split.name().into(), psnr, ssim, images, seconds: started.elapsed().as_secs_f64() };
+    let text = serde_json::to_string_pretty(&report)?;
+    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("eval-{}.json", split.name())));
+    nerf_data::atomic_write(&out, text.as_bytes())?;
+    println!("{text}");
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! `nerf-cli render --run RUN_DIR [--path orbit|spiral|split:NAME] [--out DIR] [--frames N]`:
+//! RGB, depth and opacity PNGs per camera and an animated GIF of the RGB frames.
+//!
+//! Paths: `orbit` circles the scene-box centre at the training cameras' mean distance and
+//! elevation, "up" being their mean up vector; `spiral` is the LLFF path of the NeRF code
+//! (two turns around the recentred average camera, radii = the 90th percentile of the camera
+//! offsets, looking at the focus depth `1 / (0.25/close + 0.75/inf)`); `split:NAME` renders the
+//! cameras of a split. Depth images map `[near, far]` to white … black.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use image::codecs::gif::{GifEncoder, Repeat};
+use image::{Delay, Frame, RgbaImage};
+use nerf_core::config::{ModelKind, load_config};
+use nerf_core::render_batch;
+use nerf_core::scene_source::load_scene_split;
+use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, look_at};
+
+use crate::{backend, load_scene_model};
+
+/// Arguments of `render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// The run directory (config.toml + checkpoint).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub run: PathBuf,
+    /// `orbit`, `spiral` (forward-facing scenes) or `split:NAME`.
+    #[arg(long, default_value = "orbit")]
+    pub path: String,
+    /// Output folder (default: RUN_DIR/render-<path>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Cameras on orbit and spiral paths.
+    #[arg(long, default_value_t = 24)]
+    pub frames: usize,
+}
+
+fn mean(v: impl Iterator<Item = [f32; 3]>) -> [f32; 3] {
+    let (mut s, mut n) = ([0.0f32; 3], 0.0f32);
+    for p in v {
+        for k in 0..3 {
+            s[k] += p[k];
+        }
+        n += 1.0;
+    }
+    s.map(|x| x / n.max(1.0))
+}
+
+fn orbit(train: &SceneSplit, count: usize) -> Vec<Camera> {
+    let b = train.scene_box;
+    let centre = [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0);
+    let up = mean(train.frames.iter().map(|f| [f.camera.c2w[0][1], f.camera.c2w[1][1], f.camera.c2w[2][1]]));
+    let n = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt().max(1e-6);
+    let up = up.map(|v| v / n);
+    let offsets: Vec<[f32; 3]> = train.frames.iter().map(|f| {
+        let c = f.camera.centre();
+        [c[0] - centre[0], c[1] - centre[1], c[2] - centre[2]]
+    }).collect();
+    let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let radius = offsets.iter().map(|o| dot(*o, *o).sqrt()).sum::<f32>() / offsets.len().max(1) as f32;
+    let height = offsets.iter().map(|o| dot(*o, up)).sum::<f32>() / offsets.len().max(1) as f32;
+    let ring = (radius * radius - height * height).max(1e-6).sqrt();
+    // A basis of the plane orthogonal to `up`.
+    let a = if up[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let cross = |a: [f32; 3], b: [f32; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let e1 = cross(up, a);
+    let n1 = dot(e1, e1).sqrt();
+    let e1 = e1.map(|v| v / n1);
+    let e2 = cross(up, e1);
+    let template = &train.frames[0].camera;
+    (0..count)
+        .map(|i| {
+            let t = i as f32 / count as f32 * std::f32::consts::TAU;
+            let eye = [0, 1, 2].map(|k| centre[k] + up[k] * height + ring * (t.cos() * e1[k] + t.sin() * e2[k]));
+            Camera { c2w: look_at(eye, centre, up), distortion: None, ..template.clone() }
+        })
+        .collect()
+}
+
+fn spiral(train: &SceneSplit, count: usize) -> Result<Vec<Camera>> {
+    let Some(ndc) = &train.ndc else {
+        bail!("--path spiral is for forward-facing (NDC) scenes; use orbit");
+    };
+    let (close, inf) = (ndc.depth_bounds.0 * 0.9, ndc.depth_bounds.1 * 5.0);
+    let focus = 1.0 / (0.25 / close + 0.75 / inf);
+    let mut rads = [0.0f32; 3];
+    for (k, r) in rads.iter_mut().enumerate() {
+        let mut v: Vec<f32> = train.frames.iter().map(|f| f.camera.centre()[k].abs()).collect();
+        v.sort_by(f32::total_cmp);
+        *r = v[((v.len() as f32 * 0.9) as usize).min(v.len() - 1)];
+    }
+    let template = &train.frames[0].camera;
+    Ok((0..count)
+        .map(|i| {
+            let t = i as f32 / count as f32 * 2.0 * std::f32::consts::TAU;
+            let eye = [t.cos() * rads[0], -t.sin() * rads[1], -(0.5 * t).sin() * rads[2]];
+            Camera { c2w: look_at(eye, [0.0, 0.0, -focus], [0.0, 1.0, 0.0]), ..template.clone() }
+        })
+        .collect())
+}
+
+fn grey(values: &[f32], lo: f32, hi: f32, w: usize, h: usize, invert: bool) -> ImageData {
+    let span = (hi - lo).max(1e-6);
+    let pixels = values
+        .iter()
+        .flat_map(|&v| {
+            let x = ((v - lo) / span).clamp(0.0, 1.0);
+            let x = if invert { 1.0 - x } else { x };
+            [x, x, x]
+        })
+        .collect();
+    ImageData::new(w, h, pixels)
+}
+
+pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
+    let config = load_config(&args.run.join("config.toml"), &[])?.config;
+    if config.model.kind != ModelKind::Nerf {
+        bail!("render draws scene (NeRF) runs; {} is an image fit (its render.png is the result)", args.run.display());
+    }
+    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
+    let device = backend::device(config.backend);
+    let (model, _) = load_scene_model(&args.run, &config, &device)?;
+    let train = load_scene_split(&config.data, Split::Train)?;
+    let count = args.frames.max(1);
+    let other_split = match args.path.as_str() {
+        "orbit" | "spiral" => None,
+        other => match other.strip_prefix("split:").and_then(Split::parse) {
+            Some(split) => Some(load_scene_split(&config.data, split)?),
+            None => bail!("unknown --path {other}: expected orbit, spiral or split:train|val|test"),
+        },
+    };
+    let (cameras, reference) = match (&other_split, args.path.as_str()) {
+        (Some(s), _) => (s.frames.iter().map(|f| f.camera.clone()).collect::<Vec<_>>(), s),
+        (None, "spiral") => (spiral(&train, count)?, &train),
+        (None, _) => (orbit(&train, count), &train),
+    };
+    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("render-{}", args.path.replace(':', "-"))));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let model = &model;
+    let background = reference.background;
+    let (near, far) = (reference.near, reference.far);
+    let mut gif_frames = Vec::with_capacity(cameras.len());
+    for (i, cam) in cameras.iter().enumerate() {
+        let rays = camera_rays(cam, near, far, reference.ndc.as_ref(), background);
+        let r = render_batch(model, &rays, cam.width, cam.height, config.eval.chunk, &device);
+        r.rgb.save_png(&out.join(format!("rgb_{i:03}.png")))?;
+        grey(&r.depth, near, far, cam.width, cam.height, true).save_png(&out.join(format!("depth_{i:03}.png")))?;
+        grey(&r.opacity, 0.0, 1.0, cam.width, cam.height, false).save_png(&out.join(format!("opacity_{i:03}.png")))?;
+        let rgba: Vec<u8> = r.rgb.to_rgb8().chunks(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
+        let img = RgbaImage::from_raw(cam.width as u32, cam.height as u32, rgba).context("frame size")?;
+        gif_frames.push(Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(80, 1)));
+    }
+    let mut gif = Vec::new();
+    {
+        let mut enc = GifEncoder::new_with_speed(&mut gif, 10);
+        enc.set_repeat(Repeat::Infinite).context("gif")?;
+        enc.encode_frames(gif_frames).context("cannot encode the GIF")?;
+    }
+    nerf_data::atomic_write(&out.join("video.gif"), &gif)?;
+    println!("render: {} cameras ({}) -> {} (rgb_*.png, depth_*.png, opacity_*.png, video.gif)", cameras.len(), args.path, out.display());
+    Ok(())
+}

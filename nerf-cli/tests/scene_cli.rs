@@ -1,0 +1,286 @@
+//! End-to-end NeRF runs through the binary: fit on a small scene, resume equality, the
+//! divergence guard, eval and render outputs.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nerf_cli::{SceneCheckpointInfo, Summary};
+use nerf_data::{FOV_X, ProceduralScene, Split};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nerf-scene-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+fn cli(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .output()
+        .expect("nerf-cli runs")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "stdout: {}\nstderr: {}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// A tiny NeRF recipe on the procedural scene (24×24 views), seconds per run.
+const TINY: &str = r#"
+backend = "flex"
+seed = 3
+[data]
+kind = "procedural"
+image_size = 24
+views = 12
+val_views = 2
+[model]
+kind = "nerf"
+[model.nerf]
+position_frequencies = 4
+direction_frequencies = 2
+width = 48
+depth = 2
+skips = []
+color_width = 16
+density_activation = "softplus"
+coarse_samples = 24
+fine_samples = 0
+[train]
+steps = 300
+lr = 1e-2
+lr_final_ratio = 0.1
+batch_size = 256
+log_every = 20
+checkpoint_every = 50
+[eval]
+every = 150
+val_images = 0
+chunk = 512
+"#;
+
+fn write_config(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, format!("{TINY}\n{extra}")).expect("config");
+    p
+}
+
+fn read_summary(run: &Path) -> Summary {
+    serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).expect("summary")).expect("typed")
+}
+
+/// Measured on this machine (flex, 300 steps, seed 3, ~5 s): val PSNR 21.3 dB; an untrained
+/// model scores ~10 dB (the white floor of this scene). The bar sits between.
+const TINY_VAL_PSNR_BAR: f64 = 18.0;
+
+#[test]
+fn a_short_fit_on_the_procedural_scene_learns_it() {
+    let dir = scratch("fit");
+    let cfg = write_config(&dir, "tiny.toml", "");
+    let run = dir.join("run");
+    ok(&cli(&["fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet"]));
+    let s = read_summary(&run);
+    eprintln!("tiny procedural fit: val PSNR {:.2} dB in {:.1} s", s.final_psnr, s.train_seconds);
+    assert_eq!(s.steps, 300);
+    assert!(s.final_psnr > TINY_VAL_PSNR_BAR, "val PSNR {:.2} dB", s.final_psnr);
+    assert!(s.rays_per_s.is_some_and(|r| r > 0.0));
+    let info: SceneCheckpointInfo =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed");
+    assert_eq!(info.step, 300);
+    assert!(run.join(&info.weights).is_file() && run.join(&info.optimizer).is_file());
+    // Only the latest step's files are kept.
+    let bpk = std::fs::read_dir(&run).expect("ls").filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".bpk"))).count();
+    assert_eq!(bpk, 2);
+    let lines = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    let val: Vec<f64> = lines
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["val_psnr"].as_f64())
+        .collect();
+    assert_eq!(val.len(), 2, "validation at steps 150 and 300");
+
+    // eval: per-image scores, the mean, images on disk.
+    let json = ok(&cli(&["eval", "--run", run.to_str().expect("utf8"), "--split", "val"]));
+    let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
+    let images = report["images"].as_array().expect("images");
+    assert_eq!(images.len(), 2);
+    let mean = images.iter().map(|i| i["psnr"].as_f64().expect("psnr")).sum::<f64>() / 2.0;
+    assert!((report["psnr"].as_f64().expect("psnr") - mean).abs() < 1e-9);
+    assert!((report["psnr"].as_f64().expect("psnr") - s.final_psnr).abs() < 1e-6, "eval agrees with the fit's final validation");
+    let saved = nerf_data::ImageData::load(&run.join("eval-val/val_000.png")).expect("render saved");
+    assert_eq!((saved.width, saved.height), (24, 24));
+    // The saved render scores what the JSON says against the composited target.
+    let target = ProceduralScene::default().split(Split::Val, 2, 24, [1.0; 3]).frames[0].image.composite([1.0; 3]).round_trip_8bit();
+    let p = nerf_core::metrics::psnr(&saved.pixels, &target.pixels);
+    assert!((p - images[0]["psnr"].as_f64().expect("psnr")).abs() < 1e-6);
+
+    // render: an orbit of 4 cameras.
+    let out = dir.join("orbit");
+    ok(&cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "orbit", "--frames", "4", "--out", out.to_str().expect("utf8")]));
+    for i in 0..4 {
+        for kind in ["rgb", "depth", "opacity"] {
+            let img = nerf_data::ImageData::load(&out.join(format!("{kind}_{i:03}.png"))).expect("frame");
+            assert_eq!((img.width, img.height), (24, 24));
+        }
+    }
+    // The orbit looks at the spheres: the centre pixel is opaque in every frame.
+    for i in 0..4 {
+        let o = nerf_data::ImageData::load(&out.join(format!("opacity_{i:03}.png"))).expect("opacity");
+        let c = o.pixels[(12 * 24 + 12) * 3];
+        assert!(c > 0.5, "frame {i} centre opacity {c}");
+    }
+    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(out.join("video.gif")).expect("gif"))).expect("decodes");
+    use image::AnimationDecoder;
+    assert_eq!(gif.into_frames().count(), 4);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
+    let dir = scratch("resume");
+    let extra = "[train]\n";
+    let _ = extra;
+    let cfg = write_config(&dir, "r.toml", "");
+    let sets = ["--set", "backend=\"ndarray\"", "--set", "train.lr_decay_steps=40", "--set", "eval.every=0", "--quiet"];
+    let straight = dir.join("straight");
+    let mut a = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", straight.to_str().expect("utf8"), "--set", "train.steps=40"];
+    a.extend_from_slice(&sets);
+    ok(&cli(&a));
+    let split = dir.join("split");
+    let mut b = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", split.to_str().expect("utf8"), "--set", "train.steps=20"];
+    b.extend_from_slice(&sets);
+    ok(&cli(&b));
+    // A resume that changes another key is refused with the differences listed.
+    let out = cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--set", "train.lr=0.5", "--quiet"]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("train.lr: 0.01 -> 0.5") && err.contains("--force"), "{err}");
+    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let info = |run: &Path| -> SceneCheckpointInfo {
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed")
+    };
+    let (ia, ib) = (info(&straight), info(&split));
+    assert_eq!((ia.step, ib.step), (40, 40));
+    assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
+    // Parameter values (the files also hold per-run parameter ids, so bytes differ).
+    let values = |run: &Path| -> Vec<Vec<f32>> {
+        let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
+        let device = nerf_cli::backend::device(config.backend);
+        let (model, _) = nerf_cli::load_scene_model(run, &config, &device).expect("checkpoint");
+        struct V(Vec<Vec<f32>>);
+        impl burn::module::ModuleVisitor for V {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::prelude::Tensor<D>>) {
+                self.0.push(p.val().into_data().convert::<f32>().iter::<f32>().collect());
+            }
+        }
+        let mut v = V(Vec::new());
+        burn::module::Module::visit(&model, &mut v);
+        v.0
+    };
+    let (va, vb) = (values(&straight), values(&split));
+    assert_eq!(va.len(), vb.len());
+    let max_diff = va.iter().zip(&vb).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
+    assert!(max_diff == 0.0, "20 + resume + 20 steps differ from 40 steps by up to {max_diff}");
+    // metrics.jsonl of the resumed run continues after step 20.
+    let steps: Vec<u64> = std::fs::read_to_string(split.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json")["step"].as_u64().expect("step"))
+        .collect();
+    assert_eq!(steps.last(), Some(&40));
+    assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_divergence_guard_stops_and_keeps_the_last_good_checkpoint() {
+    let dir = scratch("diverge");
+    let cfg = write_config(&dir, "d.toml", "");
+    let run = dir.join("run");
+    let out = cli(&[
+        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
+        "--set", "train.lr=1e10", "--set", "train.checkpoint_every=1", "--set", "train.steps=100", "--set", "eval.every=0",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // lr = 1e3 does not diverge here: Adam's steps are ~lr in size, the sigmoid and softplus
+    // heads saturate and the renderer clamps optical depth, so the loss stays finite (the
+    // network just dies). At 1e10 the weights overflow f32 in the first update.
+    assert!(!out.status.success(), "lr = 1e10 should diverge: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(lines[0].contains("training diverged at step") && lines[0].contains("not finite") && lines[0].contains("learning rate too high"), "{stderr}");
+    assert!(lines[0].contains("keeps its last good checkpoint"), "{stderr}");
+    let step: usize = lines[0].split("at step ").nth(1).and_then(|s| s.split(':').next()).and_then(|s| s.trim().parse().ok()).expect("step in message");
+    let info: SceneCheckpointInfo =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed");
+    assert_eq!(info.step, step - 1, "the checkpoint is the last good step");
+    let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
+    let device = nerf_cli::backend::device(config.backend);
+    nerf_cli::load_scene_model(&run, &config, &device).expect("the last good checkpoint loads");
+
+    // Rollback: three rollbacks with halved learning rates, then the same error.
+    let run2 = dir.join("rollback");
+    let out = cli(&[
+        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run2.to_str().expect("utf8"), "--quiet",
+        "--set", "train.lr=1e10", "--set", "train.divergence=\"rollback\"", "--set", "train.steps=100", "--set", "eval.every=0",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert_eq!(stderr.matches("rolled back to step").count(), 3, "{stderr}");
+    assert!(stderr.contains("scaled by 0.125"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Writes the procedural scene as a Blender-format folder (RGBA PNGs, transforms JSON), with
+/// `white = true` replacing every image by opaque white.
+fn blender_copy(dir: &Path, white: bool) {
+    let scene = ProceduralScene::default();
+    for (split, count) in [(Split::Train, 12), (Split::Val, 2)] {
+        let s = scene.split(split, count, 24, [1.0; 3]);
+        std::fs::create_dir_all(dir.join(split.name())).expect("mkdir");
+        let mut frames = Vec::new();
+        for (i, f) in s.frames.iter().enumerate() {
+            let data = if white { vec![255u8; 24 * 24 * 4] } else { f.image.data.clone() };
+            image::RgbaImage::from_raw(24, 24, data).expect("rgba").save(dir.join(format!("{}/r_{i}.png", split.name()))).expect("png");
+            let mut m: Vec<Vec<f32>> = f.camera.c2w.iter().map(|r| r.to_vec()).collect();
+            m.push(vec![0.0, 0.0, 0.0, 1.0]);
+            frames.push(serde_json::json!({"file_path": format!("./{}/r_{i}", split.name()), "transform_matrix": m}));
+        }
+        let json = serde_json::json!({"camera_angle_x": FOV_X, "frames": frames});
+        std::fs::write(dir.join(format!("transforms_{}.json", split.name())), json.to_string()).expect("json");
+    }
+}
+
+#[test]
+fn eval_on_an_all_white_copy_scores_the_white_floor() {
+    let dir = scratch("white");
+    let scene = dir.join("scene");
+    let white = dir.join("white");
+    blender_copy(&scene, false);
+    blender_copy(&white, true);
+    // Blender loaders fix near/far at 2 and 6; the procedural cameras sit at radius 3, so the
+    // spheres (|p| < 1) lie within [2, 4].
+    let cfg = write_config(&dir, "b.toml", "");
+    let run = dir.join("run");
+    ok(&cli(&[
+        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
+        "--set", "data.kind=\"blender\"", "--set", &format!("data.path={}", scene.display()),
+    ]));
+    let trained = read_summary(&run).final_psnr;
+    let json = ok(&cli(&["eval", "--run", run.to_str().expect("utf8"), "--data", white.to_str().expect("utf8"), "--out", dir.join("w.json").to_str().expect("utf8")]));
+    let report: serde_json::Value = serde_json::from_str(&json).expect("json");
+    let white_psnr = report["psnr"].as_f64().expect("psnr");
+    // The floor: the true val images scored against white.
+    let truth = nerf_data::load_blender(&scene, Split::Val, &nerf_data::LoadOptions::default()).expect("val");
+    let floor = truth
+        .frames
+        .iter()
+        .map(|f| nerf_core::metrics::psnr(&f.image.composite([1.0; 3]).round_trip_8bit().pixels, &vec![1.0; 24 * 24 * 3]))
+        .sum::<f64>()
+        / truth.frames.len() as f64;
+    eprintln!("trained {trained:.2} dB, eval on white {white_psnr:.2} dB, white floor {floor:.2} dB");
+    assert!(trained > TINY_VAL_PSNR_BAR - 2.0, "blender-format copy trains: {trained:.2} dB");
+    assert!((white_psnr - floor).abs() < 1.5, "eval on white {white_psnr:.2} dB vs floor {floor:.2} dB");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,287 @@
+//! Fits a [`NerfModel`] to a posed scene: random ray batches → coarse + fine render → the sum
+//! of both MSEs → Adam, with NeRF's exponential learning-rate decay, an optional central
+//! precrop for the first steps, periodic validation, checkpoints and a divergence guard.
+//!
+//! Like the image fitter it prints nothing: progress, checkpoints and rollbacks are reported
+//! as [`SceneEvent`] values. Batches and jitter are drawn from one CPU [`Rng`] whose state is
+//! part of every checkpoint, so a resumed run continues the same random stream.
+
+use std::time::Instant;
+
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use burn::tensor::Gradients;
+use nerf_data::{BatchOptions, ImageData, RayBatchCpu, SceneSplit};
+
+use crate::config::{Background, DivergencePolicy, RunConfig};
+use crate::metrics::{psnr, psnr_from_mse, ssim};
+use crate::{FitError, NerfModel, NerfModelConfig, RayBatch, Rng, StepReport, StopReason};
+
+/// The resumable state of a scene fit.
+#[derive(Clone)]
+pub struct TrainState {
+    pub model: NerfModel,
+    pub optim: ModuleOptimizer,
+    pub rng: Rng,
+    /// Completed steps.
+    pub step: usize,
+    /// Multiplier on the scheduled learning rate (halved by each rollback).
+    pub lr_scale: f64,
+}
+
+impl std::fmt::Debug for TrainState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TrainState").field("step", &self.step).field("lr_scale", &self.lr_scale).finish_non_exhaustive()
+    }
+}
+
+impl TrainState {
+    /// A fresh state: the model `config` describes (weights seeded on the CPU), Adam, the
+    /// batch generator seeded from `config.seed`.
+    pub fn new(config: &RunConfig, device: &Device) -> Self {
+        Self {
+            model: NerfModelConfig::from_run(config).init(&device.clone().autodiff()),
+            optim: AdamConfig::new().init(),
+            rng: Rng::new(config.seed, 0x7261_7973), // stream "rays"
+            step: 0,
+            lr_scale: 1.0,
+        }
+    }
+}
+
+/// What the scene fitter reports.
+#[derive(Debug)]
+pub enum SceneEvent<'a> {
+    Step(StepReport),
+    /// A checkpoint is due (every `train.checkpoint_every` steps and at the end).
+    Checkpoint(&'a TrainState),
+    /// Training went back to the state at `to_step` with a lower learning rate.
+    Rollback { at_step: usize, to_step: usize, lr_scale: f64, reason: String },
+}
+
+/// The result of a scene fit.
+#[derive(Debug)]
+pub struct SceneFit {
+    pub state: TrainState,
+    pub train_seconds: f64,
+    pub eval_seconds: f64,
+    /// Mean val PSNR over the validation images (8-bit round trip), or the mean training
+    /// batch PSNR of the last step when there is no val split.
+    pub final_psnr: f64,
+    pub final_ssim: Option<f64>,
+    pub params: usize,
+    pub rays_per_s: f64,
+    pub stop: StopReason,
+}
+
+/// A rendered image with its depth and opacity maps.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRender {
+    pub rgb: ImageData,
+    /// `[height · width]` expected ray parameter.
+    pub depth: Vec<f32>,
+    /// `[height · width]` accumulated opacity.
+    pub opacity: Vec<f32>,
+}
+
+/// Renders a CPU ray batch with `model` (no gradients) in chunks of `chunk` rays.
+pub fn render_batch(model: &NerfModel, rays: &RayBatchCpu, width: usize, height: usize, chunk: usize, device: &Device) -> FrameRender {
+    let model = model.valid();
+    let n = rays.len();
+    let (mut rgb, mut depth, mut opacity) = (Vec::with_capacity(n * 3), Vec::with_capacity(n), Vec::with_capacity(n));
+    let mut start = 0;
+    while start < n {
+        let len = chunk.max(1).min(n - start);
+        let part = RayBatchCpu {
+            origins: rays.origins[start * 3..(start + len) * 3].to_vec(),
+            directions: rays.directions[start * 3..(start + len) * 3].to_vec(),
+            near: rays.near[start..start + len].to_vec(),
+            far: rays.far[start..start + len].to_vec(),
+            colors: rays.colors[start * 3..(start + len) * 3].to_vec(),
+            background: rays.background[start * 3..(start + len) * 3].to_vec(),
+        };
+        let (batch, _) = RayBatch::from_cpu(&part, device);
+        let out = model.forward(&batch, None);
+        let best = out.best();
+        let values = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
+        rgb.extend(values(best.rgb.clone()).into_iter().map(|v| v.clamp(0.0, 1.0)));
+        depth.extend(values(best.depth.clone().unsqueeze_dim::<2>(1)));
+        opacity.extend(values(best.opacity.clone().unsqueeze_dim::<2>(1)));
+        start += len;
+    }
+    FrameRender { rgb: ImageData::new(width, height, rgb), depth, opacity }
+}
+
+/// Renders frame `frame` of `split` on the split's background.
+pub fn render_frame(model: &NerfModel, split: &SceneSplit, frame: usize, chunk: usize, device: &Device) -> FrameRender {
+    let f = &split.frames[frame];
+    let rays = split.image_rays(frame, 0, f.image.len());
+    render_batch(model, &rays, f.image.width, f.image.height, chunk, device)
+}
+
+/// PSNR and SSIM of a render (8-bit round trip) against frame `frame` of `split`, composited
+/// on the split's background.
+pub fn frame_quality(render: &FrameRender, split: &SceneSplit, frame: usize) -> (f64, Option<f64>) {
+    let target = split.frames[frame].image.composite(split.background).round_trip_8bit();
+    let r8 = render.rgb.round_trip_8bit();
+    (psnr(&r8.pixels, &target.pixels), ssim(&r8.pixels, &target.pixels, target.width, target.height, 3))
+}
+
+/// Mean PSNR/SSIM over `count` frames evenly spaced through `split` (0 = all).
+pub fn validate(model: &NerfModel, split: &SceneSplit, count: usize, chunk: usize, device: &Device) -> (f64, Option<f64>) {
+    let n = split.frames.len();
+    let k = if count == 0 { n } else { count.min(n) };
+    let (mut p, mut s, mut s_count) = (0.0, 0.0, 0usize);
+    for j in 0..k {
+        let frame = j * n / k;
+        let (fp, fs) = frame_quality(&render_frame(model, split, frame, chunk, device), split, frame);
+        p += fp;
+        if let Some(fs) = fs {
+            s += fs;
+            s_count += 1;
+        }
+    }
+    (p / k as f64, (s_count > 0).then(|| s / s_count as f64))
+}
+
+/// Sums |g| over every gradient, read once: finite iff every gradient is.
+struct GradientCheck<'a> {
+    grads: &'a Gradients,
+    total: Option<Tensor<1>>,
+}
+
+impl ModuleVisitor for GradientCheck<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = param.val().grad(self.grads) {
+            let s = g.abs().sum();
+            self.total = Some(match self.total.take() {
+                Some(t) => t + s,
+                None => s,
+            });
+        }
+    }
+}
+
+fn gradients_finite(model: &NerfModel, grads: &Gradients) -> bool {
+    let mut check = GradientCheck { grads, total: None };
+    model.visit(&mut check);
+    check.total.is_none_or(|t| t.into_scalar::<f32>().is_finite())
+}
+
+const MAX_ROLLBACKS: usize = 3;
+
+/// Fits `config`'s NeRF to `train`, validating on `val`; starts from `resume` or afresh.
+pub fn fit_scene(
+    config: &RunConfig,
+    train: &SceneSplit,
+    val: Option<&SceneSplit>,
+    device: &Device,
+    resume: Option<TrainState>,
+    observer: &mut dyn FnMut(SceneEvent<'_>),
+) -> Result<SceneFit, FitError> {
+    if train.frames.is_empty() {
+        return Err(FitError::EmptyImage);
+    }
+    let train_device = device.clone().autodiff();
+    let mut state = resume.unwrap_or_else(|| TrainState::new(config, device));
+    let params = state.model.num_params();
+    let mut good = state.clone();
+    let mut rollbacks = 0;
+    let t = &config.train;
+    let batch_size = t.batch_size.max(1);
+    let random_background = config.data.background == Background::Random;
+    let (mut train_seconds, mut eval_seconds) = (0.0, 0.0);
+    let mut rays_done = 0usize;
+    let mut last_psnr = f64::NAN;
+    let mut stop = StopReason::Steps;
+    while state.step < t.steps {
+        let started = Instant::now();
+        let step = state.step;
+        let crop = if step < t.precrop_steps { t.precrop_fraction } else { 1.0 };
+        let cpu = train.sample_rays(&mut state.rng, batch_size, BatchOptions { crop_fraction: crop, random_background });
+        let (rays, target) = RayBatch::from_cpu(&cpu, &train_device);
+        let lr = t.learning_rate(step) * state.lr_scale;
+        let out = state.model.forward(&rays, Some(&mut state.rng));
+        let fine_mse = (out.best().rgb.clone() - target.clone()).powf_scalar(2.0).mean();
+        let loss = out.loss(target);
+        let raw_grads = loss.backward();
+        let loss_value = f64::from(loss.into_scalar::<f32>());
+        let problem = if !loss_value.is_finite() {
+            Some(format!("the loss is {loss_value}"))
+        } else if !gradients_finite(&state.model, &raw_grads) {
+            Some("a gradient is not finite".to_owned())
+        } else {
+            None
+        };
+        if let Some(reason) = problem {
+            if config.train.divergence == DivergencePolicy::Rollback && rollbacks < MAX_ROLLBACKS {
+                rollbacks += 1;
+                let lr_scale = good.lr_scale * 0.5;
+                state = TrainState { lr_scale, ..good.clone() };
+                good.lr_scale = lr_scale;
+                observer(SceneEvent::Rollback { at_step: step + 1, to_step: state.step, lr_scale, reason });
+                continue;
+            }
+            return Err(FitError::Diverged { step: step + 1, reason, lr });
+        }
+        let grads = GradientsParams::from_grads(raw_grads, &state.model);
+        state.model = state.optim.step(lr, state.model, grads);
+        state.step += 1;
+        let psnr_value = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
+        last_psnr = psnr_value;
+        train_seconds += started.elapsed().as_secs_f64();
+        rays_done += batch_size;
+        let done = state.step;
+        let last = done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
+        if last && done < t.steps {
+            stop = StopReason::MaxSeconds;
+        }
+        let validating = val.is_some() && (last || (config.eval.every > 0 && done % config.eval.every == 0));
+        let val_psnr = match val {
+            Some(v) if validating => {
+                let e = Instant::now();
+                let (p, _) = validate(&state.model, v, config.eval.val_images, config.eval.chunk, device);
+                eval_seconds += e.elapsed().as_secs_f64();
+                Some(p)
+            }
+            _ => None,
+        };
+        if validating || done % t.log_every == 0 || done == 1 || last {
+            observer(SceneEvent::Step(StepReport {
+                step: done,
+                total_steps: t.steps,
+                elapsed_s: train_seconds,
+                loss: loss_value,
+                psnr: psnr_value,
+                lr,
+                val_psnr,
+                samples_per_s: rays_done as f64 / train_seconds.max(1e-9),
+            }));
+        }
+        if !last && t.checkpoint_every > 0 && done % t.checkpoint_every == 0 {
+            observer(SceneEvent::Checkpoint(&state));
+            good = state.clone();
+        }
+        if last {
+            break;
+        }
+    }
+    observer(SceneEvent::Checkpoint(&state));
+    let e = Instant::now();
+    let (final_psnr, final_ssim) = match val {
+        Some(v) => validate(&state.model, v, config.eval.val_images, config.eval.chunk, device),
+        None => (last_psnr, None),
+    };
+    eval_seconds += e.elapsed().as_secs_f64();
+    Ok(SceneFit {
+        state,
+        train_seconds,
+        eval_seconds,
+        final_psnr,
+        final_ssim,
+        params,
+        rays_per_s: rays_done as f64 / train_seconds.max(1e-9),
+        stop,
+    })
+}
