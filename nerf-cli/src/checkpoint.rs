@@ -17,6 +17,8 @@ use crate::RunDir;
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct CheckpointInfo {
     pub step: usize,
+    /// The resolved config (TOML) and its hash.
+    pub config: String,
     pub config_hash: String,
     pub weights: String,
 }
@@ -28,6 +30,7 @@ pub fn write_checkpoint(run: &RunDir, step: usize, config: &RunConfig, model: &C
     run.write("checkpoint.bpk", &bytes)?;
     let info = CheckpointInfo {
         step,
+        config: config.to_toml(),
         config_hash: format!("{:016x}", config.hash()),
         weights: "checkpoint.bpk".into(),
     };

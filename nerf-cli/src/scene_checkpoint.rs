@@ -21,6 +21,8 @@ use crate::RunDir;
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct SceneCheckpointInfo {
     pub step: usize,
+    /// The resolved config the checkpoint was trained with (TOML), and its hash.
+    pub config: String,
     pub config_hash: String,
     pub weights: String,
     pub optimizer: String,
@@ -38,6 +40,7 @@ pub fn write_scene_checkpoint(run: &RunDir, config: &RunConfig, state: &TrainSta
     run.write(&optimizer, &bytes)?;
     let info = SceneCheckpointInfo {
         step: state.step,
+        config: config.to_toml(),
         config_hash: format!("{:016x}", config.hash()),
         weights: weights.clone(),
         optimizer: optimizer.clone(),
@@ -55,7 +58,8 @@ pub fn write_scene_checkpoint(run: &RunDir, config: &RunConfig, state: &TrainSta
     Ok(())
 }
 
-fn read_info(run: &Path) -> Result<SceneCheckpointInfo> {
+/// Reads `checkpoint.json` of a scene run.
+pub fn read_info(run: &Path) -> Result<SceneCheckpointInfo> {
     let info_path = run.join("checkpoint.json");
     let text = std::fs::read_to_string(&info_path).with_context(|| format!("cannot read {}", info_path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("malformed {}", info_path.display()))

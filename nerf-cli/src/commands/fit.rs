@@ -263,9 +263,16 @@ pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
 }
 
 fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOutcome> {
-    let config_path = run.join("config.toml");
-    let old = load_config(&config_path, &[])?.config;
-    let new = load_config(&config_path, sets)?.config;
+    // The checkpoint carries the config it was trained with; config.toml may already show a
+    // later (possibly interrupted) resume's settings.
+    let info = crate::scene_checkpoint::read_info(run)
+        .with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
+    let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
+    let old = nerf_core::config::load_config_str(&info.config, &origin, &[])?.config;
+    if info.config_hash != format!("{:016x}", old.hash()) {
+        bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
+    }
+    let new = nerf_core::config::load_config_str(&info.config, &origin, sets)?.config;
     if new.model.kind != ModelKind::Nerf {
         bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
@@ -279,10 +286,7 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
     }
     backend::available(new.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", new.backend.name()))?;
     let device = backend::device(new.backend);
-    let (state, info) = load_scene_checkpoint(run, &old, &device)?;
-    if info.config_hash != format!("{:016x}", old.hash()) {
-        bail!("{}: checkpoint.json does not belong to config.toml (hash mismatch)", run.display());
-    }
+    let (state, _) = load_scene_checkpoint(run, &old, &device)?;
     if state.step >= new.train.steps {
         bail!(
             "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
