@@ -284,3 +284,41 @@ fn eval_on_an_all_white_copy_scores_the_white_floor() {
     assert!((white_psnr - floor).abs() < 1.5, "eval on white {white_psnr:.2} dB vs floor {floor:.2} dB");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The LLFF path end to end: a few steps on fern (NDC rays), then the spiral render.
+#[test]
+fn fern_trains_briefly_and_renders_a_spiral() {
+    let fern = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/nerf_llff_data/fern");
+    if !fern.exists() {
+        assert!(std::env::var("NERF_REQUIRE_DATA").as_deref() != Ok("1"), "NERF_REQUIRE_DATA=1 but {} is missing", fern.display());
+        eprintln!("\n!!!!!!!! SKIPPED fern_trains_briefly_and_renders_a_spiral: {} is absent !!!!!!!!\n", fern.display());
+        return;
+    }
+    let dir = scratch("fern");
+    let cfg = write_config(&dir, "f.toml", "");
+    let run = dir.join("run");
+    ok(&cli(&[
+        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
+        "--set", "data.kind=\"llff\"", "--set", &format!("data.path={}", fern.display()),
+        "--set", "data.downscale=4", "--set", "train.steps=20", "--set", "eval.every=0", "--set", "model.nerf.raw_noise_std=1.0",
+    ]));
+    let s = read_summary(&run);
+    assert_eq!((s.width, s.height), (126, 94), "images_8 downscaled by 4");
+    let out = dir.join("spiral");
+    ok(&cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "spiral", "--frames", "3", "--out", out.to_str().expect("utf8")]));
+    for i in 0..3 {
+        let img = nerf_data::ImageData::load(&out.join(format!("rgb_{i:03}.png"))).expect("frame");
+        assert_eq!((img.width, img.height), (126, 94));
+    }
+    // Orbit on a forward-facing scene works too, but spiral on a 360° scene is refused.
+    let blender = dir.join("b");
+    blender_copy(&blender, false);
+    let run2 = dir.join("run2");
+    ok(&cli(&[
+        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run2.to_str().expect("utf8"), "--quiet",
+        "--set", "data.kind=\"blender\"", "--set", &format!("data.path={}", blender.display()), "--set", "train.steps=2",
+    ]));
+    let bad = cli(&["render", "--run", run2.to_str().expect("utf8"), "--path", "spiral"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("forward-facing"));
+    std::fs::remove_dir_all(&dir).ok();
+}
