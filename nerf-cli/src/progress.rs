@@ -1,4 +1,5 @@
-//! The indicatif progress bar (step, loss, PSNR, steps/s, ETA).
+//! The indicatif progress bar: step, loss, train PSNR, validation PSNR, steps/s, rays/s (or
+//! pixels/s for image fits), ETA.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use nerf_core::StepReport;
@@ -7,10 +8,12 @@ use nerf_core::StepReport;
 #[derive(Debug)]
 pub struct Progress {
     bar: ProgressBar,
+    unit: &'static str,
 }
 
 impl Progress {
-    pub fn new(total: usize, quiet: bool) -> Self {
+    /// A bar over `total` steps; `unit` names the samples (`"rays"` or `"pixels"`).
+    pub fn new(total: usize, quiet: bool, unit: &'static str) -> Self {
         let bar = ProgressBar::new(total as u64);
         if quiet {
             bar.set_draw_target(ProgressDrawTarget::hidden());
@@ -21,7 +24,7 @@ impl Progress {
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ");
         bar.set_style(style);
-        Self { bar }
+        Self { bar, unit }
     }
 
     pub fn update(&self, r: &StepReport) {
@@ -29,8 +32,8 @@ impl Progress {
         let val = r.val_psnr.map(|v| format!(" val {v:.2} dB")).unwrap_or_default();
         self.bar.set_position(r.step as u64);
         self.bar.set_message(format!(
-            "loss {:.5} psnr {:.2} dB{val} {steps_per_s:.1} steps/s",
-            r.loss, r.psnr
+            "loss {:.5} psnr {:.2} dB{val} {steps_per_s:.1} steps/s {:.0} {}/s",
+            r.loss, r.psnr, r.samples_per_s, self.unit
         ));
     }
 

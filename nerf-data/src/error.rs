@@ -4,7 +4,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum DataError {
     /// The file does not exist.
-    #[error("image file not found: {path}")]
+    #[error("file not found: {path}")]
     NotFound { path: PathBuf },
     /// The file exists but could not be read.
     #[error("cannot read {path}: {source}")]

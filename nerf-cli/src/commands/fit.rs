@@ -99,7 +99,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
     run.write("config.toml", loaded.to_toml().as_bytes())?;
     target.save_png(&run.file("target.png"))?;
 
-    let progress = Progress::new(config.train.steps, quiet);
+    let progress = Progress::new(config.train.steps, quiet, "pixels");
     let mut failure: Option<anyhow::Error> = None;
     let fit: Result<ImageFit, _> = fit_image(config, &target, &device, &mut |event| match event {
         FitEvent::Step(r) => {
@@ -184,7 +184,7 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
             params
         );
     }
-    let progress = Progress::new(config.train.steps, quiet);
+    let progress = Progress::new(config.train.steps, quiet, "rays");
     let mut failure: Option<anyhow::Error> = None;
     let fit = fit_scene(config, &train, val.as_ref(), &device, resume, &mut |event| match event {
         SceneEvent::Step(r) => {
