@@ -139,8 +139,6 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
 #[test]
 fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     let dir = scratch("resume");
-    let extra = "[train]\n";
-    let _ = extra;
     let cfg = write_config(&dir, "r.toml", "");
     let sets = ["--set", "backend=\"ndarray\"", "--set", "train.lr_decay_steps=40", "--set", "eval.every=0", "--quiet"];
     let straight = dir.join("straight");
