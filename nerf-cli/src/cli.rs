@@ -24,6 +24,8 @@ pub enum Command {
     Eval(crate::commands::eval::EvalArgs),
     /// Render a trained run along a camera path: RGB, depth and opacity images and a GIF.
     Render(crate::commands::render::RenderArgs),
+    /// Run a suite of configs under one time budget; chart PSNR against time and parameters.
+    Bench(crate::commands::bench::BenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -68,6 +70,7 @@ where
         Command::Inspect(args) => crate::commands::inspect::inspect_command(&args),
         Command::Eval(args) => crate::commands::eval::eval_command(&args),
         Command::Render(args) => crate::commands::render::render_command(&args),
+        Command::Bench(args) => crate::commands::bench::bench_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -29,6 +29,8 @@ pub struct Summary {
     pub data_path: String,
     pub width: usize,
     pub height: usize,
+    /// Peak resident memory of the process (MiB), where the OS reports it.
+    pub peak_rss_mib: Option<f64>,
     /// FNV-1a hash of the resolved config (hex).
     pub config_hash: String,
     pub nerf_cli_version: String,

@@ -32,6 +32,8 @@ pub struct StepReport {
     /// PSNR (dB) of the 8-bit render on the validation pixels (all pixels, or the held-out
     /// ones with `data.holdout = "grid"`), when validation ran at this step.
     pub val_psnr: Option<f64>,
+    /// SSIM of the validation render(s), when validation ran and the images are ≥ 11×11.
+    pub val_ssim: Option<f64>,
     /// Samples (pixels) per training second, averaged since the start.
     pub samples_per_s: f64,
 }
@@ -169,6 +171,7 @@ pub fn fit_image(
     let mut eval_seconds = 0.0;
     let mut steps_done = 0;
     let mut stop = StopReason::Steps;
+    let mut next_eval = 0;
     for step in 0..t.steps {
         let started = Instant::now();
         let (x, y) = if full_batch {
@@ -203,14 +206,16 @@ pub fn fit_image(
         if last && steps_done < t.steps {
             stop = StopReason::MaxSeconds;
         }
-        let validate = last || (config.eval.every > 0 && steps_done % config.eval.every == 0);
-        let val_psnr = if validate {
+        let validate = config.eval.due(steps_done, train_seconds, &mut next_eval) || last;
+        let (val_psnr, val_ssim) = if validate {
             let eval_start = Instant::now();
             let render = render_image(&model.valid(), target.width, target.height, &device.clone());
+            let p = psnr_on(&render, target, &val_idx);
+            let s = image_quality(&render, target).1;
             eval_seconds += eval_start.elapsed().as_secs_f64();
-            Some(psnr_on(&render, target, &val_idx))
+            (Some(p), s)
         } else {
-            None
+            (None, None)
         };
         if validate || steps_done % t.log_every == 0 || steps_done == 1 {
             observer(FitEvent::Step(StepReport {
@@ -221,6 +226,7 @@ pub fn fit_image(
                 psnr: psnr_from_mse(loss_value),
                 lr,
                 val_psnr,
+                val_ssim,
                 samples_per_s: (steps_done * batch) as f64 / train_seconds.max(1e-9),
             }));
         }

@@ -195,6 +195,7 @@ pub fn fit_scene(
     let mut rays_done = 0usize;
     let mut last_psnr = f64::NAN;
     let mut stop = StopReason::Steps;
+    let mut next_eval = 0;
     while state.step < t.steps {
         let started = Instant::now();
         let step = state.step;
@@ -237,15 +238,15 @@ pub fn fit_scene(
         if last && done < t.steps {
             stop = StopReason::MaxSeconds;
         }
-        let validating = val.is_some() && (last || (config.eval.every > 0 && done % config.eval.every == 0));
-        let val_psnr = match val {
+        let validating = val.is_some() && (config.eval.due(done, train_seconds, &mut next_eval) || last);
+        let (val_psnr, val_ssim) = match val {
             Some(v) if validating => {
                 let e = Instant::now();
-                let (p, _) = validate(&state.model, v, config.eval.val_images, config.eval.chunk, device);
+                let (p, s) = validate(&state.model, v, config.eval.val_images, config.eval.chunk, device);
                 eval_seconds += e.elapsed().as_secs_f64();
-                Some(p)
+                (Some(p), s)
             }
-            _ => None,
+            _ => (None, None),
         };
         if validating || done % t.log_every == 0 || done == 1 || last {
             observer(SceneEvent::Step(StepReport {
@@ -256,6 +257,7 @@ pub fn fit_scene(
                 psnr: psnr_value,
                 lr,
                 val_psnr,
+                val_ssim,
                 samples_per_s: rays_done as f64 / train_seconds.max(1e-9),
             }));
         }

@@ -13,6 +13,9 @@ fn every_file_in_configs_parses() {
         for entry in std::fs::read_dir(&d).expect("configs/ readable") {
             let path = entry.expect("entry").path();
             if path.is_dir() {
+                if path.file_name().is_some_and(|n| n == "bench") {
+                    continue; // bench suites, checked below
+                }
                 stack.push(path);
             } else if path.extension().is_some_and(|e| e == "toml") {
                 load_config(&path, &[]).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -69,4 +72,23 @@ fn the_reference_names_every_key() {
     for k in all {
         assert!(doc.contains(&format!("| `{k}` |")), "configs/README.md does not document `{k}`");
     }
+}
+
+#[test]
+fn every_bench_suite_parses_and_its_runs_resolve() {
+    let dir = repo_root().join("configs/bench");
+    let mut count = 0;
+    for entry in std::fs::read_dir(&dir).expect("configs/bench") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let suite = nerf_cli::load_suite(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        for run in &suite.runs {
+            let config = dir.join(&run.config);
+            load_config(&config, &run.set).unwrap_or_else(|e| panic!("{} run `{}`: {e}", path.display(), run.label));
+        }
+        count += 1;
+    }
+    assert!(count >= 3, "expected the image, lego_100_cpu and fern_cpu suites");
 }

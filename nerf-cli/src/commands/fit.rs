@@ -65,6 +65,9 @@ fn metrics_line(r: &StepReport, rays: bool) -> serde_json::Value {
     if let Some(v) = r.val_psnr {
         line["val_psnr"] = json!(v);
     }
+    if let Some(v) = r.val_ssim {
+        line["val_ssim"] = json!(v);
+    }
     line
 }
 
@@ -138,6 +141,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
         data_path: if config.data.path.is_empty() { "(embedded procedural image)".into() } else { config.data.path.clone() },
         width: target.width,
         height: target.height,
+        peak_rss_mib: crate::peak_memory::peak_rss_mib(),
         config_hash: format!("{:016x}", config.hash()),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
     };
@@ -230,6 +234,7 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
         data_path: if config.data.path.is_empty() { "(procedural scene)".into() } else { config.data.path.clone() },
         width: w,
         height: h,
+        peak_rss_mib: crate::peak_memory::peak_rss_mib(),
         config_hash: format!("{:016x}", config.hash()),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
     };

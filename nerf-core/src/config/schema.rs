@@ -358,10 +358,26 @@ pub struct EvalSection {
     pub val_images: usize,
     /// Rays per forward pass when rendering whole images (bounds memory).
     pub chunk: usize,
+    /// Also validate once training time (seconds, validation excluded) passes each of these
+    /// (ascending): the bench's log-spaced evaluation points.
+    pub at_seconds: Vec<f64>,
 }
 
 impl Default for EvalSection {
     fn default() -> Self {
-        Self { every: 250, val_images: 2, chunk: 4096 }
+        Self { every: 250, val_images: 2, chunk: 4096, at_seconds: Vec::new() }
+    }
+}
+
+impl EvalSection {
+    /// Whether a validation is due after a step: every `every` steps, or when `train_seconds`
+    /// has passed the next of `at_seconds` (`next` indexes it and is advanced).
+    pub fn due(&self, step: usize, train_seconds: f64, next: &mut usize) -> bool {
+        let mut due = self.every > 0 && step % self.every == 0;
+        while *next < self.at_seconds.len() && train_seconds >= self.at_seconds[*next] {
+            *next += 1;
+            due = true;
+        }
+        due
     }
 }

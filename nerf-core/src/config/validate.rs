@@ -24,6 +24,9 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         return Err(bad("train.max_seconds", format!("{} must be a finite number ≥ 0 (0 = no limit)", c.train.max_seconds)));
     }
     at_least("model.width", c.model.width, 1)?;
+    if !c.eval.at_seconds.windows(2).all(|w| w[0] <= w[1]) || !c.eval.at_seconds.iter().all(|v| v.is_finite() && *v >= 0.0) {
+        return Err(bad("eval.at_seconds", format!("{:?} must be finite, ≥ 0 and ascending", c.eval.at_seconds)));
+    }
     at_least("data.image_size", c.data.image_size, 2)?;
     at_least("data.downscale", c.data.downscale, 1)?;
     at_least("data.holdout_every", c.data.holdout_every, 2)?;

@@ -1,0 +1,202 @@
+//! `nerf-cli bench --suite configs/bench/SUITE.toml [--out DIR]`: runs a suite's configs one
+//! after another on this machine, each in its own process (so peak memory is per run), under
+//! the same training-time budget, validating at log-spaced training times (validation time
+//! is excluded from training time and reported apart). Writes `results.jsonl`,
+//! `psnr_vs_time.{svg,png}`, `psnr_vs_params.{svg,png}` and `table.md`.
+//!
+//! Suite format (TOML, unknown keys rejected):
+//! ```toml
+//! name = "image"
+//! budget_seconds = 30      # training seconds per run
+//! eval_points = 6          # validations at budget/2^5, …, budget/2, budget
+//! [[runs]]
+//! label = "PE L=8"
+//! config = "../image-pe.toml"     # relative to the suite file
+//! set = ["model.encoding.num_frequencies=8"]
+//! budget_seconds = 60             # optional per-run override
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use crate::Summary;
+use crate::bench_chart::{Series, draw_charts};
+
+/// Arguments of `bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// The suite (TOML).
+    #[arg(long, value_name = "FILE")]
+    pub suite: PathBuf,
+    /// Output folder (default: bench-results/<suite name>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+/// A bench suite.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Suite {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub budget_seconds: f64,
+    #[serde(default = "default_points")]
+    pub eval_points: usize,
+    pub runs: Vec<SuiteRun>,
+}
+
+fn default_points() -> usize {
+    6
+}
+
+/// One run of a suite.
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SuiteRun {
+    pub label: String,
+    pub config: String,
+    #[serde(default)]
+    pub set: Vec<String>,
+    pub budget_seconds: Option<f64>,
+}
+
+/// One line of `results.jsonl`: a validation point of one run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BenchPoint {
+    pub suite: String,
+    pub label: String,
+    /// Training seconds (validation excluded).
+    pub elapsed_s: f64,
+    pub step: u64,
+    pub val_psnr: f64,
+    pub val_ssim: Option<f64>,
+    pub params: usize,
+    pub peak_rss_mib: Option<f64>,
+    /// Samples (rays or pixels) per training second.
+    pub samples_per_s: Option<f64>,
+    /// Seconds spent validating over the whole run.
+    pub eval_seconds: f64,
+}
+
+/// Reads and checks a suite file.
+pub fn load_suite(path: &Path) -> Result<Suite> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read suite {}", path.display()))?;
+    let suite: Suite = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    if suite.runs.is_empty() {
+        bail!("{}: the suite has no [[runs]]", path.display());
+    }
+    if !(suite.budget_seconds.is_finite() && suite.budget_seconds > 0.0) || suite.eval_points == 0 {
+        bail!("{}: budget_seconds must be > 0 and eval_points ≥ 1", path.display());
+    }
+    Ok(suite)
+}
+
+/// Log-spaced evaluation times: `budget / 2^(k−1−i)` for `i < k`.
+pub fn eval_times(budget: f64, points: usize) -> Vec<f64> {
+    (0..points).map(|i| budget / 2f64.powi((points - 1 - i) as i32)).collect()
+}
+
+fn slug(label: &str) -> String {
+    label.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect()
+}
+
+pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
+    let suite = load_suite(&args.suite)?;
+    let base = args.suite.parent().unwrap_or(Path::new("."));
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("bench-results").join(&suite.name));
+    std::fs::create_dir_all(out.join("runs")).with_context(|| format!("cannot create {}", out.display()))?;
+    let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
+    let mut points = Vec::new();
+    let mut summaries = Vec::new();
+    for run in &suite.runs {
+        let budget = run.budget_seconds.unwrap_or(suite.budget_seconds);
+        let times = eval_times(budget, suite.eval_points);
+        let run_dir = out.join("runs").join(slug(&run.label));
+        if run_dir.exists() {
+            std::fs::remove_dir_all(&run_dir).with_context(|| format!("cannot clear {}", run_dir.display()))?;
+        }
+        let config = base.join(&run.config);
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg("fit").arg("--config").arg(&config).arg("--out").arg(&run_dir).arg("--quiet");
+        for s in &run.set {
+            cmd.arg("--set").arg(s);
+        }
+        let at = times.iter().map(|t| format!("{t}")).collect::<Vec<_>>().join(", ");
+        cmd.args(["--set", &format!("train.max_seconds={budget}"), "--set", "eval.every=0", "--set", &format!("eval.at_seconds=[{at}]")]);
+        eprintln!("bench {}: {} ({budget} s)", suite.name, run.label);
+        let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
+        if !status.success() {
+            bail!("bench run `{}` ({}) failed; its run directory is {}", run.label, config.display(), run_dir.display());
+        }
+        let summary: Summary = serde_json::from_str(
+            &std::fs::read_to_string(run_dir.join("summary.json")).with_context(|| format!("no summary in {}", run_dir.display()))?,
+        )?;
+        let metrics = std::fs::read_to_string(run_dir.join("metrics.jsonl"))?;
+        for line in metrics.lines() {
+            let v: serde_json::Value = serde_json::from_str(line)?;
+            let Some(psnr) = v["val_psnr"].as_f64() else { continue };
+            points.push(BenchPoint {
+                suite: suite.name.clone(),
+                label: run.label.clone(),
+                elapsed_s: v["elapsed_s"].as_f64().unwrap_or(0.0),
+                step: v["step"].as_u64().unwrap_or(0),
+                val_psnr: psnr,
+                val_ssim: v["val_ssim"].as_f64(),
+                params: summary.params,
+                peak_rss_mib: summary.peak_rss_mib,
+                samples_per_s: v["samples_per_s"].as_f64().or(v["rays_per_s"].as_f64()),
+                eval_seconds: summary.eval_seconds,
+            });
+        }
+        summaries.push((run.label.clone(), summary));
+    }
+    let mut jsonl = String::new();
+    for p in &points {
+        jsonl.push_str(&serde_json::to_string(p)?);
+        jsonl.push('\n');
+    }
+    nerf_data::atomic_write(&out.join("results.jsonl"), jsonl.as_bytes())?;
+    let series: Vec<Series> = summaries
+        .iter()
+        .map(|(label, s)| Series {
+            label: label.clone(),
+            points: points.iter().filter(|p| &p.label == label).map(|p| (p.elapsed_s.max(1e-3), p.val_psnr)).collect(),
+            params: s.params,
+            final_psnr: s.final_psnr,
+        })
+        .collect();
+    let charts = draw_charts(&series, &out, &suite.name)?;
+    let mut table = format!(
+        "| run | params | steps | train s | eval s | final val PSNR | SSIM | samples/s | peak MiB |\n|---|---|---|---|---|---|---|---|---|\n"
+    );
+    for (label, s) in &summaries {
+        table.push_str(&format!(
+            "| {label} | {} | {} | {:.1} | {:.1} | {:.2} | {} | {:.0} | {} |\n",
+            s.params,
+            s.steps,
+            s.train_seconds,
+            s.eval_seconds,
+            s.final_psnr,
+            s.final_ssim.map(|v| format!("{v:.3}")).unwrap_or_else(|| "—".into()),
+            s.samples_per_s,
+            s.peak_rss_mib.map(|v| format!("{v:.0}")).unwrap_or_else(|| "—".into()),
+        ));
+    }
+    nerf_data::atomic_write(&out.join("table.md"), table.as_bytes())?;
+    print!("{table}");
+    println!(
+        "bench {}: {} runs -> {} (results.jsonl, table.md{})",
+        suite.name,
+        summaries.len(),
+        out.display(),
+        if charts {
+            ", psnr_vs_time.svg/.png, psnr_vs_params.svg/.png"
+        } else {
+            "; no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)"
+        }
+    );
+    Ok(())
+}

@@ -1,0 +1,62 @@
+//! Smoke test of `nerf-cli bench`: the suite format, results.jsonl, the charts and the table.
+
+use std::process::Command;
+
+use nerf_cli::{BenchPoint, eval_times};
+
+#[test]
+fn eval_times_are_log_spaced_up_to_the_budget() {
+    assert_eq!(eval_times(8.0, 4), vec![1.0, 2.0, 4.0, 8.0]);
+    assert_eq!(eval_times(5.0, 1), vec![5.0]);
+}
+
+#[test]
+fn a_tiny_suite_writes_results_charts_and_table() {
+    let dir = std::env::temp_dir().join(format!("nerf-bench-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let suite = dir.join("tiny.toml");
+    std::fs::write(
+        &suite,
+        format!(
+            "name = \"tiny\"\nbudget_seconds = 1.2\neval_points = 3\n\
+             [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\"]\n\
+             [[runs]]\nlabel = \"PE L=6\"\nconfig = \"{c}/image-pe.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\", \"model.encoding.num_frequencies=6\"]\n",
+            c = configs.display()
+        ),
+    )
+    .expect("suite");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .args(["bench", "--suite", suite.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let points: Vec<BenchPoint> = std::fs::read_to_string(out.join("results.jsonl"))
+        .expect("results")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("typed line"))
+        .collect();
+    for label in ["naive", "PE L=6"] {
+        let run: Vec<&BenchPoint> = points.iter().filter(|p| p.label == label).collect();
+        // Validation at 0.3, 0.6 and 1.2 s of training (the last one at the budget).
+        assert!(run.len() >= 3, "{label}: {} points", run.len());
+        assert!(run.windows(2).all(|w| w[0].elapsed_s < w[1].elapsed_s && w[0].step < w[1].step));
+        assert!(run.last().is_some_and(|p| p.elapsed_s >= 1.2 && p.params > 0 && p.val_ssim.is_some()));
+    }
+    // Charts need DejaVu Sans (.ci/run installs fonts-dejavu-core).
+    if std::path::Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {
+        let svg = std::fs::read_to_string(out.join("psnr_vs_time.svg")).expect("svg");
+        assert!(svg.starts_with("<svg") && svg.contains("PE L=6") && svg.contains("naive"), "legend in the chart");
+        assert!(std::fs::read_to_string(out.join("psnr_vs_params.svg")).expect("svg").contains("<svg"));
+        let png = nerf_data::ImageData::load(&out.join("psnr_vs_time.png")).expect("png");
+        assert_eq!((png.width, png.height), (900, 560));
+        assert!(png.pixels.iter().any(|&v| v < 0.5), "something drawn");
+    } else {
+        eprintln!("\n!!!!!!!! bench charts not checked: DejaVu Sans is absent !!!!!!!!\n");
+    }
+    let table = std::fs::read_to_string(out.join("table.md")).expect("table");
+    assert_eq!(table.lines().filter(|l| l.starts_with("| naive") || l.starts_with("| PE L=6")).count(), 2, "{table}");
+    std::fs::remove_dir_all(&dir).ok();
+}
