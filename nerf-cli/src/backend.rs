@@ -42,3 +42,10 @@ pub fn available(backend: Backend) -> Result<(), String> {
         }
     }
 }
+
+/// The device for `backend` after checking it can run here: the error names the backend and
+/// says how to get a CPU adapter for wgpu.
+pub fn usable_device(backend: Backend) -> anyhow::Result<Device> {
+    available(backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", backend.name()))?;
+    Ok(device(backend))
+}

@@ -31,7 +31,7 @@ pub fn write_checkpoint(run: &RunDir, step: usize, config: &RunConfig, model: &C
     let info = CheckpointInfo {
         step,
         config: config.to_toml(),
-        config_hash: format!("{:016x}", config.hash()),
+        config_hash: config.hash_hex(),
         weights: "checkpoint.bpk".into(),
     };
     run.write("checkpoint.json", serde_json::to_string_pretty(&info)?.as_bytes())
@@ -45,7 +45,7 @@ pub fn load_checkpoint_model(run: &Path, device: &Device) -> Result<(RunConfig, 
         &std::fs::read_to_string(&info_path).with_context(|| format!("cannot read {}", info_path.display()))?,
     )
     .with_context(|| format!("malformed {}", info_path.display()))?;
-    let hash = format!("{:016x}", loaded.config.hash());
+    let hash = loaded.config.hash_hex();
     if hash != info.config_hash {
         bail!("{}: config hash {hash} does not match the checkpoint's {}", run.display(), info.config_hash);
     }

@@ -41,7 +41,7 @@ pub fn write_scene_checkpoint(run: &RunDir, config: &RunConfig, state: &TrainSta
     let info = SceneCheckpointInfo {
         step: state.step,
         config: config.to_toml(),
-        config_hash: format!("{:016x}", config.hash()),
+        config_hash: config.hash_hex(),
         weights: weights.clone(),
         optimizer: optimizer.clone(),
         rng_state: state.rng.state(),

@@ -60,3 +60,21 @@ fn a_tiny_suite_writes_results_charts_and_table() {
     assert_eq!(table.lines().filter(|l| l.starts_with("| naive") || l.starts_with("| PE L=6")).count(), 2, "{table}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn bad_suites_are_refused_naming_the_file() {
+    let dir = std::env::temp_dir().join(format!("nerf-bench-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let cases = [
+        ("empty.toml", "name = \"e\"\nbudget_seconds = 1.0\nruns = []\n", "has no [[runs]]"),
+        ("typo.toml", "name = \"t\"\nbudget_secs = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n", "unknown field `budget_secs`"),
+        ("zero.toml", "name = \"z\"\nbudget_seconds = 0.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n", "budget_seconds must be > 0"),
+    ];
+    for (name, text, needle) in cases {
+        let path = dir.join(name);
+        std::fs::write(&path, text).expect("write");
+        let e = nerf_cli::load_suite(&path).expect_err(name).to_string();
+        assert!(e.contains(name) && e.contains(needle), "{name}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -92,6 +92,9 @@ fn fit_writes_a_complete_run_directory() {
     let out = run(&["--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8")]);
     assert_one_line_error(&out, "already holds a run");
     assert_eq!(std::fs::read(out_dir.join("checkpoint.bpk")).expect("bpk"), before);
+    // --resume is for scene runs: an image run's checkpoint is refused with one line.
+    let out = bin().args(["--resume", out_dir.to_str().expect("utf8"), "--set", "train.steps=80"]).output().expect("runs");
+    assert_one_line_error(&out, "has no scene checkpoint to resume");
     std::fs::remove_dir_all(&dir).ok();
 }
 

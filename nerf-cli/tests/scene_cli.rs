@@ -133,6 +133,8 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
     let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(out.join("video.gif")).expect("gif"))).expect("decodes");
     use image::AnimationDecoder;
     assert_eq!(gif.into_frames().count(), 4);
+    let bad = cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "bogus"]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("unknown --path bogus"));
     std::fs::remove_dir_all(&dir).ok();
 }
 

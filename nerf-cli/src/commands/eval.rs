@@ -6,7 +6,7 @@ use anyhow::{Context, Result, bail};
 use nerf_core::config::{ModelKind, load_config};
 use nerf_core::scene_source::load_scene_split;
 use nerf_core::{frame_quality, image_quality, render_frame, render_image};
-use nerf_data::{ImageData, Split, procedural_image};
+use nerf_data::Split;
 use serde::{Deserialize, Serialize};
 
 use crate::{backend, load_checkpoint_model, load_scene_model};
@@ -57,19 +57,14 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
         config.data.path = d.display().to_string();
     }
     let split = Split::parse(&args.split).with_context(|| format!("unknown split {}", args.split))?;
-    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
-    let device = backend::device(config.backend);
+    let device = backend::usable_device(config.backend)?;
     let out_dir = args.run.join(format!("eval-{}", split.name()));
     std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let mut images = Vec::new();
     match config.model.kind {
         ModelKind::Mlp => {
             let (_, model, _) = load_checkpoint_model(&args.run, &device)?;
-            let target = if config.data.path.is_empty() {
-                procedural_image(config.data.image_size)
-            } else {
-                ImageData::load(std::path::Path::new(&config.data.path))?
-            };
+            let target = crate::commands::fit::load_image(&config)?;
             let render = render_image(&model, target.width, target.height, &device);
             let (psnr, ssim) = image_quality(&render, &target);
             render.save_png(&out_dir.join("image.png"))?;

@@ -50,7 +50,8 @@ pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
     Ok(())
 }
 
-fn load_image(config: &RunConfig) -> Result<ImageData> {
+/// The target of an image fit: `data.path`, or the embedded procedural image.
+pub(crate) fn load_image(config: &RunConfig) -> Result<ImageData> {
     if config.data.path.is_empty() {
         return Ok(procedural_image(config.data.image_size));
     }
@@ -95,8 +96,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
     }
     let config = &loaded.config;
     let target = load_image(config)?;
-    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
-    let device = backend::device(config.backend);
+    let device = backend::usable_device(config.backend)?;
 
     let mut run = RunDir::create(out, stem)?;
     run.write("config.toml", loaded.to_toml().as_bytes())?;
@@ -142,7 +142,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
         width: target.width,
         height: target.height,
         peak_rss_mib: crate::peak_memory::peak_rss_mib(),
-        config_hash: format!("{:016x}", config.hash()),
+        config_hash: config.hash_hex(),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
@@ -171,8 +171,7 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
     for w in train.warnings.iter() {
         eprintln!("warning: {w}");
     }
-    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
-    let device = backend::device(config.backend);
+    let device = backend::usable_device(config.backend)?;
     let mut run = match target {
         Target::New { out, stem } => RunDir::create(out, stem)?,
         Target::Existing(path) => RunDir::open_existing(path)?,
@@ -235,7 +234,7 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
         width: w,
         height: h,
         peak_rss_mib: crate::peak_memory::peak_rss_mib(),
-        config_hash: format!("{:016x}", config.hash()),
+        config_hash: config.hash_hex(),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
@@ -274,7 +273,7 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
         .with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
     let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
     let old = nerf_core::config::load_config_str(&info.config, &origin, &[])?.config;
-    if info.config_hash != format!("{:016x}", old.hash()) {
+    if info.config_hash != old.hash_hex() {
         bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
     }
     let new = nerf_core::config::load_config_str(&info.config, &origin, sets)?.config;
@@ -289,8 +288,7 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
             diffs.join("; ")
         );
     }
-    backend::available(new.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", new.backend.name()))?;
-    let device = backend::device(new.backend);
+    let device = backend::usable_device(new.backend)?;
     let (state, _) = load_scene_checkpoint(run, &old, &device)?;
     if state.step >= new.train.steps {
         bail!(

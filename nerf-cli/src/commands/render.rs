@@ -118,8 +118,7 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     if config.model.kind != ModelKind::Nerf {
         bail!("render draws scene (NeRF) runs; {} is an image fit (its render.png is the result)", args.run.display());
     }
-    backend::available(config.backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", config.backend.name()))?;
-    let device = backend::device(config.backend);
+    let device = backend::usable_device(config.backend)?;
     let (model, _) = load_scene_model(&args.run, &config, &device)?;
     let train = load_scene_split(&config.data, Split::Train)?;
     let count = args.frames.max(1);

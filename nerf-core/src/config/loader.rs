@@ -36,6 +36,11 @@ impl RunConfig {
         toml::to_string_pretty(self).expect("a config always serialises")
     }
 
+    /// [`RunConfig::hash`] as 16 hex digits, as checkpoints and summaries store it.
+    pub fn hash_hex(&self) -> String {
+        format!("{:016x}", self.hash())
+    }
+
     /// FNV-1a 64 hash of [`RunConfig::to_toml`]: identifies a resolved config in checkpoints.
     pub fn hash(&self) -> u64 {
         self.to_toml().bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
