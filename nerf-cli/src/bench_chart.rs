@@ -7,6 +7,7 @@ use std::path::Path;
 
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// One run's curve.
@@ -35,32 +36,32 @@ fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if lo.is_finite() { (lo, hi.max(lo + 1e-9)) } else { (0.0, 1.0) }
 }
 
-fn time_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Series], title: &str) -> Result<(), String> {
+type LogXChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
+
+/// A white chart with a caption, log-scale x over `x` (widened by `pad`) and linear y over `y`
+/// (rounded out to whole dB), axes described.
+fn frame<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    caption: String,
+    x: (f64, f64),
+    pad: (f64, f64),
+    y: (f64, f64),
+    descs: (&str, &str),
+) -> Result<LogXChart<'a, DB>, String> {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (x0, x1) = bounds(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-    let (y0, y1) = bounds(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
     let mut chart = ChartBuilder::on(root)
-        .caption(format!("{title}: val PSNR against training time"), ("sans-serif", 20))
+        .caption(caption, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d((x0 * 0.8..x1 * 1.25).log_scale(), (y0 - 1.0).floor()..(y1 + 1.0).ceil())
+        .build_cartesian_2d((x.0 * pad.0..x.1 * pad.1).log_scale(), (y.0 - 1.0).floor()..(y.1 + 1.0).ceil())
         .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("training time (s, log scale)")
-        .y_desc("val PSNR (dB)")
-        .draw()
-        .map_err(|e| e.to_string())?;
-    for (i, s) in series.iter().enumerate() {
-        let c = COLOURS[i % COLOURS.len()];
-        chart
-            .draw_series(LineSeries::new(s.points.clone(), c.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label(s.label.clone())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-        chart.draw_series(s.points.iter().map(|p| Circle::new(*p, 3, c.filled()))).map_err(|e| e.to_string())?;
-    }
+    chart.configure_mesh().x_desc(descs.0).y_desc(descs.1).draw().map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// Draws the legend in the lower right and presents the drawing.
+fn finish<'a, DB: DrawingBackend + 'a>(mut chart: LogXChart<'a, DB>, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
@@ -71,18 +72,28 @@ fn time_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Serie
     root.present().map_err(|e| e.to_string())
 }
 
+fn time_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Series], title: &str) -> Result<(), String> {
+    let x = bounds(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
+    let y = bounds(series.iter().flat_map(|s| s.points.iter().map(|p| p.1)));
+    let caption = format!("{title}: val PSNR against training time");
+    let mut chart = frame(root, caption, x, (0.8, 1.25), y, ("training time (s, log scale)", "val PSNR (dB)"))?;
+    for (i, s) in series.iter().enumerate() {
+        let c = COLOURS[i % COLOURS.len()];
+        chart
+            .draw_series(LineSeries::new(s.points.clone(), c.stroke_width(2)))
+            .map_err(|e| e.to_string())?
+            .label(s.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
+        chart.draw_series(s.points.iter().map(|p| Circle::new(*p, 3, c.filled()))).map_err(|e| e.to_string())?;
+    }
+    finish(chart, root)
+}
+
 fn params_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Series], title: &str) -> Result<(), String> {
-    root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let (x0, x1) = bounds(series.iter().map(|s| s.params.max(1) as f64));
-    let (y0, y1) = bounds(series.iter().map(|s| s.final_psnr));
-    let mut chart = ChartBuilder::on(root)
-        .caption(format!("{title}: final val PSNR against parameters"), ("sans-serif", 20))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(50)
-        .build_cartesian_2d((x0 * 0.7..x1 * 1.4).log_scale(), (y0 - 1.0).floor()..(y1 + 1.0).ceil())
-        .map_err(|e| e.to_string())?;
-    chart.configure_mesh().x_desc("parameters (log scale)").y_desc("final val PSNR (dB)").draw().map_err(|e| e.to_string())?;
+    let x = bounds(series.iter().map(|s| s.params.max(1) as f64));
+    let y = bounds(series.iter().map(|s| s.final_psnr));
+    let caption = format!("{title}: final val PSNR against parameters");
+    let mut chart = frame(root, caption, x, (0.7, 1.4), y, ("parameters (log scale)", "final val PSNR (dB)"))?;
     for (i, s) in series.iter().enumerate() {
         let c = COLOURS[i % COLOURS.len()];
         let p = (s.params.max(1) as f64, s.final_psnr);
@@ -92,14 +103,7 @@ fn params_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Ser
             .label(s.label.clone())
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, c.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())?;
-    root.present().map_err(|e| e.to_string())
+    finish(chart, root)
 }
 
 fn register_font() -> bool {
