@@ -19,4 +19,4 @@ pub use commands::bench::{BenchPoint, Suite, SuiteRun, eval_times, load_suite};
 pub use commands::fit::{FitOutcome, config_differences, run_fit};
 pub use scene_checkpoint::{SceneCheckpointInfo, load_scene_checkpoint, load_scene_model, write_scene_checkpoint};
 pub use run_dir::RunDir;
-pub use summary::Summary;
+pub use summary::{NgpSummary, Summary};

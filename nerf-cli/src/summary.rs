@@ -34,4 +34,19 @@ pub struct Summary {
     /// FNV-1a hash of the resolved config (hex).
     pub config_hash: String,
     pub nerf_cli_version: String,
+    /// NGP runs: what the scene used of the model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ngp: Option<NgpSummary>,
+}
+
+/// The NGP part of a summary: the chosen sizes and what the scene used of them.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct NgpSummary {
+    /// Field evaluations (with gradients) per training ray, over the whole run.
+    pub samples_per_ray: f64,
+    pub grid_cells: usize,
+    pub occupied_cells: usize,
+    /// Hash table rows per level, and those touched by points in occupied cells.
+    pub table_rows: Vec<usize>,
+    pub used_rows: Vec<usize>,
 }

@@ -62,6 +62,37 @@ fn a_tiny_suite_writes_results_charts_and_table() {
 }
 
 #[test]
+fn a_reference_run_without_torch_is_skipped_loudly() {
+    let dir = std::env::temp_dir().join(format!("nerf-bench-ref-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("dir");
+    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    let suite = dir.join("ref.toml");
+    std::fs::write(
+        &suite,
+        format!(
+            "name = \"ref\"\nbudget_seconds = 0.5\neval_points = 1\n\
+             [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=16\"]\n\
+             [[runs]]\nlabel = \"torch\"\nconfig = \"{c}/lego-cpu.toml\"\nreference = \"{c}/../bench/reference/nerf_reference.py\"\n",
+            c = configs.display()
+        ),
+    )
+    .expect("suite");
+    let out = dir.join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .env("NERF_PYTHON", dir.join("no-such-python"))
+        .args(["bench", "--suite", suite.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")])
+        .output()
+        .expect("runs");
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(stderr.contains("skipping the reference run `torch`") && stderr.contains("no-such-python"), "{stderr}");
+    let table = std::fs::read_to_string(out.join("table.md")).expect("table");
+    assert!(table.contains("| naive") && !table.contains("| torch"), "{table}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn bad_suites_are_refused_naming_the_file() {
     let dir = std::env::temp_dir().join(format!("nerf-bench-bad-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");

@@ -138,6 +138,22 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Every parameter value of a run's checkpoint.
+fn checkpoint_values(run: &Path) -> Vec<Vec<f32>> {
+    let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
+    let device = nerf_cli::backend::device(config.backend);
+    let (model, _) = nerf_cli::load_scene_model(run, &config, &device).expect("checkpoint");
+    struct V(Vec<Vec<f32>>);
+    impl burn::module::ModuleVisitor for V {
+        fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::prelude::Tensor<D>>) {
+            self.0.push(p.val().into_data().convert::<f32>().iter::<f32>().collect());
+        }
+    }
+    let mut v = V(Vec::new());
+    burn::module::Module::visit(&model, &mut v);
+    v.0
+}
+
 #[test]
 fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     let dir = scratch("resume");
@@ -164,21 +180,7 @@ fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     assert_eq!((ia.step, ib.step), (40, 40));
     assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
     // Parameter values (the files also hold per-run parameter ids, so bytes differ).
-    let values = |run: &Path| -> Vec<Vec<f32>> {
-        let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
-        let device = nerf_cli::backend::device(config.backend);
-        let (model, _) = nerf_cli::load_scene_model(run, &config, &device).expect("checkpoint");
-        struct V(Vec<Vec<f32>>);
-        impl burn::module::ModuleVisitor for V {
-            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::prelude::Tensor<D>>) {
-                self.0.push(p.val().into_data().convert::<f32>().iter::<f32>().collect());
-            }
-        }
-        let mut v = V(Vec::new());
-        burn::module::Module::visit(&model, &mut v);
-        v.0
-    };
-    let (va, vb) = (values(&straight), values(&split));
+    let (va, vb) = (checkpoint_values(&straight), checkpoint_values(&split));
     assert_eq!(va.len(), vb.len());
     let max_diff = va.iter().zip(&vb).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
     assert!(max_diff == 0.0, "20 + resume + 20 steps differ from 40 steps by up to {max_diff}");
@@ -190,6 +192,60 @@ fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
         .collect();
     assert_eq!(steps.last(), Some(&40));
     assert!(steps.windows(2).all(|w| w[0] < w[1]), "{steps:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The NGP preset on the procedural scene, shortened.
+fn fast_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(nerf_cli_root().join("configs/quickstart-fast.toml")).expect("preset");
+    let p = dir.join("fast.toml");
+    std::fs::write(&p, text.replace("image_size = 32", "image_size = 24")).expect("config");
+    p
+}
+
+fn nerf_cli_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+#[test]
+fn ngp_fits_evaluates_renders_and_resumes_exactly_on_ndarray() {
+    let dir = scratch("ngp");
+    let cfg = fast_config(&dir);
+    let sets = [
+        "--set", "backend=\"ndarray\"", "--set", "eval.every=0", "--set", "eval.val_images=0", "--set", "train.checkpoint_every=10",
+        "--set", "train.lr_decay_steps=40", "--quiet",
+    ];
+    let straight = dir.join("straight");
+    let mut a = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", straight.to_str().expect("utf8"), "--set", "train.steps=40"];
+    a.extend_from_slice(&sets);
+    ok(&cli(&a));
+    let split = dir.join("split");
+    let mut b = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", split.to_str().expect("utf8"), "--set", "train.steps=20"];
+    b.extend_from_slice(&sets);
+    ok(&cli(&b));
+    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let info = |run: &Path| -> SceneCheckpointInfo {
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed")
+    };
+    let (ia, ib) = (info(&straight), info(&split));
+    assert_eq!((ia.step, ib.step), (40, 40));
+    assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
+    assert_eq!(ia.ngp, ib.ngp, "the resolved model shape is stored");
+    assert!(ia.ngp.is_some() && ia.occupancy_updates == 5, "{:?}", ia.occupancy_updates);
+    let read = |run: &Path, name: &Option<String>| std::fs::read(run.join(name.as_ref().expect("grid file"))).expect("grid");
+    assert!(read(&straight, &ia.occupancy) == read(&split, &ib.occupancy), "the occupancy grid resumed exactly");
+    // Only the latest grid is kept.
+    let grids = std::fs::read_dir(&split).expect("ls").filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().starts_with("occupancy-"))).count();
+    assert_eq!(grids, 1);
+    assert!(checkpoint_values(&straight) == checkpoint_values(&split), "20 + resume + 20 steps equal 40 steps");
+    // eval and render read the model (and its grid) back without the scene's sizing.
+    let json = ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]));
+    let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
+    assert!((report["psnr"].as_f64().expect("psnr") - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    let out = dir.join("orbit");
+    ok(&cli(&["render", "--run", straight.to_str().expect("utf8"), "--path", "orbit", "--frames", "2", "--out", out.to_str().expect("utf8")]));
+    let img = nerf_data::ImageData::load(&out.join("rgb_001.png")).expect("frame");
+    assert_eq!((img.width, img.height), (24, 24));
     std::fs::remove_dir_all(&dir).ok();
 }
 

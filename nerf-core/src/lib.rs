@@ -3,25 +3,32 @@
 //! same code runs on every backend. Only `nerf-cli` names a backend.
 
 mod activation;
+mod chunked_select;
 pub mod config;
 mod coordinate_field;
-mod encoding;
+pub mod encoding;
 mod image_fitter;
 pub mod metrics;
 mod mlp;
 mod nerf_field;
 mod nerf_model;
+mod ngp_field;
+mod ngp_model;
+mod occupancy_grid;
+pub mod ray_marcher;
 pub mod renderer;
 pub mod sampler;
 mod scene_fitter;
+mod scene_model;
 pub mod scene_source;
 
 pub use activation::{Activation, OutputActivation};
+pub use chunked_select::{SELECT_CHUNK, select_rows};
 pub use nerf_data::{Camera, Distortion, IDENTITY_POSE, Rays, Rng, ndc_rays};
 pub use coordinate_field::{CoordinateField, CoordinateFieldConfig};
 pub use encoding::{
     Encoding, EncodingConfig, FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding,
-    GaussianEncodingConfig, IdentityEncoding, IdentityEncodingConfig,
+    GaussianEncodingConfig, HashEncoding, HashEncodingConfig, HashLookup, IdentityEncoding, IdentityEncodingConfig,
 };
 pub use image_fitter::{
     FitError, FitEvent, ImageFit, StepReport, StopReason, fit_image, image_quality, psnr_on,
@@ -30,8 +37,12 @@ pub use image_fitter::{
 pub use mlp::{Mlp, MlpConfig};
 pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};
 pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
+pub use ngp_field::{NgpField, NgpFieldConfig};
+pub use ngp_model::{NgpModel, NgpModelConfig, NgpOutput, NgpSizing, NgpUsage, box_pixels};
+pub use occupancy_grid::{GridQuery, OccupancyGrid};
+pub use scene_model::{SceneModel, SceneModelConfig, SceneOutput};
 pub use renderer::{Background, RenderOutput};
 pub use sampler::Spacing;
 pub use scene_fitter::{
-    FrameRender, SceneEvent, SceneFit, TrainState, fit_scene, frame_quality, render_batch, render_frame, validate,
+    FrameRender, SceneEvent, SceneFit, TrainState, fit_scene, optimizer, frame_quality, render_batch, render_frame, validate,
 };

@@ -15,6 +15,8 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use crate::chunked_select::select_rows;
+
 /// Length standing for the last interval (the NeRF paper's 1e10).
 pub const LAST_DELTA: f32 = 1e10;
 /// Largest optical depth `σδ` of one interval; `exp(−100)` is below f32's smallest normal.
@@ -92,15 +94,57 @@ pub fn render_rays(
     ray_norm: Tensor<2>,
     background: Tensor<2>,
 ) -> RenderOutput {
-    let [rays, samples] = sigma.dims();
     let delta = deltas(t.clone()) * ray_norm; // [rays, samples]
     let weights = compositing_weights(sigma, delta); // [rays, samples]
+    composite(weights, rgb, t, background)
+}
+
+/// `rgb = Σ wᵢcᵢ + (1 − Σ wᵢ)·background`, `depth = Σ wᵢtᵢ`, `opacity = Σ wᵢ`.
+fn composite(weights: Tensor<2>, rgb: Tensor<3>, t: Tensor<2>, background: Tensor<2>) -> RenderOutput {
+    let [rays, samples] = weights.dims();
     let w3 = weights.clone().reshape([rays, samples, 1]);
     let colour = (w3 * rgb).sum_dim(1).reshape([rays, 3]); // [rays, 3]
     let opacity = weights.clone().sum_dim(1); // [rays, 1]
     let rgb = colour + (-opacity.clone() + 1.0) * background;
     let depth = (weights.clone() * t).sum_dim(1).reshape([rays]);
     RenderOutput { rgb, depth, opacity: opacity.reshape([rays]), weights }
+}
+
+/// Renders **packed** samples (a ray's samples one after another, `ray_start[r]..ray_start[r+1]`,
+/// any number per ray, zero included), as the ray marcher produces them.
+///
+/// The packed values are scattered into a padded `[rays, max_per_ray]` layout by one `select`
+/// from the values with a zero row appended: padding slots point at that row and get
+/// `σ = 0, δ = 0`, so they have `α = 0` and change neither transmittance nor colour. Gradients
+/// flow back through the `select` (a scatter-add, chunked: see `chunked_select`) to the packed
+/// values.
+///
+/// # Shapes
+/// - `sigma`: `[samples]`, `rgb`: `[samples, 3]`
+/// - `ray_start`: `rays + 1` offsets; `t`, `delta`: `[samples]` (δ in world units)
+/// - `background`: `[rays, 3]`
+pub fn render_packed(sigma: Tensor<1>, rgb: Tensor<2>, ray_start: &[usize], t: &[f32], delta: &[f32], background: Tensor<2>) -> RenderOutput {
+    let device = background.device();
+    let rays = ray_start.len().saturating_sub(1);
+    let m = t.len();
+    let width = ray_start.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0).max(1);
+    let mut map = vec![m as i32; rays * width];
+    let (mut t_pad, mut d_pad) = (vec![0f32; rays * width], vec![0f32; rays * width]);
+    for r in 0..rays {
+        for (j, i) in (ray_start[r]..ray_start[r + 1]).enumerate() {
+            map[r * width + j] = i as i32;
+            t_pad[r * width + j] = t[i];
+            d_pad[r * width + j] = delta[i];
+        }
+    }
+    let sigma_ext = Tensor::cat(vec![sigma, Tensor::zeros([1], &device)], 0); // [samples + 1]
+    let rgb_ext = Tensor::cat(vec![rgb, Tensor::zeros([1, 3], &device)], 0); // [samples + 1, 3]
+    let sigma_pad = select_rows(sigma_ext, &map).reshape([rays, width]);
+    let rgb_pad = select_rows(rgb_ext, &map).reshape([rays, width, 3]);
+    let t_pad = Tensor::<2>::from_data(TensorData::new(t_pad, [rays, width]), &device);
+    let d_pad = Tensor::<2>::from_data(TensorData::new(d_pad, [rays, width]), &device);
+    let weights = compositing_weights(sigma_pad, d_pad);
+    composite(weights, rgb_pad, t_pad, background)
 }
 
 #[cfg(test)]

@@ -14,20 +14,23 @@ use burn::prelude::*;
 use burn::tensor::Gradients;
 use nerf_data::{BatchOptions, ImageData, RayBatchCpu, SceneSplit};
 
-use crate::config::{Background, DivergencePolicy, RunConfig};
+use crate::config::{Background, DivergencePolicy, ModelKind, RunConfig};
 use crate::metrics::{psnr, psnr_from_mse, ssim};
-use crate::{FitError, NerfModel, NerfModelConfig, RayBatch, Rng, StepReport, StopReason};
+use crate::{FitError, Rng, SceneModel, SceneModelConfig, StepReport, StopReason};
 
 /// The resumable state of a scene fit.
 #[derive(Clone)]
 pub struct TrainState {
-    pub model: NerfModel,
+    pub model: SceneModel,
     pub optim: ModuleOptimizer,
     pub rng: Rng,
     /// Completed steps.
     pub step: usize,
     /// Multiplier on the scheduled learning rate (halved by each rollback).
     pub lr_scale: f64,
+    /// NGP: the fraction of samples early termination culled when it last ran (it runs while
+    /// this is ≥ 0.2, and every 8 steps otherwise).
+    pub culled: f64,
 }
 
 impl std::fmt::Debug for TrainState {
@@ -37,15 +40,16 @@ impl std::fmt::Debug for TrainState {
 }
 
 impl TrainState {
-    /// A fresh state: the model `config` describes (weights seeded on the CPU), Adam, the
-    /// batch generator seeded from `config.seed`.
-    pub fn new(config: &RunConfig, device: &Device) -> Self {
+    /// A fresh state: the model `config` describes for `train` (weights seeded on the CPU),
+    /// Adam, the batch generator seeded from `config.seed`.
+    pub fn new(config: &RunConfig, train: &SceneSplit, device: &Device) -> Self {
         Self {
-            model: NerfModelConfig::from_run(config).init(&device.clone().autodiff()),
-            optim: AdamConfig::new().init(),
+            model: SceneModelConfig::from_run(config, train).init(&device.clone().autodiff()),
+            optim: optimizer(config),
             rng: Rng::new(config.seed, 0x7261_7973), // stream "rays"
             step: 0,
             lr_scale: 1.0,
+            culled: 1.0,
         }
     }
 }
@@ -72,6 +76,8 @@ pub struct SceneFit {
     pub final_ssim: Option<f64>,
     pub params: usize,
     pub rays_per_s: f64,
+    /// Field evaluations (with gradients) per training ray.
+    pub samples_per_ray: f64,
     pub stop: StopReason,
 }
 
@@ -86,7 +92,7 @@ pub struct FrameRender {
 }
 
 /// Renders a CPU ray batch with `model` (no gradients) in chunks of `chunk` rays.
-pub fn render_batch(model: &NerfModel, rays: &RayBatchCpu, width: usize, height: usize, chunk: usize, device: &Device) -> FrameRender {
+pub fn render_batch(model: &SceneModel, rays: &RayBatchCpu, width: usize, height: usize, chunk: usize, device: &Device) -> FrameRender {
     let model = model.valid();
     let n = rays.len();
     let (mut rgb, mut depth, mut opacity) = (Vec::with_capacity(n * 3), Vec::with_capacity(n), Vec::with_capacity(n));
@@ -101,9 +107,8 @@ pub fn render_batch(model: &NerfModel, rays: &RayBatchCpu, width: usize, height:
             colors: rays.colors[start * 3..(start + len) * 3].to_vec(),
             background: rays.background[start * 3..(start + len) * 3].to_vec(),
         };
-        let (batch, _) = RayBatch::from_cpu(&part, device);
-        let out = model.forward(&batch, None);
-        let best = out.best();
+        let out = model.forward(&part, device, 0, true, None);
+        let best = &out.render;
         let values = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
         rgb.extend(values(best.rgb.clone()).into_iter().map(|v| v.clamp(0.0, 1.0)));
         depth.extend(values(best.depth.clone().unsqueeze_dim::<2>(1)));
@@ -114,7 +119,7 @@ pub fn render_batch(model: &NerfModel, rays: &RayBatchCpu, width: usize, height:
 }
 
 /// Renders frame `frame` of `split` on the split's background.
-pub fn render_frame(model: &NerfModel, split: &SceneSplit, frame: usize, chunk: usize, device: &Device) -> FrameRender {
+pub fn render_frame(model: &SceneModel, split: &SceneSplit, frame: usize, chunk: usize, device: &Device) -> FrameRender {
     let f = &split.frames[frame];
     let rays = split.image_rays(frame, 0, f.image.len());
     render_batch(model, &rays, f.image.width, f.image.height, chunk, device)
@@ -129,7 +134,7 @@ pub fn frame_quality(render: &FrameRender, split: &SceneSplit, frame: usize) -> 
 }
 
 /// Mean PSNR/SSIM over `count` frames evenly spaced through `split` (0 = all).
-pub fn validate(model: &NerfModel, split: &SceneSplit, count: usize, chunk: usize, device: &Device) -> (f64, Option<f64>) {
+pub fn validate(model: &SceneModel, split: &SceneSplit, count: usize, chunk: usize, device: &Device) -> (f64, Option<f64>) {
     let n = split.frames.len();
     let k = if count == 0 { n } else { count.min(n) };
     let (mut p, mut s, mut s_count) = (0.0, 0.0, 0usize);
@@ -163,13 +168,22 @@ impl ModuleVisitor for GradientCheck<'_> {
     }
 }
 
-fn gradients_finite(model: &NerfModel, grads: &Gradients) -> bool {
+fn gradients_finite(model: &SceneModel, grads: &Gradients) -> bool {
     let mut check = GradientCheck { grads, total: None };
     model.visit(&mut check);
     check.total.is_none_or(|t| t.into_scalar::<f32>().is_finite())
 }
 
 const MAX_ROLLBACKS: usize = 3;
+
+/// The optimiser for `config`'s model: Adam with Burn's defaults for NeRF, and instant-ngp's
+/// `β₂ = 0.99, ε = 1e-15` for the hash grid (whose rows see sparse, bursty gradients).
+pub fn optimizer(config: &RunConfig) -> ModuleOptimizer {
+    match config.model.kind {
+        ModelKind::Ngp => AdamConfig::new().with_beta_2(0.99).with_epsilon(1e-15).init(),
+        _ => AdamConfig::new().init(),
+    }
+}
 
 /// Fits `config`'s NeRF to `train`, validating on `val`; starts from `resume` or afresh.
 pub fn fit_scene(
@@ -184,7 +198,7 @@ pub fn fit_scene(
         return Err(FitError::EmptyImage);
     }
     let train_device = device.clone().autodiff();
-    let mut state = resume.unwrap_or_else(|| TrainState::new(config, device));
+    let mut state = resume.unwrap_or_else(|| TrainState::new(config, train, device));
     let params = state.model.num_params();
     let mut good = state.clone();
     let mut rollbacks = 0;
@@ -196,15 +210,30 @@ pub fn fit_scene(
     let mut last_psnr = f64::NAN;
     let mut stop = StopReason::Steps;
     let mut next_eval = 0;
+    let mut samples_done = 0usize;
     while state.step < t.steps {
         let started = Instant::now();
         let step = state.step;
         let crop = if step < t.precrop_steps { t.precrop_fraction } else { 1.0 };
+        let ngp = &config.model.ngp;
+        if let Some(m) = state.model.ngp_mut() {
+            if step % ngp.grid_update_every.max(1) == 0 {
+                m.update_occupancy(&mut state.rng, ngp.grid_warmup, ngp.grid_fraction);
+            }
+        }
         let cpu = train.sample_rays(&mut state.rng, batch_size, BatchOptions { crop_fraction: crop, random_background });
-        let (rays, target) = RayBatch::from_cpu(&cpu, &train_device);
         let lr = t.learning_rate(step) * state.lr_scale;
-        let out = state.model.forward(&rays, Some(&mut state.rng));
-        let fine_mse = (out.best().rgb.clone() - target.clone()).powf_scalar(2.0).mean();
+        // Early termination costs a gradient-free density pass: run it while it pays (it culled
+        // ≥ 20 % of the samples the last time) and probe every 8 steps otherwise.
+        let early_stop = state.culled >= 0.2 || step % 8 == 0;
+        let out = state.model.forward(&cpu, &train_device, ngp.sample_budget, early_stop, Some(&mut state.rng));
+        if early_stop {
+            state.culled = 1.0 - out.samples as f64 / out.marched.max(1) as f64;
+        }
+        samples_done += out.samples;
+        let target = Tensor::<2>::from_data(TensorData::new(cpu.colors[..out.rays * 3].to_vec(), [out.rays, 3]), &train_device);
+        let fine_mse = (out.render.rgb.clone() - target.clone()).powf_scalar(2.0).mean();
+        let out_rays = out.rays;
         let loss = out.loss(target);
         let raw_grads = loss.backward();
         let loss_value = f64::from(loss.into_scalar::<f32>());
@@ -232,7 +261,7 @@ pub fn fit_scene(
         let psnr_value = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
         last_psnr = psnr_value;
         train_seconds += started.elapsed().as_secs_f64();
-        rays_done += batch_size;
+        rays_done += out_rays;
         let done = state.step;
         let last = done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
         if last && done < t.steps {
@@ -284,6 +313,7 @@ pub fn fit_scene(
         final_ssim,
         params,
         rays_per_s: rays_done as f64 / train_seconds.max(1e-9),
+        samples_per_ray: samples_done as f64 / rays_done.max(1) as f64,
         stop,
     })
 }

@@ -14,7 +14,14 @@
 //! config = "../image-pe.toml"     # relative to the suite file
 //! set = ["model.encoding.num_frequencies=8"]
 //! budget_seconds = 60             # optional per-run override
+//! reference = "../../bench/reference/nerf_reference.py"   # optional: see below
 //! ```
+//!
+//! A run with `reference` runs that script (relative to the suite) instead of nerf-cli, on the
+//! same resolved config (`--config RUN_DIR/config.toml --out RUN_DIR`): the PyTorch reference
+//! of the same NeRF, whose `metrics.jsonl` and `summary.json` have nerf-cli's format, so its
+//! curve lands on the same chart. It runs when `$NERF_PYTHON` (default `python3`) can
+//! `import torch`, and is skipped with a message otherwise.
 
 use std::path::{Path, PathBuf};
 
@@ -61,6 +68,18 @@ pub struct SuiteRun {
     #[serde(default)]
     pub set: Vec<String>,
     pub budget_seconds: Option<f64>,
+    /// A reference script to run on this run's resolved config instead of nerf-cli.
+    pub reference: Option<String>,
+}
+
+/// The Python that runs reference scripts, if it can import torch; else why not.
+fn reference_python() -> std::result::Result<String, String> {
+    let python = std::env::var("NERF_PYTHON").unwrap_or_else(|_| "python3".to_owned());
+    match std::process::Command::new(&python).args(["-c", "import torch"]).output() {
+        Ok(o) if o.status.success() => Ok(python),
+        Ok(o) => Err(format!("{python} cannot import torch ({})", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("").trim())),
+        Err(e) => Err(format!("cannot run {python}: {e}")),
+    }
 }
 
 /// One line of `results.jsonl`: a validation point of one run.
@@ -119,13 +138,34 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
             std::fs::remove_dir_all(&run_dir).with_context(|| format!("cannot clear {}", run_dir.display()))?;
         }
         let config = base.join(&run.config);
-        let mut cmd = std::process::Command::new(&exe);
-        cmd.arg("fit").arg("--config").arg(&config).arg("--out").arg(&run_dir).arg("--quiet");
-        for s in &run.set {
-            cmd.arg("--set").arg(s);
-        }
         let at = times.iter().map(|t| format!("{t}")).collect::<Vec<_>>().join(", ");
-        cmd.args(["--set", &format!("train.max_seconds={budget}"), "--set", "eval.every=0", "--set", &format!("eval.at_seconds=[{at}]")]);
+        let mut sets = run.set.clone();
+        sets.extend([format!("train.max_seconds={budget}"), "eval.every=0".to_owned(), format!("eval.at_seconds=[{at}]")]);
+        let mut cmd = match &run.reference {
+            None => {
+                let mut cmd = std::process::Command::new(&exe);
+                cmd.arg("fit").arg("--config").arg(&config).arg("--out").arg(&run_dir).arg("--quiet");
+                for s in &sets {
+                    cmd.arg("--set").arg(s);
+                }
+                cmd
+            }
+            Some(script) => {
+                let python = match reference_python() {
+                    Ok(p) => p,
+                    Err(why) => {
+                        eprintln!("bench {}: skipping the reference run `{}`: {why}", suite.name, run.label);
+                        continue;
+                    }
+                };
+                let resolved = nerf_core::config::load_config(&config, &sets)?.config;
+                std::fs::create_dir_all(&run_dir).with_context(|| format!("cannot create {}", run_dir.display()))?;
+                nerf_data::atomic_write(&run_dir.join("config.toml"), resolved.to_toml().as_bytes())?;
+                let mut cmd = std::process::Command::new(python);
+                cmd.arg(base.join(script)).arg("--config").arg(run_dir.join("config.toml")).arg("--out").arg(&run_dir);
+                cmd
+            }
+        };
         eprintln!("bench {}: {} ({budget} s)", suite.name, run.label);
         let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
         if !status.success() {

@@ -70,7 +70,7 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
             render.save_png(&out_dir.join("image.png"))?;
             images.push(ImageScore { name: "image".into(), psnr, ssim });
         }
-        ModelKind::Nerf => {
+        ModelKind::Nerf | ModelKind::Ngp => {
             let (model, _) = load_scene_model(&args.run, &config, &device)?;
             let scene = load_scene_split(&config.data, split)?;
             for (i, frame) in scene.frames.iter().enumerate() {

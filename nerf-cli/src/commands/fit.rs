@@ -7,12 +7,13 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{DataKind, LoadedConfig, ModelKind, RunConfig, load_config};
 use nerf_core::scene_source::load_scene_split;
-use nerf_core::{FitEvent, ImageFit, SceneEvent, StepReport, StopReason, TrainState, fit_image, fit_scene};
+use nerf_core::{FitEvent, ImageFit, SceneEvent, SceneModelConfig, StepReport, StopReason, TrainState, fit_image, fit_scene};
 use nerf_data::{ImageData, Split, procedural_image};
 use serde_json::json;
 
 use crate::progress::Progress;
 use crate::scene_checkpoint::{load_scene_checkpoint, write_scene_checkpoint};
+use crate::summary::NgpSummary;
 use crate::{FitArgs, RunDir, Summary, backend, write_checkpoint};
 
 /// A finished fit: the run directory and its summary.
@@ -76,22 +77,24 @@ fn check_pairing(loaded: &LoadedConfig) -> Result<()> {
     let c = &loaded.config;
     match (c.data.kind, c.model.kind) {
         (DataKind::Image, ModelKind::Mlp) => Ok(()),
-        (DataKind::Image, ModelKind::Nerf) => {
-            bail!("model.kind = \"nerf\" ({}) needs a posed scene, but data.kind = \"image\"", loaded.origin("model.kind"))
-        }
+        (DataKind::Image, kind) => bail!(
+            "model.kind = \"{}\" ({}) needs a posed scene, but data.kind = \"image\"",
+            kind.name(),
+            loaded.origin("model.kind")
+        ),
         (kind, ModelKind::Mlp) => bail!(
             "data.kind = \"{}\" is a posed scene: set model.kind = \"nerf\" ({} sets \"mlp\")",
             kind.name(),
             loaded.origin("model.kind")
         ),
-        (_, ModelKind::Nerf) => Ok(()),
+        (_, ModelKind::Nerf | ModelKind::Ngp) => Ok(()),
     }
 }
 
 /// Runs a fit for a loaded config, writing the run directory (`out`, or `runs/<stem>`).
 pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: bool) -> Result<FitOutcome> {
     check_pairing(loaded)?;
-    if loaded.config.model.kind == ModelKind::Nerf {
+    if loaded.config.model.kind.is_scene() {
         return run_scene_fit(&loaded.config, Target::New { out, stem }, None, quiet);
     }
     let config = &loaded.config;
@@ -144,6 +147,7 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
         peak_rss_mib: crate::peak_memory::peak_rss_mib(),
         config_hash: config.hash_hex(),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
+        ngp: None,
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(FitOutcome { run_dir: run.path.clone(), summary })
@@ -177,15 +181,25 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
         Target::Existing(path) => RunDir::open_existing(path)?,
     };
     run.write("config.toml", config.to_toml().as_bytes())?;
-    let params = nerf_core::NerfModelConfig::from_run(config).init(&device).num_params();
+    let shape = SceneModelConfig::from_run(config, &train);
+    let params = shape.init(&device).num_params();
     if !quiet {
         eprintln!(
-            "{} train frames ({} rays, {:.1} MiB), {} params",
+            "{} train frames ({} rays, {:.1} MiB), {} params ({:.1} MiB with Adam's moments)",
             train.frames.len(),
             train.num_rays(),
             train.memory_bytes() as f64 / (1024.0 * 1024.0),
-            params
+            params,
+            params as f64 * 12.0 / (1024.0 * 1024.0)
         );
+        if let SceneModelConfig::Ngp(c, Some(s)) = &shape {
+            eprintln!(
+                "ngp: scene box spans {:.0} px; hash {} levels × {} features, 2^{} rows max, resolution {}..{}; \
+                 occupancy grid {}³; step {:.4}",
+                s.box_pixels, s.levels, c.field.hash.features, s.log2_table, c.field.hash.base_resolution,
+                s.finest_resolution, s.grid_resolution, s.step
+            );
+        }
     }
     let progress = Progress::new(config.train.steps, quiet, "rays");
     let mut failure: Option<anyhow::Error> = None;
@@ -236,7 +250,32 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
         peak_rss_mib: crate::peak_memory::peak_rss_mib(),
         config_hash: config.hash_hex(),
         nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
+        ngp: fit.state.model.ngp().map(|m| {
+            let u = m.usage();
+            NgpSummary {
+                samples_per_ray: fit.samples_per_ray,
+                grid_cells: u.grid_cells,
+                occupied_cells: u.occupied_cells,
+                table_rows: u.table_rows,
+                used_rows: u.used_rows,
+            }
+        }),
     };
+    if let (Some(n), false) = (&summary.ngp, quiet) {
+        let (rows, used) = (n.table_rows.iter().sum::<usize>(), n.used_rows.iter().sum::<usize>());
+        eprintln!(
+            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %); {} of {} table rows used ({:.1} %; per level {:?} of {:?})",
+            n.samples_per_ray,
+            n.occupied_cells,
+            n.grid_cells,
+            100.0 * n.occupied_cells as f64 / n.grid_cells.max(1) as f64,
+            used,
+            rows,
+            100.0 * used as f64 / rows.max(1) as f64,
+            n.used_rows,
+            n.table_rows
+        );
+    }
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(FitOutcome { run_dir: run.path.clone(), summary })
 }
@@ -277,7 +316,7 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
         bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
     }
     let new = nerf_core::config::load_config_str(&info.config, &origin, sets)?.config;
-    if new.model.kind != ModelKind::Nerf {
+    if !new.model.kind.is_scene() {
         bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
     let diffs = config_differences(&old, &new);

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{DataKind, DataSection, load_config};
+use burn::module::Module;
+use nerf_core::config::{DataKind, DataSection, ModelKind, RunConfig, load_config};
+use nerf_core::{NgpModelConfig, SceneModelConfig};
 use nerf_core::scene_source::load_scene_split;
 use nerf_data::{SceneFormat, SceneSplit, Split, detect_format};
 
@@ -28,9 +30,10 @@ pub struct InspectArgs {
     pub sets: Vec<String>,
 }
 
-fn data_section(args: &InspectArgs) -> Result<DataSection> {
+fn data_section(args: &InspectArgs) -> Result<(DataSection, Option<RunConfig>)> {
     if let Some(config) = &args.config {
-        return Ok(load_config(config, &args.sets)?.config.data);
+        let config = load_config(config, &args.sets)?.config;
+        return Ok((config.data.clone(), Some(config)));
     }
     let path = args.data.as_deref().context("--config or --data is required")?;
     let kind = match detect_format(path)? {
@@ -38,7 +41,20 @@ fn data_section(args: &InspectArgs) -> Result<DataSection> {
         SceneFormat::InstantNgp => DataKind::InstantNgp,
         SceneFormat::Llff => DataKind::Llff,
     };
-    Ok(DataSection { kind, path: path.display().to_string(), ..DataSection::default() })
+    Ok((DataSection { kind, path: path.display().to_string(), ..DataSection::default() }, None))
+}
+
+/// The sizes an NGP config's `"auto"` values take on this scene.
+fn ngp_sizes(config: &RunConfig, train: &SceneSplit) -> String {
+    let (c, s) = NgpModelConfig::from_run(config, train);
+    let rows = c.field.hash.table_rows();
+    let params = SceneModelConfig::Ngp(c.clone(), None).init(&burn::prelude::Device::flex()).num_params();
+    format!(
+        "  ngp sizes for this scene: the box spans {:.0} px → {} levels × {} features, resolution {}..{}, \
+         table ≤ 2^{} rows per level ({rows} rows), {params} params; occupancy grid {}³, step {:.4}",
+        s.box_pixels, s.levels, c.field.hash.features, c.field.hash.base_resolution, s.finest_resolution, s.log2_table,
+        s.grid_resolution, s.step
+    )
 }
 
 fn describe(s: &SceneSplit) -> String {
@@ -73,7 +89,7 @@ fn human_bytes(b: usize) -> String {
 }
 
 pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
-    let mut data = data_section(args)?;
+    let (mut data, config) = data_section(args)?;
     if data.kind == DataKind::Image {
         bail!("data.kind = \"image\" has no cameras to inspect; inspect takes a scene");
     }
@@ -110,6 +126,9 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
     if let Some(s) = splits.first() {
         let b = s.scene_box;
         println!("  scene box ({:.3}, {:.3}, {:.3}) .. ({:.3}, {:.3}, {:.3})", b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
+        if let Some(c) = config.as_ref().filter(|c| c.model.kind == ModelKind::Ngp) {
+            println!("{}", ngp_sizes(c, s));
+        }
     }
     // Where test is the same frames as val (LLFF, procedural, instant-ngp), draw it once.
     let same = |a: &SceneSplit, b: &SceneSplit| {

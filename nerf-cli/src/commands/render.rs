@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
-use nerf_core::config::{ModelKind, load_config};
+use nerf_core::config::load_config;
 use nerf_core::render_batch;
 use nerf_core::scene_source::load_scene_split;
 use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, look_at};
@@ -115,8 +115,8 @@ fn grey(values: &[f32], lo: f32, hi: f32, w: usize, h: usize, invert: bool) -> I
 
 pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let config = load_config(&args.run.join("config.toml"), &[])?.config;
-    if config.model.kind != ModelKind::Nerf {
-        bail!("render draws scene (NeRF) runs; {} is an image fit (its render.png is the result)", args.run.display());
+    if !config.model.kind.is_scene() {
+        bail!("render draws scene (NeRF, NGP) runs; {} is an image fit (its render.png is the result)", args.run.display());
     }
     let device = backend::usable_device(config.backend)?;
     let (model, _) = load_scene_model(&args.run, &config, &device)?;

@@ -3,6 +3,7 @@
 //!
 //! The full key reference is `configs/README.md`; a test checks that it names every key.
 
+mod auto;
 mod error;
 mod key_check;
 mod loader;
@@ -10,11 +11,12 @@ mod schema;
 mod suggest;
 mod validate;
 
+pub use auto::Auto;
 pub use error::ConfigError;
 pub use loader::{LoadedConfig, load_config, load_config_str};
 pub use schema::{
     Backend, DataKind, DataSection, DivergencePolicy, EncodingKind, EncodingSection, EvalSection, Holdout,
-    ModelKind, ModelSection, NerfSection, RunConfig, TrainSection,
+    ModelKind, ModelSection, NerfSection, NgpSection, RunConfig, TrainSection,
 };
 pub use suggest::edit_distance;
 

@@ -1,6 +1,7 @@
 //! Semantic checks of a resolved config: values that parse but cannot run.
 
 use super::ConfigError;
+use super::Auto;
 use super::schema::{EncodingKind, RunConfig};
 
 /// Checks ranges; `origin(key)` names where the offending value was set.
@@ -54,6 +55,61 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         if !(c.train.precrop_fraction > 0.0 && c.train.precrop_fraction <= 1.0) {
             return Err(bad("train.precrop_fraction", format!("{} must lie in (0, 1]", c.train.precrop_fraction)));
         }
+    }
+    if c.model.kind == crate::config::ModelKind::Ngp {
+        let n = &c.model.ngp;
+        let auto_at_least = |key: &str, v: Auto<usize>, min: usize| match v {
+            Auto::Value(v) => at_least(key, v, min),
+            Auto::Auto => Ok(()),
+        };
+        auto_at_least("model.ngp.levels", n.levels, 1)?;
+        if let Auto::Value(l) = n.levels {
+            if l > 32 {
+                return Err(bad("model.ngp.levels", format!("{l} must be at most 32")));
+            }
+        }
+        for (key, v) in [("model.ngp.log2_table", n.log2_table), ("model.ngp.max_log2_table", Auto::Value(n.max_log2_table))] {
+            if let Auto::Value(t) = v {
+                if !(10..=24).contains(&t) {
+                    return Err(bad(key, format!("{t} must lie in 10..=24")));
+                }
+            }
+        }
+        at_least("model.ngp.features_per_level", n.features_per_level, 1)?;
+        at_least("model.ngp.base_resolution", n.base_resolution, 1)?;
+        auto_at_least("model.ngp.finest_resolution", n.finest_resolution, n.base_resolution)?;
+        auto_at_least("model.ngp.grid_resolution", n.grid_resolution, 1)?;
+        if let Auto::Value(g) = n.grid_resolution {
+            if g > 512 {
+                return Err(bad("model.ngp.grid_resolution", format!("{g} must be at most 512")));
+            }
+        }
+        for (key, v) in [
+            ("model.ngp.density_width", n.density_width),
+            ("model.ngp.color_width", n.color_width),
+            ("model.ngp.grid_update_every", n.grid_update_every),
+            ("model.ngp.max_samples", n.max_samples),
+        ] {
+            at_least(key, v, 1)?;
+        }
+        if !(n.aabb.is_empty() || (n.aabb.len() == 6 && (0..3).all(|a| n.aabb[a].is_finite() && n.aabb[a + 3].is_finite() && n.aabb[a] < n.aabb[a + 3]))) {
+            return Err(bad("model.ngp.aabb", format!("{:?} must be [] or [xmin, ymin, zmin, xmax, ymax, zmax] with min < max", n.aabb)));
+        }
+        positive("model.ngp.grid_threshold", f64::from(n.grid_threshold))?;
+        if !(n.grid_decay > 0.0 && n.grid_decay <= 1.0) {
+            return Err(bad("model.ngp.grid_decay", format!("{} must lie in (0, 1]", n.grid_decay)));
+        }
+        if !(0.0..=1.0).contains(&n.grid_fraction) {
+            return Err(bad("model.ngp.grid_fraction", format!("{} must lie in [0, 1]", n.grid_fraction)));
+        }
+        if let Auto::Value(step) = n.step {
+            positive("model.ngp.step", f64::from(step))?;
+        }
+        if !(0.0..1.0).contains(&n.early_stop) {
+            return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
+        }
+        at_least("train.batch_size", c.train.batch_size, 1)?;
+        at_least("eval.chunk", c.eval.chunk, 1)?;
     }
     match c.model.encoding.kind {
         EncodingKind::Frequency => at_least("model.encoding.num_frequencies", c.model.encoding.num_frequencies, 1)?,

@@ -1,11 +1,16 @@
-//! Input encodings: identity, frequency (positional) encoding, Gaussian random Fourier features.
+//! Input encodings: identity, frequency (positional) encoding, Gaussian random Fourier features,
+//! the multiresolution hash encoding, spherical harmonics of directions.
 
 mod any_encoding;
 mod frequency_encoding;
 mod gaussian_encoding;
+mod hash_encoding;
 mod identity_encoding;
+mod spherical_harmonics;
 
 pub use any_encoding::{Encoding, EncodingConfig};
 pub use frequency_encoding::{FrequencyEncoding, FrequencyEncodingConfig};
 pub use gaussian_encoding::{GaussianEncoding, GaussianEncodingConfig};
+pub use hash_encoding::{HashEncoding, HashEncodingConfig, HashLevel, HashLookup};
 pub use identity_encoding::{IdentityEncoding, IdentityEncodingConfig};
+pub use spherical_harmonics::{SH_COEFFICIENTS, spherical_harmonics, spherical_harmonics_rows};

@@ -1,0 +1,283 @@
+//! Multiresolution hash encoding (Müller et al., instant-ngp, SIGGRAPH 2022).
+//!
+//! A point `x` of the box `[aabb_min, aabb_max]` is mapped to `u = (x − min)/(max − min) ∈ [0,1]³`.
+//! Level `l` of `L` has resolution `N_l = ⌊N_min · bˡ⌋` with `b = exp((ln N_max − ln N_min)/(L − 1))`,
+//! i.e. `N_l` cells and `N_l + 1` vertices per axis. Its 8 corner vertices `v = ⌊u·N_l⌋ + {0,1}³`
+//! index a table of `F`-dimensional features:
+//! - **dense** when the level's `(N_l + 1)³` vertices fit: `v_x + v_y (N_l+1) + v_z (N_l+1)²`;
+//! - **hashed** otherwise: `(v_x · 1 ⊕ v_y · 2654435761 ⊕ v_z · 805459861) mod 2^T` (the paper's
+//!   primes, in wrapping `u32` arithmetic).
+//!
+//! Each level's table holds `min(2^T, (N_l + 1)³)` rows, so coarse levels cost only what they
+//! use. The level's feature is the trilinear interpolation of its 8 corners; the output
+//! concatenates the levels, level-major: `[f_0 (F values), f_1, …]`, dimension `L·F`.
+//!
+//! Indices and trilinear weights depend only on the positions, which never need gradients in
+//! NeRF, so they are computed on the CPU ([`HashEncoding::lookup`], plain Rust, identical on every
+//! backend) and the table is read with `select` (in chunks, see `chunked_select`); its backward
+//! (a scatter-add into the table) is the backend's autodiff.
+
+use burn::module::Param;
+use burn::prelude::*;
+use crate::Rng;
+use crate::chunked_select::select_rows;
+
+/// The paper's hashing primes (the first is 1, keeping x-coherence).
+const PRIMES: [u32; 3] = [1, 2_654_435_761, 805_459_861];
+
+/// Configuration of [`HashEncoding`].
+#[derive(Config, Debug, PartialEq)]
+pub struct HashEncodingConfig {
+    /// Number of levels `L`.
+    #[config(default = 16)]
+    pub levels: usize,
+    /// Features per level `F`.
+    #[config(default = 2)]
+    pub features: usize,
+    /// `T`: at most `2^T` rows per level.
+    #[config(default = 19)]
+    pub log2_table: u32,
+    /// Coarsest resolution `N_min` (cells per axis).
+    #[config(default = 16)]
+    pub base_resolution: usize,
+    /// Finest resolution `N_max`.
+    #[config(default = 2048)]
+    pub finest_resolution: usize,
+    /// The box mapped onto the unit cube.
+    #[config(default = "[-1.0, -1.0, -1.0]")]
+    pub aabb_min: [f32; 3],
+    #[config(default = "[1.0, 1.0, 1.0]")]
+    pub aabb_max: [f32; 3],
+    /// Table entries start as `U(−init_scale, init_scale)` (the paper: 1e-4).
+    #[config(default = 1e-4)]
+    pub init_scale: f32,
+    /// Seed of the CPU draw of the table.
+    #[config(default = 0)]
+    pub seed: u64,
+}
+
+/// One level's geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HashLevel {
+    /// Cells per axis `N_l`.
+    pub resolution: usize,
+    /// Rows of this level's table.
+    pub rows: usize,
+    /// First row of this level in the stacked table.
+    pub offset: usize,
+    /// Whether vertices index the table directly (no hashing, no collisions).
+    pub dense: bool,
+}
+
+impl HashEncodingConfig {
+    /// The levels this configuration describes.
+    pub fn level_layout(&self) -> Vec<HashLevel> {
+        let l = self.levels.max(1);
+        let (n_min, n_max) = (self.base_resolution.max(1) as f64, self.finest_resolution.max(1) as f64);
+        let growth = if l > 1 { ((n_max.ln() - n_min.ln()) / (l - 1) as f64).exp() } else { 1.0 };
+        let cap = 1usize << self.log2_table;
+        let mut offset = 0;
+        (0..l)
+            .map(|i| {
+                // The small epsilon keeps exact powers (16·2 = 32) from flooring to 31.
+                let resolution = ((n_min * growth.powi(i as i32)) + 1e-6).floor().max(1.0) as usize;
+                let vertices = (resolution + 1).pow(3);
+                let dense = vertices <= cap;
+                let rows = if dense { vertices } else { cap };
+                let level = HashLevel { resolution, rows, offset, dense };
+                offset += rows;
+                level
+            })
+            .collect()
+    }
+
+    /// Rows of the stacked table.
+    pub fn table_rows(&self) -> usize {
+        self.level_layout().iter().map(|l| l.rows).sum()
+    }
+
+    /// Draws the table on the CPU from `seed` and builds the encoding.
+    pub fn init(&self, device: &Device) -> HashEncoding {
+        let layout = self.level_layout();
+        let rows = layout.iter().map(|l| l.rows).sum::<usize>();
+        let mut rng = Rng::new(self.seed, 0x6861_7368); // stream "hash"
+        let s = f64::from(self.init_scale);
+        let values: Vec<f32> = (0..rows * self.features).map(|_| rng.uniform_in(-s, s) as f32).collect();
+        let table = Tensor::<2>::from_data(TensorData::new(values, [rows, self.features]), device);
+        HashEncoding {
+            table: Param::from_tensor(table),
+            features: self.features,
+            resolutions: layout.iter().map(|l| l.resolution).collect(),
+            rows: layout.iter().map(|l| l.rows).collect(),
+            offsets: layout.iter().map(|l| l.offset).collect(),
+            dense: layout.iter().map(|l| l.dense).collect(),
+            aabb_min: self.aabb_min.to_vec(),
+            aabb_max: self.aabb_max.to_vec(),
+        }
+    }
+}
+
+/// Table rows and trilinear weights for a set of points: `8` corners per level per point.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HashLookup {
+    /// Points looked up.
+    pub points: usize,
+    /// `[points · L · 8]` rows of the stacked table (`i32`: uploads without conversion on
+    /// backends whose integers are 32-bit; tables stay far below 2³¹ rows).
+    pub rows: Vec<i32>,
+    /// `[points · L · 8]` trilinear weights (each point's 8 per level sum to 1).
+    pub weights: Vec<f32>,
+}
+
+/// The multiresolution hash encoding: a table `[rows, F]` as a trainable parameter.
+#[derive(Module, Debug)]
+pub struct HashEncoding {
+    /// `[Σ_l rows_l, F]` the stacked per-level feature tables.
+    pub table: Param<Tensor<2>>,
+    features: usize,
+    resolutions: Vec<usize>,
+    rows: Vec<usize>,
+    offsets: Vec<usize>,
+    dense: Vec<bool>,
+    aabb_min: Vec<f32>,
+    aabb_max: Vec<f32>,
+}
+
+impl HashEncoding {
+    /// Output dimension `L·F`.
+    pub fn output_dim(&self) -> usize {
+        self.resolutions.len() * self.features
+    }
+
+    /// Number of levels.
+    pub fn levels(&self) -> usize {
+        self.resolutions.len()
+    }
+
+    /// The levels' geometry.
+    pub fn level_layout(&self) -> Vec<HashLevel> {
+        (0..self.levels())
+            .map(|i| HashLevel { resolution: self.resolutions[i], rows: self.rows[i], offset: self.offsets[i], dense: self.dense[i] })
+            .collect()
+    }
+
+    /// Row of vertex `v` in level `level` (dense index or spatial hash), plus the level's offset.
+    pub fn vertex_row(&self, level: usize, v: [u32; 3]) -> usize {
+        let n = self.resolutions[level] as u32 + 1;
+        let local = if self.dense[level] {
+            (v[0] + n * (v[1] + n * v[2])) as usize
+        } else {
+            let h = v[0].wrapping_mul(PRIMES[0]) ^ v[1].wrapping_mul(PRIMES[1]) ^ v[2].wrapping_mul(PRIMES[2]);
+            h as usize % self.rows[level]
+        };
+        self.offsets[level] + local
+    }
+
+    /// The unit-cube coordinate of a point (clamped into `[0, 1]`).
+    pub fn normalise(&self, p: [f32; 3]) -> [f32; 3] {
+        std::array::from_fn(|a| ((p[a] - self.aabb_min[a]) / (self.aabb_max[a] - self.aabb_min[a])).clamp(0.0, 1.0))
+    }
+
+    /// Rows and trilinear weights of `points` `[n · 3]` (CPU, backend-independent).
+    pub fn lookup(&self, points: &[f32]) -> HashLookup {
+        let n = points.len() / 3;
+        let l = self.levels();
+        let mut rows = Vec::with_capacity(n * l * 8);
+        let mut weights = Vec::with_capacity(n * l * 8);
+        for p in points.chunks_exact(3) {
+            let u = self.normalise([p[0], p[1], p[2]]);
+            for level in 0..l {
+                let res = self.resolutions[level];
+                let mut base = [0u32; 3];
+                let mut frac = [0f32; 3];
+                for a in 0..3 {
+                    let x = u[a] * res as f32;
+                    let i = (x.floor() as usize).min(res - 1);
+                    base[a] = i as u32;
+                    frac[a] = x - i as f32;
+                }
+                for corner in 0..8u32 {
+                    let mut w = 1.0f32;
+                    let mut v = base;
+                    for a in 0..3 {
+                        if corner >> a & 1 == 1 {
+                            v[a] += 1;
+                            w *= frac[a];
+                        } else {
+                            w *= 1.0 - frac[a];
+                        }
+                    }
+                    rows.push(self.vertex_row(level, v) as i32);
+                    weights.push(w);
+                }
+            }
+        }
+        HashLookup { points: n, rows, weights }
+    }
+
+    /// Encodes looked-up points.
+    ///
+    /// # Shapes
+    /// - returns `[lookup.points, L·F]`
+    pub fn forward_lookup(&self, lookup: &HashLookup) -> Tensor<2> {
+        let device = self.table.device();
+        let (n, l, f) = (lookup.points, self.levels(), self.features);
+        if n == 0 {
+            return Tensor::zeros([0, l * f], &device);
+        }
+        let w = Tensor::<2>::from_data(TensorData::new(lookup.weights.clone(), [n * l * 8, 1]), &device);
+        let corners = select_rows(self.table.val(), &lookup.rows) * w; // [n·L·8, F]
+        corners.reshape([n * l, 8, f]).sum_dim(1).reshape([n, l * f])
+    }
+
+    /// Encodes points `[n · 3]` (CPU positions).
+    ///
+    /// # Shapes
+    /// - returns `[n, L·F]`
+    pub fn forward(&self, points: &[f32]) -> Tensor<2> {
+        self.forward_lookup(&self.lookup(points))
+    }
+
+    /// Rows per level that `lookups` touched (the table entries a scene actually uses).
+    pub fn used_rows(&self, touched: &[bool]) -> Vec<usize> {
+        self.level_layout()
+            .iter()
+            .map(|lv| touched[lv.offset..lv.offset + lv.rows].iter().filter(|t| **t).count())
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_follows_the_growth_factor_and_caps_rows() {
+        let c = HashEncodingConfig::new().with_levels(5).with_base_resolution(16).with_finest_resolution(256).with_log2_table(14);
+        let lv = c.level_layout();
+        assert_eq!(lv.iter().map(|l| l.resolution).collect::<Vec<_>>(), vec![16, 32, 64, 128, 256]);
+        // 17³ = 4913 ≤ 2^14 is dense; 33³ = 35937 > 16384 is hashed.
+        assert!(lv[0].dense && !lv[1].dense);
+        assert_eq!(lv[0].rows, 4913);
+        assert_eq!(lv[1].rows, 16384);
+        assert_eq!(lv[2].offset, 4913 + 16384);
+        assert_eq!(c.table_rows(), 4913 + 4 * 16384);
+    }
+
+    #[test]
+    fn weights_are_a_partition_of_unity_and_rows_stay_in_their_level() {
+        let enc = HashEncodingConfig::new().with_levels(4).with_finest_resolution(100).with_log2_table(12).init(&Device::flex());
+        let mut rng = Rng::new(3, 4);
+        let pts: Vec<f32> = (0..300).map(|_| rng.uniform_in(-1.2, 1.2) as f32).collect();
+        let lk = enc.lookup(&pts);
+        let layout = enc.level_layout();
+        for (k, chunk) in lk.weights.chunks_exact(8).enumerate() {
+            let s: f32 = chunk.iter().sum();
+            assert!((s - 1.0).abs() < 1e-5, "{s}");
+            let lv = layout[k % 4];
+            for r in &lk.rows[k * 8..k * 8 + 8] {
+                assert!((*r as usize) >= lv.offset && (*r as usize) < lv.offset + lv.rows);
+            }
+        }
+    }
+}

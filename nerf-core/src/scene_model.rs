@@ -1,0 +1,111 @@
+//! The model a scene fit trains: plain NeRF (coarse + fine MLPs) or instant-ngp (hash grid,
+//! occupancy grid, ray marching), chosen by `model.kind`. One forward interface for the
+//! trainer, the evaluator and the renderer.
+
+use burn::prelude::*;
+use nerf_data::{RayBatchCpu, SceneSplit};
+
+use crate::config::{ModelKind, RunConfig};
+use crate::renderer::RenderOutput;
+use crate::{NerfModel, NerfModelConfig, NgpModel, NgpModelConfig, NgpSizing, RayBatch, Rng};
+
+/// A scene model.
+#[derive(Module, Debug)]
+pub enum SceneModel {
+    Nerf(NerfModel),
+    Ngp(NgpModel),
+}
+
+/// The resolved shape of a scene model: what a checkpoint needs to rebuild it.
+#[derive(Debug, Clone)]
+pub enum SceneModelConfig {
+    Nerf(NerfModelConfig),
+    /// The NGP model with its `"auto"` sizes resolved, and what the sizing saw.
+    Ngp(NgpModelConfig, Option<NgpSizing>),
+}
+
+impl SceneModelConfig {
+    /// The model `config` describes for the scene `train` (`"auto"` sizes use its cameras).
+    pub fn from_run(config: &RunConfig, train: &SceneSplit) -> Self {
+        match config.model.kind {
+            ModelKind::Ngp => {
+                let (c, sizing) = NgpModelConfig::from_run(config, train);
+                Self::Ngp(c, Some(sizing))
+            }
+            _ => Self::Nerf(NerfModelConfig::from_run(config)),
+        }
+    }
+
+    /// Builds the model.
+    pub fn init(&self, device: &Device) -> SceneModel {
+        match self {
+            Self::Nerf(c) => SceneModel::Nerf(c.init(device)),
+            Self::Ngp(c, _) => SceneModel::Ngp(c.init(device)),
+        }
+    }
+}
+
+/// Typed output of [`SceneModel::forward`].
+#[derive(Debug, Clone)]
+pub struct SceneOutput {
+    /// The final render (NeRF: the fine pass if there is one).
+    pub render: RenderOutput,
+    /// NeRF's coarse pass when a fine pass exists (it is part of the loss).
+    pub coarse: Option<RenderOutput>,
+    /// Rays rendered: the first `rays` of the batch.
+    pub rays: usize,
+    /// Field evaluations with gradients.
+    pub samples: usize,
+    /// Samples before early ray termination (NGP; equal to `samples` for NeRF).
+    pub marched: usize,
+}
+
+impl SceneOutput {
+    /// The loss: MSE of the render (plus the coarse pass's) against `target` `[rays, 3]`.
+    pub fn loss(&self, target: Tensor<2>) -> Tensor<1> {
+        let mse = |r: &RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean();
+        match &self.coarse {
+            Some(c) => mse(&self.render) + mse(c),
+            None => mse(&self.render),
+        }
+    }
+}
+
+impl SceneModel {
+    /// Renders a CPU batch on `device` (the model's). `sample_budget` (0 = every ray) and
+    /// `early_stop` (early ray termination) apply to NGP; `rng = Some` in training.
+    pub fn forward(&self, rays: &RayBatchCpu, device: &Device, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>) -> SceneOutput {
+        match self {
+            Self::Nerf(m) => {
+                let (batch, _) = RayBatch::from_cpu(rays, device);
+                let out = m.forward(&batch, rng);
+                let samples = out.fine_t.as_ref().unwrap_or(&out.coarse_t).dims().iter().product::<usize>()
+                    + if out.fine.is_some() { out.coarse_t.dims().iter().product::<usize>() } else { 0 };
+                match out.fine {
+                    Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples },
+                    None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples },
+                }
+            }
+            Self::Ngp(m) => {
+                let out = m.forward(rays, sample_budget, early_stop, rng);
+                SceneOutput { render: out.render, coarse: None, rays: out.rays, samples: out.samples, marched: out.marched }
+            }
+        }
+    }
+
+    /// The NGP model, if this is one.
+    pub fn ngp(&self) -> Option<&NgpModel> {
+        match self {
+            Self::Ngp(m) => Some(m),
+            Self::Nerf(_) => None,
+        }
+    }
+
+    /// The NGP model, mutably (the trainer updates its occupancy grid).
+    pub fn ngp_mut(&mut self) -> Option<&mut NgpModel> {
+        match self {
+            Self::Ngp(m) => Some(m),
+            Self::Nerf(_) => None,
+        }
+    }
+}
