@@ -297,14 +297,14 @@ def main():
         step += 1
         train_s += time.perf_counter() - started
         rays_done += bs
-        last_psnr = -10.0 * math.log10(max(float(fine_mse), 1e-12))
+        last_psnr = -10.0 * math.log10(max(fine_mse.item(), 1e-12))
         last = step == train["steps"] or train_s >= budget
         if last and step < train["steps"]:
             stopped = "max_seconds"
         due = bool(at) and train_s >= at[0]
         while at and train_s >= at[0]:
             at.pop(0)
-        line = {"step": step, "elapsed_s": train_s, "loss": float(loss), "psnr": last_psnr, "lr": opt.param_groups[0]["lr"],
+        line = {"step": step, "elapsed_s": train_s, "loss": loss.item(), "psnr": last_psnr, "lr": opt.param_groups[0]["lr"],
                 "rays_per_s": rays_done / max(train_s, 1e-9)}
         if due or last:
             e = time.perf_counter()

@@ -87,6 +87,9 @@ fn every_bench_suite_parses_and_its_runs_resolve() {
         for run in &suite.runs {
             let config = dir.join(&run.config);
             load_config(&config, &run.set).unwrap_or_else(|e| panic!("{} run `{}`: {e}", path.display(), run.label));
+            if let Some(script) = &run.reference {
+                assert!(dir.join(script).is_file(), "{} run `{}`: no reference script {script}", path.display(), run.label);
+            }
         }
         count += 1;
     }
