@@ -42,7 +42,8 @@ pub struct Summary {
 /// The NGP part of a summary: the chosen sizes and what the scene used of them.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct NgpSummary {
-    /// Field evaluations (with gradients) per training ray, over the whole run.
+    /// Field evaluations (with gradients) per training ray, over this process's steps (since
+    /// the resume, for a resumed run).
     pub samples_per_ray: f64,
     pub grid_cells: usize,
     pub occupied_cells: usize,

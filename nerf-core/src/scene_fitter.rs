@@ -1,6 +1,7 @@
-//! Fits a [`NerfModel`] to a posed scene: random ray batches → coarse + fine render → the sum
-//! of both MSEs → Adam, with NeRF's exponential learning-rate decay, an optional central
-//! precrop for the first steps, periodic validation, checkpoints and a divergence guard.
+//! Fits a [`SceneModel`] to a posed scene: random ray batches → render (NeRF: coarse + fine,
+//! the sum of both MSEs; NGP: marched samples, its occupancy grid updated every
+//! `grid_update_every` steps) → Adam, with NeRF's exponential learning-rate decay, an optional
+//! central precrop for the first steps, periodic validation, checkpoints and a divergence guard.
 //!
 //! Like the image fitter it prints nothing: progress, checkpoints and rollbacks are reported
 //! as [`SceneEvent`] values. Batches and jitter are drawn from one CPU [`Rng`] whose state is
@@ -76,7 +77,8 @@ pub struct SceneFit {
     pub final_ssim: Option<f64>,
     pub params: usize,
     pub rays_per_s: f64,
-    /// Field evaluations (with gradients) per training ray.
+    /// Field evaluations (with gradients) per training ray, over this call's steps (since the
+    /// resume, for a resumed run).
     pub samples_per_ray: f64,
     pub stop: StopReason,
 }
