@@ -55,6 +55,33 @@ fn documented_errors() {
 }
 
 #[test]
+fn ngp_values_are_checked_naming_the_key() {
+    let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
+    let cases = [
+        ("[model.ngp]\naabb = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0]\n", "`model.ngp.aabb`", "with min < max"),
+        ("[model.ngp]\naabb = [1.0, 2.0]\n", "`model.ngp.aabb`", "must be []"),
+        ("[model.ngp]\ngrid_decay = 0.0\n", "`model.ngp.grid_decay`", "must lie in (0, 1]"),
+        ("[model.ngp]\nlog2_table = 30\n", "`model.ngp.log2_table`", "must lie in 10..=24"),
+        ("[model.ngp]\nlevels = 40\n", "`model.ngp.levels`", "at most 32"),
+        ("[model.ngp]\nfinest_resolution = 8\n", "`model.ngp.finest_resolution`", "at least 16"),
+        ("[model.ngp]\nearly_stop = 1.0\n", "`model.ngp.early_stop`", "must lie in [0, 1)"),
+        ("[model.ngp]\ngrid_fraction = 2.0\n", "`model.ngp.grid_fraction`", "must lie in [0, 1]"),
+    ];
+    for (extra, key, needle) in cases {
+        let e = load_config_str(&format!("{ngp}{extra}"), "n.toml", &[]).expect_err(extra);
+        assert!(matches!(e, ConfigError::Invalid { .. }), "{extra}: {e}");
+        let text = e.to_string();
+        assert!(text.contains(key) && text.contains(needle), "{extra}: {text}");
+    }
+    let e = load_config_str(ngp, "n.toml", &["train.precrop_fraction=0.0".into()]).expect_err("precrop");
+    assert!(e.to_string().contains("`train.precrop_fraction`") && e.to_string().contains("must lie in (0, 1]"), "{e}");
+    let e = load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"many\"\n"), "n.toml", &[]).expect_err("type");
+    assert!(matches!(e, ConfigError::WrongType { .. }), "{e}");
+    assert!(e.to_string().contains("`model.ngp.levels`") && e.to_string().contains("\"auto\" or a number"), "{e}");
+    load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"auto\"\nstep = 0.05\n"), "n.toml", &[]).expect("auto and a number both parse");
+}
+
+#[test]
 fn the_reference_names_every_key() {
     let doc = std::fs::read_to_string(repo_root().join("configs/README.md")).expect("configs/README.md");
     fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {

@@ -105,7 +105,7 @@ pub(crate) fn type_check(text: &str, origin: &str, keys: &[KeyInfo]) -> Result<(
     let span = e.span().unwrap_or(0..0);
     let key = keys
         .iter()
-        .filter(|k| k.value_span.start <= span.start && span.start < k.value_span.end.max(span.start + 1))
+        .filter(|k| k.value_span.start <= span.start && span.start < k.value_span.end.max(k.value_span.start + 1))
         .min_by_key(|k| k.value_span.len())
         .map(|k| k.path.clone());
     let line = line_of(text, span.start);

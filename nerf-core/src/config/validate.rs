@@ -50,11 +50,6 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         if !(n.raw_noise_std.is_finite() && n.raw_noise_std >= 0.0) {
             return Err(bad("model.nerf.raw_noise_std", format!("{} must be finite and ≥ 0", n.raw_noise_std)));
         }
-        at_least("train.batch_size", c.train.batch_size, 1)?;
-        at_least("eval.chunk", c.eval.chunk, 1)?;
-        if !(c.train.precrop_fraction > 0.0 && c.train.precrop_fraction <= 1.0) {
-            return Err(bad("train.precrop_fraction", format!("{} must lie in (0, 1]", c.train.precrop_fraction)));
-        }
     }
     if c.model.kind == crate::config::ModelKind::Ngp {
         let n = &c.model.ngp;
@@ -108,8 +103,13 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         if !(0.0..1.0).contains(&n.early_stop) {
             return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
         }
+    }
+    if c.model.kind.is_scene() {
         at_least("train.batch_size", c.train.batch_size, 1)?;
         at_least("eval.chunk", c.eval.chunk, 1)?;
+        if !(c.train.precrop_fraction > 0.0 && c.train.precrop_fraction <= 1.0) {
+            return Err(bad("train.precrop_fraction", format!("{} must lie in (0, 1]", c.train.precrop_fraction)));
+        }
     }
     match c.model.encoding.kind {
         EncodingKind::Frequency => at_least("model.encoding.num_frequencies", c.model.encoding.num_frequencies, 1)?,
