@@ -10,28 +10,33 @@ fn eval_times_are_log_spaced_up_to_the_budget() {
     assert_eq!(eval_times(5.0, 1), vec![5.0]);
 }
 
-#[test]
-fn a_tiny_suite_writes_results_charts_and_table() {
-    let dir = std::env::temp_dir().join(format!("nerf-bench-test-{}", std::process::id()));
+/// Writes `suite` (a format string over `{c}`, the configs folder) to a fresh folder named for
+/// `tag`, runs `nerf-cli bench` on it with `env` set, and returns (the folder, its output, the output folder).
+fn run_suite(tag: &str, suite: &str, env: &[(&str, std::ffi::OsString)]) -> (std::path::PathBuf, std::process::Output, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("nerf-bench-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-    let suite = dir.join("tiny.toml");
-    std::fs::write(
-        &suite,
-        format!(
-            "name = \"tiny\"\nbudget_seconds = 1.2\neval_points = 3\n\
-             [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\"]\n\
-             [[runs]]\nlabel = \"PE L=6\"\nconfig = \"{c}/image-pe.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\", \"model.encoding.num_frequencies=6\"]\n",
-            c = configs.display()
-        ),
-    )
-    .expect("suite");
+    let path = dir.join("suite.toml");
+    std::fs::write(&path, suite.replace("{c}", &configs.display().to_string())).expect("suite");
     let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .args(["bench", "--suite", suite.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")])
-        .output()
-        .expect("runs");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_nerf-cli"));
+    cmd.args(["bench", "--suite", path.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")]);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    (dir, cmd.output().expect("runs"), out)
+}
+
+#[test]
+fn a_tiny_suite_writes_results_charts_and_table() {
+    let (dir, o, out) = run_suite(
+        "test",
+        "name = \"tiny\"\nbudget_seconds = 1.2\neval_points = 3\n\
+         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\"]\n\
+         [[runs]]\nlabel = \"PE L=6\"\nconfig = \"{c}/image-pe.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\", \"model.encoding.num_frequencies=6\"]\n",
+        &[],
+    );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let points: Vec<BenchPoint> = std::fs::read_to_string(out.join("results.jsonl"))
         .expect("results")
@@ -63,27 +68,14 @@ fn a_tiny_suite_writes_results_charts_and_table() {
 
 #[test]
 fn a_reference_run_without_torch_is_skipped_loudly() {
-    let dir = std::env::temp_dir().join(format!("nerf-bench-ref-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
-    let suite = dir.join("ref.toml");
-    std::fs::write(
-        &suite,
-        format!(
-            "name = \"ref\"\nbudget_seconds = 0.5\neval_points = 1\n\
-             [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=16\"]\n\
-             [[runs]]\nlabel = \"torch\"\nconfig = \"{c}/lego-cpu.toml\"\nreference = \"{c}/../bench/reference/nerf_reference.py\"\n",
-            c = configs.display()
-        ),
-    )
-    .expect("suite");
-    let out = dir.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .env("NERF_PYTHON", dir.join("no-such-python"))
-        .args(["bench", "--suite", suite.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")])
-        .output()
-        .expect("runs");
+    let missing = std::env::temp_dir().join("no-such-python");
+    let (dir, o, out) = run_suite(
+        "ref",
+        "name = \"ref\"\nbudget_seconds = 0.5\neval_points = 1\n\
+         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=16\"]\n\
+         [[runs]]\nlabel = \"torch\"\nconfig = \"{c}/lego-cpu.toml\"\nreference = \"{c}/../bench/reference/nerf_reference.py\"\n",
+        &[("NERF_PYTHON", missing.into_os_string())],
+    );
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(stderr.contains("skipping the reference run `torch`") && stderr.contains("no-such-python"), "{stderr}");

@@ -154,29 +154,36 @@ fn checkpoint_values(run: &Path) -> Vec<Vec<f32>> {
     v.0
 }
 
+/// `checkpoint.json` of a run.
+fn read_info(run: &Path) -> SceneCheckpointInfo {
+    serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed")
+}
+
+/// Fits `cfg` for 40 steps straight (`dir/straight`) and for 20 (`dir/split`, to be resumed),
+/// with `sets` applied to both.
+fn fit_straight_and_split(dir: &Path, cfg: &Path, sets: &[&str]) -> (PathBuf, PathBuf) {
+    let (straight, split) = (dir.join("straight"), dir.join("split"));
+    for (run, steps) in [(&straight, "train.steps=40"), (&split, "train.steps=20")] {
+        let mut args = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--set", steps];
+        args.extend_from_slice(sets);
+        ok(&cli(&args));
+    }
+    (straight, split)
+}
+
 #[test]
 fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     let dir = scratch("resume");
     let cfg = write_config(&dir, "r.toml", "");
     let sets = ["--set", "backend=\"ndarray\"", "--set", "train.lr_decay_steps=40", "--set", "eval.every=0", "--quiet"];
-    let straight = dir.join("straight");
-    let mut a = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", straight.to_str().expect("utf8"), "--set", "train.steps=40"];
-    a.extend_from_slice(&sets);
-    ok(&cli(&a));
-    let split = dir.join("split");
-    let mut b = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", split.to_str().expect("utf8"), "--set", "train.steps=20"];
-    b.extend_from_slice(&sets);
-    ok(&cli(&b));
+    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     // A resume that changes another key is refused with the differences listed.
     let out = cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--set", "train.lr=0.5", "--quiet"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("train.lr: 0.01 -> 0.5") && err.contains("--force"), "{err}");
     ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
-    let info = |run: &Path| -> SceneCheckpointInfo {
-        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed")
-    };
-    let (ia, ib) = (info(&straight), info(&split));
+    let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
     assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
     // Parameter values (the files also hold per-run parameter ids, so bytes differ).
@@ -215,19 +222,9 @@ fn ngp_fits_evaluates_renders_and_resumes_exactly_on_ndarray() {
         "--set", "backend=\"ndarray\"", "--set", "eval.every=0", "--set", "eval.val_images=0", "--set", "train.checkpoint_every=10",
         "--set", "train.lr_decay_steps=40", "--quiet",
     ];
-    let straight = dir.join("straight");
-    let mut a = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", straight.to_str().expect("utf8"), "--set", "train.steps=40"];
-    a.extend_from_slice(&sets);
-    ok(&cli(&a));
-    let split = dir.join("split");
-    let mut b = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", split.to_str().expect("utf8"), "--set", "train.steps=20"];
-    b.extend_from_slice(&sets);
-    ok(&cli(&b));
+    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
-    let info = |run: &Path| -> SceneCheckpointInfo {
-        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed")
-    };
-    let (ia, ib) = (info(&straight), info(&split));
+    let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
     assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
     assert_eq!(ia.ngp, ib.ngp, "the resolved model shape is stored");
@@ -246,6 +243,12 @@ fn ngp_fits_evaluates_renders_and_resumes_exactly_on_ndarray() {
     ok(&cli(&["render", "--run", straight.to_str().expect("utf8"), "--path", "orbit", "--frames", "2", "--out", out.to_str().expect("utf8")]));
     let img = nerf_data::ImageData::load(&out.join("rgb_001.png")).expect("frame");
     assert_eq!((img.width, img.height), (24, 24));
+    // A truncated occupancy grid is refused, naming the file.
+    let grid = ia.occupancy.clone().expect("grid file");
+    std::fs::write(straight.join(&grid), [0u8; 12]).expect("truncate");
+    let bad = cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains(&grid) && err.contains("occupancy grid"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

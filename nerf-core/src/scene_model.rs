@@ -79,8 +79,8 @@ impl SceneModel {
             Self::Nerf(m) => {
                 let (batch, _) = RayBatch::from_cpu(rays, device);
                 let out = m.forward(&batch, rng);
-                let samples = out.fine_t.as_ref().unwrap_or(&out.coarse_t).dims().iter().product::<usize>()
-                    + if out.fine.is_some() { out.coarse_t.dims().iter().product::<usize>() } else { 0 };
+                let count = |t: &Tensor<2>| t.dims().iter().product::<usize>();
+                let samples = count(&out.coarse_t) + out.fine_t.as_ref().map_or(0, count);
                 match out.fine {
                     Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples },
                     None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples },
