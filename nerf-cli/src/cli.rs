@@ -26,6 +26,9 @@ pub enum Command {
     Render(crate::commands::render::RenderArgs),
     /// Run a suite of configs under one time budget; chart PSNR against time and parameters.
     Bench(crate::commands::bench::BenchArgs),
+    /// Write a "wild" copy of a Blender scene (per-image exposure, white balance, tone and
+    /// occluders in the training images) for NeRF in the Wild experiments.
+    Wild(crate::commands::wild::WildArgs),
 }
 
 #[derive(Debug, Args)]
@@ -71,6 +74,7 @@ where
         Command::Eval(args) => crate::commands::eval::eval_command(&args),
         Command::Render(args) => crate::commands::render::render_command(&args),
         Command::Bench(args) => crate::commands::bench::bench_command(&args),
+        Command::Wild(args) => crate::commands::wild::wild_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

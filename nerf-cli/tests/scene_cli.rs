@@ -381,3 +381,78 @@ fn fern_trains_briefly_and_renders_a_spiral() {
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("forward-facing"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn nerf_w_resumes_exactly_scores_the_right_half_and_renders_its_layers() {
+    let dir = scratch("nerfw");
+    let cfg = fast_config(&dir);
+    let sets = [
+        "--set", "backend=\"ndarray\"", "--set", "data.wild.enabled=true", "--set", "model.wild.appearance_dim=4",
+        "--set", "model.wild.transient_dim=4", "--set", "model.wild.transient_warmup=10", "--set", "eval.every=0",
+        "--set", "eval.val_images=0", "--set", "eval.appearance=\"left-half\"", "--set", "eval.appearance_steps=4",
+        "--set", "eval.appearance_rays=128", "--set", "train.checkpoint_every=10", "--set", "train.lr_decay_steps=40", "--quiet",
+    ];
+    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
+    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    assert!(checkpoint_values(&straight) == checkpoint_values(&split), "latents, transient head and field resume exactly");
+    let shape = read_info(&straight).ngp.expect("ngp shape");
+    assert_eq!((shape.field.wild.images, shape.field.wild.appearance_dim, shape.field.wild.transient_dim), (24, 4, 4));
+    // eval's left-half protocol reproduces the fit's final validation (same latent fits).
+    let run = straight.to_str().expect("utf8");
+    let json = ok(&cli(&["eval", "--run", run, "--split", "val"]));
+    let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
+    assert_eq!(report["appearance"], "left-half");
+    assert!((report["psnr"].as_f64().expect("psnr") - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    let mean: serde_json::Value = serde_json::from_str(&ok(&cli(&["eval", "--run", run, "--appearance", "mean", "--out", dir.join("m.json").to_str().expect("utf8")]))).expect("json");
+    assert_eq!(mean["appearance"], "mean");
+    assert_ne!(mean["psnr"], report["psnr"]);
+    // Training cameras render with their own latents and both layers; novel ones without.
+    let out = dir.join("train-render");
+    ok(&cli(&["render", "--run", run, "--path", "split:train", "--out", out.to_str().expect("utf8")]));
+    for name in ["rgb_000.png", "static_000.png", "transient_000.png", "static_023.png"] {
+        assert!(out.join(name).is_file(), "{name}");
+    }
+    let orbit = dir.join("orbit");
+    ok(&cli(&["render", "--run", run, "--path", "orbit", "--frames", "1", "--out", orbit.to_str().expect("utf8")]));
+    assert!(orbit.join("rgb_000.png").is_file() && !orbit.join("static_000.png").exists());
+    // Resuming on a scene with another number of training images is refused.
+    let bad = cli(&["fit", "--resume", run, "--set", "train.steps=50", "--set", "data.views=20", "--force", "--quiet"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("24 training images"), "{err}");
+    // The latents need the ngp model.
+    let bad = cli(&["fit", "--config", cfg.to_str().expect("utf8"), "--set", "model.kind=\"nerf\"", "--set", "model.wild.appearance_dim=4", "--quiet"]);
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("model.wild.appearance_dim") && err.contains("ngp"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_wild_command_is_seeded_and_copies_val_untouched() {
+    let dir = scratch("wildcmd");
+    let scene = dir.join("scene");
+    blender_copy(&scene, false);
+    let (a, b, c) = (dir.join("a"), dir.join("b"), dir.join("c"));
+    for out in [&a, &b] {
+        let text = ok(&cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", out.to_str().expect("utf8"), "--set", "data.wild.occluded_fraction=1.0"]));
+        assert!(text.contains("12 training images changed (12 with occluders"), "{text}");
+    }
+    ok(&cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", c.to_str().expect("utf8"), "--set", "data.wild.seed=5"]));
+    let read = |d: &Path, name: &str| std::fs::read(d.join(name)).expect(name);
+    for i in 0..12 {
+        let name = format!("train/r_{i}.png");
+        assert_eq!(read(&a, &name), read(&b, &name), "{name}: the same seed, the same bytes");
+        assert_ne!(read(&a, &name), read(&scene, &name), "{name} changed");
+        assert_ne!(read(&a, &name), read(&c, &name), "{name}: another seed differs");
+    }
+    for name in ["val/r_0.png", "val/r_1.png", "transforms_val.json", "transforms_train.json"] {
+        assert_eq!(read(&a, name), read(&scene, name), "{name} copied byte for byte");
+    }
+    let manifest: nerf_data::WildManifest = serde_json::from_slice(&read(&a, "wild.json")).expect("wild.json");
+    assert_eq!(manifest.frames.len(), 12);
+    assert!((manifest.options.occluded_fraction - 1.0).abs() < 1e-6);
+    // An existing output is never overwritten.
+    let again = cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", a.to_str().expect("utf8")]);
+    let err = String::from_utf8_lossy(&again.stderr);
+    assert!(!again.status.success() && err.contains("not empty"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

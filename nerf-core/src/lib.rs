@@ -3,11 +3,14 @@
 //! same code runs on every backend. Only `nerf-cli` names a backend.
 
 mod activation;
+mod appearance;
+mod appearance_fit;
 mod chunked_select;
 pub mod config;
 mod coordinate_field;
 pub mod encoding;
 mod image_fitter;
+mod latent_table;
 pub mod metrics;
 mod mlp;
 mod nerf_field;
@@ -21,8 +24,13 @@ pub mod sampler;
 mod scene_fitter;
 mod scene_model;
 pub mod scene_source;
+mod transient_head;
 
 pub use activation::{Activation, OutputActivation};
+pub use appearance::Appearance;
+pub use appearance_fit::{LATENT_FIT_STREAM, LatentFit, fit_appearance};
+pub use latent_table::{LATENT_INIT_STD, LatentTable};
+pub use transient_head::TransientHead;
 pub use chunked_select::{SELECT_CHUNK, select_rows};
 pub use nerf_data::{Camera, Distortion, IDENTITY_POSE, Rays, Rng, ndc_rays};
 pub use coordinate_field::{CoordinateField, CoordinateFieldConfig};
@@ -37,12 +45,13 @@ pub use image_fitter::{
 pub use mlp::{Mlp, MlpConfig};
 pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};
 pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
-pub use ngp_field::{NgpField, NgpFieldConfig};
-pub use ngp_model::{NgpModel, NgpModelConfig, NgpOutput, NgpSizing, NgpUsage, box_pixels};
+pub use ngp_field::{NgpField, NgpFieldConfig, WildFieldConfig};
+pub use ngp_model::{NgpModel, NgpModelConfig, NgpOutput, NgpSizing, NgpUsage, TransientRender, box_pixels};
 pub use occupancy_grid::{GridQuery, OccupancyGrid};
 pub use scene_model::{SceneModel, SceneModelConfig, SceneOutput};
-pub use renderer::{Background, RenderOutput};
+pub use renderer::{Background, RenderOutput, TransientSamples, WildRender};
 pub use sampler::Spacing;
 pub use scene_fitter::{
-    FrameRender, SceneEvent, SceneFit, TrainState, fit_scene, optimizer, frame_quality, render_batch, render_frame, validate,
+    FrameLayers, FrameRender, FrameScore, SceneEvent, SceneFit, TrainState, fit_scene, optimizer, frame_quality, frame_quality_in, render_batch,
+    render_frame, score_frame, validate,
 };

@@ -4,12 +4,35 @@
 //!
 //! `h(x) → MLP(density_width × density_depth) → [σ_raw, g₁…g_G]`, `σ = act(σ_raw)`;
 //! `[σ_raw, g, SH₁₆(d)] → MLP(color_width × color_depth) → sigmoid → rgb`.
+//!
+//! NeRF in the Wild ([`WildFieldConfig`]): an appearance latent `ℓ_a` of the ray's image is
+//! appended to the colour MLP's input only (`[σ_raw, g, SH₁₆(d), ℓ_a]`), so it can change
+//! colour but never density; a [`TransientHead`] adds an image-dependent density, colour and
+//! uncertainty from the hash features `h(x)`.
 
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::encoding::{HashEncoding, HashEncodingConfig, HashLookup, SH_COEFFICIENTS};
-use crate::{Activation, DensityActivation, FieldOutput, Mlp, MlpConfig, OutputActivation};
+use crate::renderer::TransientSamples;
+use crate::{Activation, Appearance, DensityActivation, FieldOutput, LatentTable, Mlp, MlpConfig, OutputActivation, TransientHead};
+
+/// NeRF-W's additions to the field; all sizes 0 is plain instant-ngp (and what checkpoints
+/// written before NeRF-W existed read as).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct WildFieldConfig {
+    /// Training images (rows of the latent tables).
+    pub images: usize,
+    pub appearance_dim: usize,
+    pub transient_dim: usize,
+    pub transient_width: usize,
+    pub transient_depth: usize,
+    /// Added to the rendered uncertainty.
+    pub beta_min: f32,
+    /// λ_u on the mean transient density.
+    pub transient_density_weight: f32,
+}
 
 /// Configuration of [`NgpField`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,6 +48,8 @@ pub struct NgpFieldConfig {
     pub color_depth: usize,
     pub density_activation: DensityActivation,
     pub seed: u64,
+    #[serde(default)]
+    pub wild: WildFieldConfig,
 }
 
 impl Default for NgpFieldConfig {
@@ -38,6 +63,7 @@ impl Default for NgpFieldConfig {
             color_depth: 2,
             density_activation: DensityActivation::TruncExp,
             seed: 0,
+            wild: WildFieldConfig::default(),
         }
     }
 }
@@ -53,14 +79,20 @@ impl NgpFieldConfig {
             .with_output_activation(OutputActivation::None)
             .with_seed(self.seed.wrapping_add(12))
             .init(device);
-        let color_mlp = MlpConfig::new(1 + self.geo_features + SH_COEFFICIENTS, 3)
+        let w = &self.wild;
+        let color_mlp = MlpConfig::new(1 + self.geo_features + SH_COEFFICIENTS + w.appearance_dim, 3)
             .with_width(self.color_width)
             .with_depth(self.color_depth)
             .with_activation(Activation::Relu)
             .with_output_activation(OutputActivation::Sigmoid)
             .with_seed(self.seed.wrapping_add(13))
             .init(device);
-        NgpField { position_encoding: hash, density_mlp, color_mlp, density_activation: self.density_activation }
+        let appearance = (w.appearance_dim > 0).then(|| LatentTable::new(w.images, w.appearance_dim, self.seed.wrapping_add(14), device));
+        let transient = (w.transient_dim > 0).then(|| {
+            let (width, depth) = (w.transient_width.max(1), w.transient_depth);
+            TransientHead::new(hash.output_dim(), w.images, w.transient_dim, width, depth, self.seed.wrapping_add(15), device)
+        });
+        NgpField { position_encoding: hash, density_mlp, color_mlp, appearance, transient, density_activation: self.density_activation }
     }
 }
 
@@ -70,6 +102,10 @@ pub struct NgpField {
     pub position_encoding: HashEncoding,
     pub density_mlp: Mlp,
     pub color_mlp: Mlp,
+    /// NeRF-A/W: one appearance latent per training image.
+    pub appearance: Option<LatentTable>,
+    /// NeRF-W: the transient field.
+    pub transient: Option<TransientHead>,
     #[module(skip)]
     density_activation: DensityActivation,
 }
@@ -87,11 +123,40 @@ impl NgpField {
         (self.density_activation.apply(raw), out)
     }
 
+    /// The static field with the mean appearance (no transient).
+    ///
     /// # Shapes
     /// - `sh`: `[n, 16]` spherical harmonics of the unit view directions
     pub fn forward(&self, lookup: &HashLookup, sh: Tensor<2>) -> FieldOutput {
-        let (sigma, geo) = self.density(lookup);
-        let rgb = self.color_mlp.forward(Tensor::cat(vec![geo, sh], 1)); // [n, 3]
-        FieldOutput { sigma, rgb }
+        self.forward_wild(lookup, sh, &Appearance::Mean, &[]).0
+    }
+
+    /// The static field under `appearance`, and the transient field when `appearance` is
+    /// per image and the field has a transient head. `images`: the image of each point
+    /// (read for the per-image appearances only).
+    ///
+    /// # Shapes
+    /// - `sh`: `[n, 16]`; `images`: `n` indices below the number of training images
+    pub fn forward_wild(&self, lookup: &HashLookup, sh: Tensor<2>, appearance: &Appearance, images: &[i32]) -> (FieldOutput, Option<TransientSamples>) {
+        let n = lookup.points;
+        let h = self.position_encoding.forward_lookup(lookup); // [n, L·F]
+        let out = self.density_mlp.forward(h.clone()); // [n, 1 + geo]
+        let raw = out.clone().narrow(1, 0, 1).reshape([n]);
+        let sigma = self.density_activation.apply(raw);
+        let mut colour_in = vec![out, sh];
+        if let Some(table) = &self.appearance {
+            let a = table.dim();
+            colour_in.push(match appearance {
+                Appearance::PerImage | Appearance::PerImageStatic => table.rows(images),
+                Appearance::Mean => table.mean().reshape([1, a]).expand([n, a]),
+                Appearance::Latent(z) => z.clone().reshape([1, a]).expand([n, a]),
+            }); // [n, A]
+        }
+        let rgb = self.color_mlp.forward(Tensor::cat(colour_in, 1)); // [n, 3]
+        let transient = match (&self.transient, appearance.transient()) {
+            (Some(head), true) => Some(head.forward(h, images)),
+            _ => None,
+        };
+        (FieldOutput { sigma, rgb }, transient)
     }
 }

@@ -18,8 +18,8 @@ use serde::{Deserialize, Serialize};
 use crate::config::RunConfig;
 use crate::encoding::{HashEncodingConfig, spherical_harmonics_rows};
 use crate::ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
-use crate::renderer::{RenderOutput, render_packed};
-use crate::{NgpField, NgpFieldConfig, OccupancyGrid, Rng};
+use crate::renderer::{RenderOutput, render_packed, render_packed_wild};
+use crate::{Appearance, NgpField, NgpFieldConfig, OccupancyGrid, Rng, WildFieldConfig};
 
 /// Configuration of [`NgpModel`], every `"auto"` resolved (checkpoints store it as JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -124,6 +124,18 @@ impl NgpModelConfig {
             color_depth: n.color_depth,
             density_activation: n.density_activation,
             seed: config.seed,
+            wild: {
+                let w = &config.model.wild;
+                WildFieldConfig {
+                    images: if w.appearance_dim > 0 || w.transient_dim > 0 { train.frames.len() } else { 0 },
+                    appearance_dim: w.appearance_dim,
+                    transient_dim: w.transient_dim,
+                    transient_width: w.transient_width,
+                    transient_depth: w.transient_depth,
+                    beta_min: w.beta_min,
+                    transient_density_weight: w.transient_density_weight,
+                }
+            },
         };
         let model = Self {
             field,
@@ -160,6 +172,23 @@ pub struct NgpOutput {
     pub marched: usize,
     /// Samples the field was evaluated on with gradients (after early termination).
     pub samples: usize,
+    /// NeRF-W's transient parts, when the field has a transient head and the render is
+    /// [`Appearance::PerImage`] (then `render` is the static + transient composite).
+    pub transient: Option<TransientRender>,
+}
+
+/// The transient side of a NeRF-W render.
+#[derive(Debug, Clone)]
+pub struct TransientRender {
+    /// `[rays]` rendered uncertainty β̂ (β_min included).
+    pub beta: Tensor<1>,
+    /// `[samples]` transient densities (their mean is regularised).
+    pub sigma: Tensor<1>,
+    pub static_only: RenderOutput,
+    pub transient_only: RenderOutput,
+    /// λ_u and β_min of the config.
+    pub density_weight: f32,
+    pub beta_min: f32,
 }
 
 /// How much of the grid and the hash table the scene uses (reported at the end of a fit).
@@ -217,8 +246,10 @@ impl NgpModel {
 
     /// Renders a batch (see the module doc). `sample_budget` caps the samples per batch by
     /// rendering only the first rays (0 = all rays); `early_stop` runs the gradient-free
-    /// density pass for early ray termination (when the config's `early_stop > 0`).
-    pub fn forward(&self, rays: &RayBatchCpu, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>) -> NgpOutput {
+    /// density pass for early ray termination (when the config's `early_stop > 0`; it sees the
+    /// static density only). `appearance` picks the NeRF-W latents ([`Appearance::PerImage`]
+    /// reads `rays.image`, which must index training images).
+    pub fn forward(&self, rays: &RayBatchCpu, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>, appearance: &Appearance) -> NgpOutput {
         let device = self.field.position_encoding.table.device();
         let marched = self.march(rays, sample_budget, rng);
         let n_rays = marched.rays();
@@ -234,16 +265,36 @@ impl NgpModel {
         };
         let lookup = self.field.position_encoding.lookup(&packed.positions);
         let background = Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
-        let (sigma, rgb) = if packed.is_empty() {
-            (Tensor::zeros([1], &device), Tensor::zeros([1, 3], &device))
-        } else {
-            let dirs: Vec<f32> = packed.ray.iter().flat_map(|r| rays.directions[r * 3..r * 3 + 3].iter().copied()).collect();
-            let sh = Tensor::<2>::from_data(TensorData::new(spherical_harmonics_rows(&dirs), [packed.len(), 16]), &device);
-            let out = self.field.forward(&lookup, sh);
-            (out.sigma, out.rgb)
+        if packed.is_empty() {
+            let render = render_packed(Tensor::zeros([1], &device), Tensor::zeros([1, 3], &device), &packed.ray_start, &packed.t, &packed.delta, background);
+            return NgpOutput { render, rays: n_rays, marched: marched_count, samples: 0, transient: None };
+        }
+        let dirs: Vec<f32> = packed.ray.iter().flat_map(|r| rays.directions[r * 3..r * 3 + 3].iter().copied()).collect();
+        let sh = Tensor::<2>::from_data(TensorData::new(spherical_harmonics_rows(&dirs), [packed.len(), 16]), &device);
+        let images: Vec<i32> = match appearance {
+            Appearance::PerImage | Appearance::PerImageStatic => packed.ray.iter().map(|r| rays.image[*r] as i32).collect(),
+            _ => Vec::new(),
         };
-        let render = render_packed(sigma, rgb, &packed.ray_start, &packed.t, &packed.delta, background);
-        NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len() }
+        let (out, transient) = self.field.forward_wild(&lookup, sh, appearance, &images);
+        match transient {
+            None => {
+                let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }
+            }
+            Some(tr) => {
+                let w = &self.config.field.wild;
+                let r = render_packed_wild(out.sigma, out.rgb, &tr, w.beta_min, &packed.ray_start, &packed.t, &packed.delta, background);
+                let transient = TransientRender {
+                    beta: r.beta,
+                    sigma: tr.sigma,
+                    static_only: r.static_only,
+                    transient_only: r.transient_only,
+                    density_weight: w.transient_density_weight,
+                    beta_min: w.beta_min,
+                };
+                NgpOutput { render: r.full, rays: n_rays, marched: marched_count, samples: packed.len(), transient: Some(transient) }
+            }
+        }
     }
 
     /// Grid cells and table rows the scene uses: rows touched by a lattice of points (spaced

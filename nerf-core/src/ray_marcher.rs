@@ -161,7 +161,7 @@ mod tests {
     use super::*;
 
     fn one_ray(o: [f32; 3], d: [f32; 3], near: f32, far: f32) -> RayBatchCpu {
-        RayBatchCpu { origins: o.to_vec(), directions: d.to_vec(), near: vec![near], far: vec![far], colors: vec![0.0; 3], background: vec![1.0; 3] }
+        RayBatchCpu { origins: o.to_vec(), directions: d.to_vec(), near: vec![near], far: vec![far], colors: vec![0.0; 3], background: vec![1.0; 3], image: vec![0] }
     }
 
     #[test]

@@ -110,6 +110,49 @@ fn composite(weights: Tensor<2>, rgb: Tensor<3>, t: Tensor<2>, background: Tenso
     RenderOutput { rgb, depth, opacity: opacity.reshape([rays]), weights }
 }
 
+/// Packed samples scattered into a padded `[rays, width]` layout: `map[r·width + j]` is the
+/// packed index of ray `r`'s `j`-th sample, or `samples` (a zero row appended to the values)
+/// for padding, whose `t` and `δ` are 0.
+struct PaddedLayout {
+    rays: usize,
+    width: usize,
+    map: Vec<i32>,
+    t: Tensor<2>,
+    delta: Tensor<2>,
+}
+
+impl PaddedLayout {
+    fn new(ray_start: &[usize], t: &[f32], delta: &[f32], device: &Device) -> Self {
+        let rays = ray_start.len().saturating_sub(1);
+        let m = t.len();
+        let width = ray_start.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0).max(1);
+        let mut map = vec![m as i32; rays * width];
+        let (mut t_pad, mut d_pad) = (vec![0f32; rays * width], vec![0f32; rays * width]);
+        for r in 0..rays {
+            for (j, i) in (ray_start[r]..ray_start[r + 1]).enumerate() {
+                map[r * width + j] = i as i32;
+                t_pad[r * width + j] = t[i];
+                d_pad[r * width + j] = delta[i];
+            }
+        }
+        let t = Tensor::<2>::from_data(TensorData::new(t_pad, [rays, width]), device);
+        let delta = Tensor::<2>::from_data(TensorData::new(d_pad, [rays, width]), device);
+        Self { rays, width, map, t, delta }
+    }
+
+    /// `[samples]` → `[rays, width]` (padding 0).
+    fn scalar(&self, v: Tensor<1>) -> Tensor<2> {
+        let ext = Tensor::cat(vec![v.clone(), Tensor::zeros([1], &v.device())], 0);
+        select_rows(ext, &self.map).reshape([self.rays, self.width])
+    }
+
+    /// `[samples, 3]` → `[rays, width, 3]` (padding 0).
+    fn colour(&self, v: Tensor<2>) -> Tensor<3> {
+        let ext = Tensor::cat(vec![v.clone(), Tensor::zeros([1, 3], &v.device())], 0);
+        select_rows(ext, &self.map).reshape([self.rays, self.width, 3])
+    }
+}
+
 /// Renders **packed** samples (a ray's samples one after another, `ray_start[r]..ray_start[r+1]`,
 /// any number per ray, zero included), as the ray marcher produces them.
 ///
@@ -124,27 +167,86 @@ fn composite(weights: Tensor<2>, rgb: Tensor<3>, t: Tensor<2>, background: Tenso
 /// - `ray_start`: `rays + 1` offsets; `t`, `delta`: `[samples]` (δ in world units)
 /// - `background`: `[rays, 3]`
 pub fn render_packed(sigma: Tensor<1>, rgb: Tensor<2>, ray_start: &[usize], t: &[f32], delta: &[f32], background: Tensor<2>) -> RenderOutput {
-    let device = background.device();
-    let rays = ray_start.len().saturating_sub(1);
-    let m = t.len();
-    let width = ray_start.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0).max(1);
-    let mut map = vec![m as i32; rays * width];
-    let (mut t_pad, mut d_pad) = (vec![0f32; rays * width], vec![0f32; rays * width]);
-    for r in 0..rays {
-        for (j, i) in (ray_start[r]..ray_start[r + 1]).enumerate() {
-            map[r * width + j] = i as i32;
-            t_pad[r * width + j] = t[i];
-            d_pad[r * width + j] = delta[i];
-        }
-    }
-    let sigma_ext = Tensor::cat(vec![sigma, Tensor::zeros([1], &device)], 0); // [samples + 1]
-    let rgb_ext = Tensor::cat(vec![rgb, Tensor::zeros([1, 3], &device)], 0); // [samples + 1, 3]
-    let sigma_pad = select_rows(sigma_ext, &map).reshape([rays, width]);
-    let rgb_pad = select_rows(rgb_ext, &map).reshape([rays, width, 3]);
-    let t_pad = Tensor::<2>::from_data(TensorData::new(t_pad, [rays, width]), &device);
-    let d_pad = Tensor::<2>::from_data(TensorData::new(d_pad, [rays, width]), &device);
-    let weights = compositing_weights(sigma_pad, d_pad);
-    composite(weights, rgb_pad, t_pad, background)
+    let layout = PaddedLayout::new(ray_start, t, delta, &background.device());
+    let weights = compositing_weights(layout.scalar(sigma), layout.delta.clone());
+    composite(weights, layout.colour(rgb), layout.t, background)
+}
+
+/// Per-sample outputs of a transient field (NeRF-W), packed like the static ones.
+#[derive(Debug, Clone)]
+pub struct TransientSamples {
+    /// `[samples]` transient density σ_τ ≥ 0
+    pub sigma: Tensor<1>,
+    /// `[samples, 3]`
+    pub rgb: Tensor<2>,
+    /// `[samples]` uncertainty β > 0
+    pub beta: Tensor<1>,
+}
+
+/// Typed output of [`render_packed_wild`].
+#[derive(Debug, Clone)]
+pub struct WildRender {
+    /// The static + transient composite (what training compares with the photo).
+    pub full: RenderOutput,
+    /// `[rays]` the rendered uncertainty `β̂ = Σ Tᵢ α(σ_τ,ᵢδᵢ) βᵢ + β_min`.
+    pub beta: Tensor<1>,
+    /// The static field alone (what novel views show).
+    pub static_only: RenderOutput,
+    /// The transient field alone, on the background.
+    pub transient_only: RenderOutput,
+}
+
+/// NeRF-W's composite (Martin-Brualla et al. 2021, eqs. 8 and 10) of a static and a transient
+/// field at the same packed samples:
+/// - `Tᵢ = exp(−Σ_{j<i} (σ_s,ⱼ + σ_τ,ⱼ)δⱼ)`, `w_s,ᵢ = Tᵢ(1 − e^{−σ_s,ᵢδᵢ})`, `w_τ,ᵢ = Tᵢ(1 − e^{−σ_τ,ᵢδᵢ})`;
+/// - `rgb = Σ w_s c_s + Σ w_τ c_τ + e^{−Σ (σ_s + σ_τ)δ}·background` (the background sees
+///   what both fields let through);
+/// - `depth = Σ (w_s + w_τ) t`, `opacity = 1 − e^{−Σ (σ_s + σ_τ)δ}`, `weights = w_s + w_τ`;
+/// - `β̂ = Σ w_τ β + β_min`.
+///
+/// With `σ_τ = 0` everything but β̂ is [`render_packed`] of the static field. Optical depths
+/// are clamped as in [`compositing_weights`].
+///
+/// # Shapes
+/// - `sigma`: `[samples]`, `rgb`: `[samples, 3]`; `transient` the same
+/// - `ray_start`: `rays + 1` offsets; `t`, `delta`: `[samples]`; `background`: `[rays, 3]`
+pub fn render_packed_wild(
+    sigma: Tensor<1>,
+    rgb: Tensor<2>,
+    transient: &TransientSamples,
+    beta_min: f32,
+    ray_start: &[usize],
+    t: &[f32],
+    delta: &[f32],
+    background: Tensor<2>,
+) -> WildRender {
+    let layout = PaddedLayout::new(ray_start, t, delta, &background.device());
+    let (rays, width) = (layout.rays, layout.width);
+    let sigma_s = layout.scalar(sigma);
+    let sigma_t = layout.scalar(transient.sigma.clone());
+    let rgb_s = layout.colour(rgb);
+    let rgb_t = layout.colour(transient.rgb.clone());
+    let beta = layout.scalar(transient.beta.clone());
+    let static_only = composite(compositing_weights(sigma_s.clone(), layout.delta.clone()), rgb_s.clone(), layout.t.clone(), background.clone());
+    let transient_only =
+        composite(compositing_weights(sigma_t.clone(), layout.delta.clone()), rgb_t.clone(), layout.t.clone(), background.clone());
+    let tau_s = (sigma_s.clamp_min(0.0) * layout.delta.clone()).clamp_max(MAX_OPTICAL_DEPTH); // [rays, width]
+    let tau_t = (sigma_t.clamp_min(0.0) * layout.delta.clone()).clamp_max(MAX_OPTICAL_DEPTH);
+    let inclusive = (tau_s.clone() + tau_t.clone()).cumsum(1);
+    let zeros = Tensor::<2>::zeros([rays, 1], &background.device());
+    let exclusive = if width == 1 { zeros } else { Tensor::cat(vec![zeros, inclusive.clone().narrow(1, 0, width - 1)], 1) };
+    let transmittance = (-exclusive).exp();
+    let w_s = transmittance.clone() * (-((-tau_s).exp()) + 1.0);
+    let w_t = transmittance * (-((-tau_t).exp()) + 1.0);
+    let through = (-inclusive.narrow(1, width - 1, 1)).exp(); // [rays, 1]
+    let colour = (w_s.clone().reshape([rays, width, 1]) * rgb_s).sum_dim(1).reshape([rays, 3])
+        + (w_t.clone().reshape([rays, width, 1]) * rgb_t).sum_dim(1).reshape([rays, 3]);
+    let rgb = colour + through.clone() * background;
+    let weights = w_s + w_t.clone();
+    let depth = (weights.clone() * layout.t).sum_dim(1).reshape([rays]);
+    let opacity = (-through + 1.0).reshape([rays]);
+    let beta = (w_t * beta).sum_dim(1).reshape([rays]) + beta_min;
+    WildRender { full: RenderOutput { rgb, depth, opacity, weights }, beta, static_only, transient_only }
 }
 
 #[cfg(test)]

@@ -15,9 +15,9 @@ use burn::prelude::*;
 use burn::tensor::Gradients;
 use nerf_data::{BatchOptions, ImageData, RayBatchCpu, SceneSplit};
 
-use crate::config::{Background, DivergencePolicy, ModelKind, RunConfig};
+use crate::config::{Background, DivergencePolicy, EvalAppearance, EvalSection, ModelKind, RunConfig};
 use crate::metrics::{psnr, psnr_from_mse, ssim};
-use crate::{FitError, Rng, SceneModel, SceneModelConfig, StepReport, StopReason};
+use crate::{Appearance, FitError, LatentFit, Rng, SceneModel, SceneModelConfig, StepReport, StopReason, fit_appearance};
 
 /// The resumable state of a scene fit.
 #[derive(Clone)]
@@ -91,58 +91,115 @@ pub struct FrameRender {
     pub depth: Vec<f32>,
     /// `[height · width]` accumulated opacity.
     pub opacity: Vec<f32>,
+    /// NeRF-W renders of a training image: the static and the transient field alone.
+    pub layers: Option<FrameLayers>,
 }
 
-/// Renders a CPU ray batch with `model` (no gradients) in chunks of `chunk` rays.
-pub fn render_batch(model: &SceneModel, rays: &RayBatchCpu, width: usize, height: usize, chunk: usize, device: &Device) -> FrameRender {
+/// The two fields of a NeRF-W render, each composited alone on the background.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameLayers {
+    pub static_rgb: ImageData,
+    pub transient_rgb: ImageData,
+}
+
+/// Renders a CPU ray batch with `model` (no gradients) in chunks of `chunk` rays, with the
+/// latents `appearance` picks.
+pub fn render_batch(model: &SceneModel, rays: &RayBatchCpu, width: usize, height: usize, chunk: usize, device: &Device, appearance: &Appearance) -> FrameRender {
     let model = model.valid();
+    let appearance = match appearance {
+        Appearance::Latent(z) => Appearance::Latent(Tensor::from_data(z.clone().into_data(), device)),
+        other => other.clone(),
+    };
     let n = rays.len();
     let (mut rgb, mut depth, mut opacity) = (Vec::with_capacity(n * 3), Vec::with_capacity(n), Vec::with_capacity(n));
+    let (mut static_rgb, mut transient_rgb) = (Vec::new(), Vec::new());
+    let values = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
+    let colours = |t: Tensor<2>| -> Vec<f32> { values(t).into_iter().map(|v| v.clamp(0.0, 1.0)).collect() };
     let mut start = 0;
     while start < n {
         let len = chunk.max(1).min(n - start);
-        let part = RayBatchCpu {
-            origins: rays.origins[start * 3..(start + len) * 3].to_vec(),
-            directions: rays.directions[start * 3..(start + len) * 3].to_vec(),
-            near: rays.near[start..start + len].to_vec(),
-            far: rays.far[start..start + len].to_vec(),
-            colors: rays.colors[start * 3..(start + len) * 3].to_vec(),
-            background: rays.background[start * 3..(start + len) * 3].to_vec(),
-        };
-        let out = model.forward(&part, device, 0, true, None);
+        let part = rays.slice(start, len);
+        let out = model.forward(&part, device, 0, true, None, &appearance);
         let best = &out.render;
-        let values = |t: Tensor<2>| -> Vec<f32> { t.into_data().convert::<f32>().iter::<f32>().collect() };
-        rgb.extend(values(best.rgb.clone()).into_iter().map(|v| v.clamp(0.0, 1.0)));
+        rgb.extend(colours(best.rgb.clone()));
         depth.extend(values(best.depth.clone().unsqueeze_dim::<2>(1)));
         opacity.extend(values(best.opacity.clone().unsqueeze_dim::<2>(1)));
+        if let Some(t) = &out.transient {
+            static_rgb.extend(colours(t.static_only.rgb.clone()));
+            transient_rgb.extend(colours(t.transient_only.rgb.clone()));
+        }
         start += len;
     }
-    FrameRender { rgb: ImageData::new(width, height, rgb), depth, opacity }
+    let layers = (static_rgb.len() == n * 3 && n > 0).then(|| FrameLayers {
+        static_rgb: ImageData::new(width, height, static_rgb),
+        transient_rgb: ImageData::new(width, height, transient_rgb),
+    });
+    FrameRender { rgb: ImageData::new(width, height, rgb), depth, opacity, layers }
 }
 
 /// Renders frame `frame` of `split` on the split's background.
-pub fn render_frame(model: &SceneModel, split: &SceneSplit, frame: usize, chunk: usize, device: &Device) -> FrameRender {
+pub fn render_frame(model: &SceneModel, split: &SceneSplit, frame: usize, chunk: usize, device: &Device, appearance: &Appearance) -> FrameRender {
     let f = &split.frames[frame];
     let rays = split.image_rays(frame, 0, f.image.len());
-    render_batch(model, &rays, f.image.width, f.image.height, chunk, device)
+    render_batch(model, &rays, f.image.width, f.image.height, chunk, device, appearance)
 }
 
 /// PSNR and SSIM of a render (8-bit round trip) against frame `frame` of `split`, composited
 /// on the split's background.
 pub fn frame_quality(render: &FrameRender, split: &SceneSplit, frame: usize) -> (f64, Option<f64>) {
-    let target = split.frames[frame].image.composite(split.background).round_trip_8bit();
-    let r8 = render.rgb.round_trip_8bit();
+    frame_quality_in(render, split, frame, 0..render.rgb.width)
+}
+
+/// [`frame_quality`] on the pixel columns `columns` only.
+pub fn frame_quality_in(render: &FrameRender, split: &SceneSplit, frame: usize, columns: std::ops::Range<usize>) -> (f64, Option<f64>) {
+    let crop = |img: &ImageData| {
+        let pixels = (0..img.height).flat_map(|r| img.pixels[(r * img.width + columns.start) * 3..(r * img.width + columns.end) * 3].iter().copied()).collect();
+        ImageData::new(columns.len(), img.height, pixels)
+    };
+    let target = crop(&split.frames[frame].image.composite(split.background).round_trip_8bit());
+    let r8 = crop(&render.rgb.round_trip_8bit());
     (psnr(&r8.pixels, &target.pixels), ssim(&r8.pixels, &target.pixels, target.width, target.height, 3))
 }
 
-/// Mean PSNR/SSIM over `count` frames evenly spaced through `split` (0 = all).
-pub fn validate(model: &SceneModel, split: &SceneSplit, count: usize, chunk: usize, device: &Device) -> (f64, Option<f64>) {
+/// One held-out image scored as `eval.appearance` says.
+#[derive(Debug, Clone)]
+pub struct FrameScore {
+    pub render: FrameRender,
+    pub psnr: f64,
+    pub ssim: Option<f64>,
+    /// The scored pixel columns (the right half under `"left-half"`).
+    pub columns: std::ops::Range<usize>,
+}
+
+/// Renders and scores frame `frame` of a held-out `split`: with the mean latent on every
+/// pixel, or (`"left-half"`) with a latent fitted on the left half, scored on the right half.
+/// The left-half fit needs `model` on an autodiff device (the trainer's, or
+/// `load_scene_checkpoint`'s).
+pub fn score_frame(model: &SceneModel, split: &SceneSplit, frame: usize, eval: &EvalSection, device: &Device) -> FrameScore {
+    let width = split.frames[frame].image.width;
+    let (appearance, columns) = match eval.appearance {
+        EvalAppearance::Mean => (Appearance::Mean, 0..width),
+        EvalAppearance::LeftHalf => {
+            let options = LatentFit { steps: eval.appearance_steps, lr: eval.appearance_lr, rays: eval.appearance_rays };
+            let latent = fit_appearance(model, split, frame, 0..width / 2, &options);
+            (latent.map_or(Appearance::Mean, |z| Appearance::Latent(Tensor::from_data(TensorData::new(z.clone(), [z.len()]), device))), width / 2..width)
+        }
+    };
+    let render = render_frame(model, split, frame, eval.chunk, device, &appearance);
+    let (psnr, ssim) = frame_quality_in(&render, split, frame, columns.clone());
+    FrameScore { render, psnr, ssim, columns }
+}
+
+/// Mean PSNR/SSIM over `count` frames evenly spaced through `split` (0 = all), each scored by
+/// [`score_frame`].
+pub fn validate(model: &SceneModel, split: &SceneSplit, count: usize, eval: &EvalSection, device: &Device) -> (f64, Option<f64>) {
     let n = split.frames.len();
     let k = if count == 0 { n } else { count.min(n) };
     let (mut p, mut s, mut s_count) = (0.0, 0.0, 0usize);
     for j in 0..k {
         let frame = j * n / k;
-        let (fp, fs) = frame_quality(&render_frame(model, split, frame, chunk, device), split, frame);
+        let score = score_frame(model, split, frame, eval, device);
+        let (fp, fs) = (score.psnr, score.ssim);
         p += fp;
         if let Some(fs) = fs {
             s += fs;
@@ -228,7 +285,8 @@ pub fn fit_scene(
         // Early termination costs a gradient-free density pass: run it while it pays (it culled
         // ≥ 20 % of the samples the last time) and probe every 8 steps otherwise.
         let early_stop = state.culled >= 0.2 || step % 8 == 0;
-        let out = state.model.forward(&cpu, &train_device, ngp.sample_budget, early_stop, Some(&mut state.rng));
+        let appearance = if step < config.model.wild.transient_warmup { Appearance::PerImageStatic } else { Appearance::PerImage };
+        let out = state.model.forward(&cpu, &train_device, ngp.sample_budget, early_stop, Some(&mut state.rng), &appearance);
         if early_stop {
             state.culled = 1.0 - out.samples as f64 / out.marched.max(1) as f64;
         }
@@ -273,7 +331,7 @@ pub fn fit_scene(
         let (val_psnr, val_ssim) = match val {
             Some(v) if validating => {
                 let e = Instant::now();
-                let (p, s) = validate(&state.model, v, config.eval.val_images, config.eval.chunk, device);
+                let (p, s) = validate(&state.model, v, config.eval.val_images, &config.eval, device);
                 eval_seconds += e.elapsed().as_secs_f64();
                 (Some(p), s)
             }
@@ -303,7 +361,7 @@ pub fn fit_scene(
     observer(SceneEvent::Checkpoint(&state));
     let e = Instant::now();
     let (final_psnr, final_ssim) = match val {
-        Some(v) => validate(&state.model, v, config.eval.val_images, config.eval.chunk, device),
+        Some(v) => validate(&state.model, v, config.eval.val_images, &config.eval, device),
         None => (last_psnr, None),
     };
     eval_seconds += e.elapsed().as_secs_f64();

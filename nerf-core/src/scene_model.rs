@@ -7,7 +7,7 @@ use nerf_data::{RayBatchCpu, SceneSplit};
 
 use crate::config::{ModelKind, RunConfig};
 use crate::renderer::RenderOutput;
-use crate::{NerfModel, NerfModelConfig, NgpModel, NgpModelConfig, NgpSizing, RayBatch, Rng};
+use crate::{Appearance, NerfModel, NerfModelConfig, NgpModel, NgpModelConfig, NgpSizing, RayBatch, Rng, TransientRender};
 
 /// A scene model.
 #[derive(Module, Debug)]
@@ -58,12 +58,29 @@ pub struct SceneOutput {
     pub samples: usize,
     /// Samples before early ray termination (NGP; equal to `samples` for NeRF).
     pub marched: usize,
+    /// NeRF-W's transient parts (training renders of a model with a transient head).
+    pub transient: Option<TransientRender>,
 }
 
 impl SceneOutput {
-    /// The loss: MSE of the render (plus the coarse pass's) against `target` `[rays, 3]`.
+    /// The loss against `target` `[rays, 3]`: the MSE of the render (plus the coarse
+    /// pass's); with a transient field NeRF-W's eq. 13,
+    /// `mean_r(‖C − Ĉ‖² / 2β̂² + ln β̂) + λ_u · mean(σ_τ)` (`ln β̂ = ½ ln β̂²`), times the
+    /// constant `2β_min²/3`: then at `β̂ = β_min` its data term is the MSE, so the gradients
+    /// keep their scale when the transient warm-up ends (unscaled they grow ~500×, and Adam's
+    /// second moments, still those of the MSE, turn that into steps that wreck the field:
+    /// measured on lego_100, train PSNR 17.6 → 11.9 dB at the switch). A constant factor
+    /// leaves the optimum the paper's.
     pub fn loss(&self, target: Tensor<2>) -> Tensor<1> {
         let mse = |r: &RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean();
+        if let Some(t) = &self.transient {
+            let rays = self.rays;
+            let squared = (self.render.rgb.clone() - target).powf_scalar(2.0).sum_dim(1).reshape([rays]); // [rays]
+            let beta = t.beta.clone();
+            let data = (squared / (beta.clone().powf_scalar(2.0) * 2.0)).mean() + beta.log().mean();
+            let scale = 2.0 * t.beta_min * t.beta_min / 3.0;
+            return (data + t.sigma.clone().mean() * t.density_weight) * scale;
+        }
         match &self.coarse {
             Some(c) => mse(&self.render) + mse(c),
             None => mse(&self.render),
@@ -72,9 +89,10 @@ impl SceneOutput {
 }
 
 impl SceneModel {
-    /// Renders a CPU batch on `device` (the model's). `sample_budget` (0 = every ray) and
-    /// `early_stop` (early ray termination) apply to NGP; `rng = Some` in training.
-    pub fn forward(&self, rays: &RayBatchCpu, device: &Device, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>) -> SceneOutput {
+    /// Renders a CPU batch on `device` (the model's). `sample_budget` (0 = every ray),
+    /// `early_stop` (early ray termination) and `appearance` (NeRF-W latents) apply to NGP;
+    /// `rng = Some` in training.
+    pub fn forward(&self, rays: &RayBatchCpu, device: &Device, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>, appearance: &Appearance) -> SceneOutput {
         match self {
             Self::Nerf(m) => {
                 let (batch, _) = RayBatch::from_cpu(rays, device);
@@ -82,15 +100,20 @@ impl SceneModel {
                 let count = |t: &Tensor<2>| t.dims().iter().product::<usize>();
                 let samples = count(&out.coarse_t) + out.fine_t.as_ref().map_or(0, count);
                 match out.fine {
-                    Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples },
-                    None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples },
+                    Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples, transient: None },
+                    None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples, transient: None },
                 }
             }
             Self::Ngp(m) => {
-                let out = m.forward(rays, sample_budget, early_stop, rng);
-                SceneOutput { render: out.render, coarse: None, rays: out.rays, samples: out.samples, marched: out.marched }
+                let out = m.forward(rays, sample_budget, early_stop, rng, appearance);
+                SceneOutput { render: out.render, coarse: None, rays: out.rays, samples: out.samples, marched: out.marched, transient: out.transient }
             }
         }
+    }
+
+    /// The appearance latents, if the model has them (NeRF-A/W).
+    pub fn appearance(&self) -> Option<&crate::LatentTable> {
+        self.ngp().and_then(|m| m.field.appearance.as_ref())
     }
 
     /// The NGP model, if this is one.

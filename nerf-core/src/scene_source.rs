@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use nerf_data::{DataError, LoadOptions, ProceduralScene, SceneFormat, SceneSplit, Split, load_scene};
+use nerf_data::{DataError, LoadOptions, ProceduralScene, SceneFormat, SceneSplit, Split, load_scene, make_wild};
 
 use crate::Background;
 use crate::config::{DataKind, DataSection};
@@ -29,13 +29,18 @@ pub fn load_options(data: &DataSection) -> LoadOptions {
     }
 }
 
-/// Loads `split` of the scene `data` describes. `image` data is not a scene.
+/// Loads `split` of the scene `data` describes, the training split made wild when
+/// `[data.wild] enabled` (val/test never are). `image` data is not a scene.
 pub fn load_scene_split(data: &DataSection, split: Split) -> Result<SceneSplit, DataError> {
     let options = load_options(data);
     let format = match data.kind {
         DataKind::Procedural => {
             let views = if split == Split::Train { data.views } else { data.val_views };
-            return Ok(ProceduralScene::default().split(split, views, data.image_size, options.background));
+            let mut scene = ProceduralScene::default().split(split, views, data.image_size, options.background);
+            if data.wild.enabled && split == Split::Train {
+                make_wild(&mut scene, &data.wild.options())?;
+            }
+            return Ok(scene);
         }
         DataKind::Blender => SceneFormat::Blender,
         DataKind::InstantNgp => SceneFormat::InstantNgp,
@@ -53,5 +58,9 @@ pub fn load_scene_split(data: &DataSection, split: Split) -> Result<SceneSplit, 
             message: format!("data.kind = \"{}\" needs data.path (the scene folder)", data.kind.name()),
         });
     }
-    load_scene(Path::new(&data.path), format, split, &options)
+    let mut scene = load_scene(Path::new(&data.path), format, split, &options)?;
+    if data.wild.enabled && split == Split::Train {
+        make_wild(&mut scene, &data.wild.options())?;
+    }
+    Ok(scene)
 }

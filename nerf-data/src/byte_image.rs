@@ -31,6 +31,21 @@ impl ByteImage {
         })
     }
 
+    /// Saves as an 8-bit PNG (RGB or RGBA as it is), atomically.
+    pub fn save_png(&self, path: &Path) -> Result<(), DataError> {
+        let encode = |message: String| DataError::Encode { path: path.to_path_buf(), message };
+        let (w, h) = (self.width as u32, self.height as u32);
+        let mut bytes = Vec::new();
+        let cursor = &mut std::io::Cursor::new(&mut bytes);
+        let written = match self.channels {
+            4 => image::RgbaImage::from_raw(w, h, self.data.clone()).map(|b| b.write_to(cursor, image::ImageFormat::Png)),
+            3 => image::RgbImage::from_raw(w, h, self.data.clone()).map(|b| b.write_to(cursor, image::ImageFormat::Png)),
+            _ => None,
+        };
+        written.ok_or_else(|| encode("pixel buffer does not match the image size".into()))?.map_err(|e| encode(e.to_string()))?;
+        crate::atomic_write(path, &bytes)
+    }
+
     /// Number of pixels.
     pub fn len(&self) -> usize {
         self.width * self.height

@@ -18,6 +18,7 @@ mod ray_sampler;
 mod rng;
 mod scene;
 mod scene_loader;
+mod wild;
 
 pub use atomic_file::{atomic_write, atomic_write_with};
 pub use blender::load_blender;
@@ -34,3 +35,4 @@ pub use ray_sampler::{BatchOptions, RayBatchCpu, camera_rays};
 pub use rng::Rng;
 pub use scene::{Aabb, Frame, LoadOptions, NdcSpace, SceneSplit, Split};
 pub use scene_loader::{SceneFormat, detect_format, load_scene};
+pub use wild::{Occluder, OccluderShape, WILD_STREAM, WildChange, WildManifest, WildOptions, make_wild, write_wild_blender};

@@ -19,6 +19,9 @@ pub struct RayBatchCpu {
     pub colors: Vec<f32>,
     /// `[n, 3]` the background each ray was composited on (the renderer must use the same)
     pub background: Vec<f32>,
+    /// `[n]` the frame of its split each ray comes from (0 for a novel camera): training
+    /// rays pick their image's appearance and transient latents by it (NeRF-W).
+    pub image: Vec<u32>,
 }
 
 impl RayBatchCpu {
@@ -30,6 +33,21 @@ impl RayBatchCpu {
     /// True for an empty batch.
     pub fn is_empty(&self) -> bool {
         self.near.is_empty()
+    }
+
+    /// Rays `start .. start + len` (clipped to the batch).
+    pub fn slice(&self, start: usize, len: usize) -> Self {
+        let end = (start + len).min(self.len());
+        let start = start.min(end);
+        Self {
+            origins: self.origins[start * 3..end * 3].to_vec(),
+            directions: self.directions[start * 3..end * 3].to_vec(),
+            near: self.near[start..end].to_vec(),
+            far: self.far[start..end].to_vec(),
+            colors: self.colors[start * 3..end * 3].to_vec(),
+            background: self.background[start * 3..end * 3].to_vec(),
+            image: self.image[start..end].to_vec(),
+        }
     }
 }
 
@@ -74,6 +92,7 @@ pub fn camera_rays(camera: &Camera, near: f32, far: f32, ndc: Option<&NdcSpace>,
             out.far.push(far);
             out.colors.extend_from_slice(&background);
             out.background.extend_from_slice(&background);
+            out.image.push(0);
         }
     }
     out
@@ -89,6 +108,7 @@ impl SceneSplit {
         out.far.push(self.far);
         out.colors.extend_from_slice(&f.image.rgb(pixel, background));
         out.background.extend_from_slice(&background);
+        out.image.push(frame as u32);
     }
 
     /// `n` random rays across all frames (uniform over pixels of the crop), seeded by `rng`.
@@ -120,6 +140,22 @@ impl SceneSplit {
         let mut out = RayBatchCpu::default();
         let total = self.frames[frame].image.len();
         for pixel in start..(start + len).min(total) {
+            self.push_ray(&mut out, frame, pixel, self.background);
+        }
+        out
+    }
+
+    /// `n` random rays of frame `frame` whose pixel column lies in `columns`, on the split's
+    /// background (NeRF-W's test-time latent is fitted on the left half of an image).
+    pub fn sample_frame_rays(&self, rng: &mut Rng, frame: usize, n: usize, columns: std::ops::Range<usize>) -> RayBatchCpu {
+        let mut out = RayBatchCpu::default();
+        let (w, h) = (self.frames[frame].image.width, self.frames[frame].image.height);
+        let (c0, c1) = (columns.start.min(w), columns.end.min(w));
+        if c1 <= c0 {
+            return out;
+        }
+        for _ in 0..n {
+            let pixel = rng.below(h) * w + c0 + rng.below(c1 - c0);
             self.push_ray(&mut out, frame, pixel, self.background);
         }
         out

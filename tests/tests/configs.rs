@@ -82,6 +82,33 @@ fn ngp_values_are_checked_naming_the_key() {
 }
 
 #[test]
+fn wild_values_are_checked_naming_the_key() {
+    let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
+    let cases = [
+        ("[model.wild]\ntransient_dim = 4\nbeta_min = 0.0\n", "`model.wild.beta_min`", "finite number > 0"),
+        ("[model.wild]\ntransient_dim = 4\ntransient_density_weight = -1.0\n", "`model.wild.transient_density_weight`", "≥ 0"),
+        ("[model.wild]\ntransient_dim = 4\ntransient_width = 0\n", "`model.wild.transient_width`", "at least 1"),
+        ("[data.wild]\nenabled = true\noccluded_fraction = 1.5\n", "`data.wild.occluded_fraction`", "must lie in [0, 1]"),
+        ("[data.wild]\nenabled = true\noccluder_size = [0.3, 0.1]\n", "`data.wild.occluder_size`", "0 < min ≤ max ≤ 1"),
+        ("[data.wild]\nenabled = true\ntone = -0.5\n", "`data.wild.tone`", "≥ 0"),
+        ("[eval]\nappearance = \"left-half\"\nappearance_rays = 0\n", "`eval.appearance_rays`", "at least 1"),
+    ];
+    for (extra, key, needle) in cases {
+        let e = load_config_str(&format!("{ngp}{extra}"), "w.toml", &[]).expect_err(extra);
+        assert!(matches!(e, ConfigError::Invalid { .. }), "{extra}: {e}");
+        let text = e.to_string();
+        assert!(text.contains(key) && text.contains(needle), "{extra}: {text}");
+    }
+    // Latents exist on the ngp model only.
+    let nerf = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"nerf\"\n[model.wild]\ntransient_dim = 4\n";
+    let e = load_config_str(nerf, "w.toml", &[]).expect_err("nerf + transient");
+    assert!(e.to_string().contains("`model.wild.transient_dim`") && e.to_string().contains("model.kind = \"ngp\""), "{e}");
+    let e = load_config_str(ngp, "w.toml", &["eval.appearance=\"right-half\"".into()]).expect_err("bad protocol");
+    assert!(e.to_string().contains("eval.appearance"), "{e}");
+    load_config_str(&format!("{ngp}[data.wild]\nenabled = true\n[model.wild]\nappearance_dim = 8\ntransient_dim = 8\n"), "w.toml", &[]).expect("a valid NeRF-W config");
+}
+
+#[test]
 fn the_reference_names_every_key() {
     let doc = std::fs::read_to_string(repo_root().join("configs/README.md")).expect("configs/README.md");
     fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {

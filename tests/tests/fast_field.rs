@@ -231,7 +231,7 @@ fn ngp_probe(backend: Backend) -> (Vec<f32>, Vec<f32>) {
     let device = nerf_cli::backend::device(backend).autodiff();
     let model = shape.init(&device);
     let rays = train.image_rays(0, 300, 200);
-    let out = model.forward(&rays, 0, true, None);
+    let out = model.forward(&rays, 0, true, None, &nerf_core::Appearance::Mean);
     let target = Tensor::<2>::from_data(TensorData::new(rays.colors.clone(), [rays.len(), 3]), &device);
     let loss = (out.render.rgb.clone() - target).powf_scalar(2.0).mean();
     let grads = loss.backward();

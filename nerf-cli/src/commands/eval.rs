@@ -1,11 +1,11 @@
-//! `nerf-cli eval --run RUN_DIR [--split val|test] [--data PATH] [--out FILE.json]`
+//! `nerf-cli eval --run RUN_DIR [--split val|test] [--data PATH] [--out FILE.json] [--appearance mean|left-half]`
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{ModelKind, load_config};
+use nerf_core::config::{EvalAppearance, ModelKind, load_config};
 use nerf_core::scene_source::load_scene_split;
-use nerf_core::{frame_quality, image_quality, render_frame, render_image};
+use nerf_core::{image_quality, render_image, score_frame};
 use nerf_data::Split;
 use serde::{Deserialize, Serialize};
 
@@ -26,6 +26,11 @@ pub struct EvalArgs {
     /// Where to write the JSON (default: RUN_DIR/eval-<split>.json); it is printed too.
     #[arg(long, value_name = "FILE.json")]
     pub out: Option<PathBuf>,
+    /// NeRF-W models: score with the mean appearance latent (every pixel), or with a latent
+    /// fitted on each image's left half, scoring the right half (default: the config's
+    /// eval.appearance).
+    #[arg(long, value_parser = ["mean", "left-half"])]
+    pub appearance: Option<String>,
 }
 
 /// One image's scores.
@@ -44,6 +49,10 @@ pub struct EvalReport {
     pub ssim: Option<f64>,
     pub images: Vec<ImageScore>,
     pub seconds: f64,
+    /// `"mean"` (every pixel scored) or `"left-half"` (latent fitted on the left half, the
+    /// right half scored).
+    #[serde(default)]
+    pub appearance: String,
 }
 
 fn file_name(name: &str) -> String {
@@ -55,6 +64,9 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     let mut config = load_config(&args.run.join("config.toml"), &[])?.config;
     if let Some(d) = &args.data {
         config.data.path = d.display().to_string();
+    }
+    if let Some(a) = &args.appearance {
+        config.eval.appearance = if a == "left-half" { EvalAppearance::LeftHalf } else { EvalAppearance::Mean };
     }
     let split = Split::parse(&args.split).with_context(|| format!("unknown split {}", args.split))?;
     let device = backend::usable_device(config.backend)?;
@@ -71,13 +83,14 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
             images.push(ImageScore { name: "image".into(), psnr, ssim });
         }
         ModelKind::Nerf | ModelKind::Ngp => {
-            let (model, _) = load_scene_model(&args.run, &config, &device)?;
+            // The left-half latent fit differentiates through the (frozen) model.
+            let model_device = if config.eval.appearance == EvalAppearance::LeftHalf { device.clone().autodiff() } else { device.clone() };
+            let (model, _) = load_scene_model(&args.run, &config, &model_device)?;
             let scene = load_scene_split(&config.data, split)?;
             for (i, frame) in scene.frames.iter().enumerate() {
-                let render = render_frame(&model, &scene, i, config.eval.chunk, &device);
-                let (psnr, ssim) = frame_quality(&render, &scene, i);
-                render.rgb.save_png(&out_dir.join(format!("{}.png", file_name(&frame.name))))?;
-                images.push(ImageScore { name: frame.name.clone(), psnr, ssim });
+                let score = score_frame(&model, &scene, i, &config.eval, &device);
+                score.render.rgb.save_png(&out_dir.join(format!("{}.png", file_name(&frame.name))))?;
+                images.push(ImageScore { name: frame.name.clone(), psnr: score.psnr, ssim: score.ssim });
             }
         }
     }
@@ -88,7 +101,11 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     let psnr = images.iter().map(|i| i.psnr).sum::<f64>() / n;
     let ssims: Vec<f64> = images.iter().filter_map(|i| i.ssim).collect();
     let ssim = (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64);
-    let report = EvalReport { split: split.name().into(), psnr, ssim, images, seconds: started.elapsed().as_secs_f64() };
+    let appearance = match config.eval.appearance {
+        EvalAppearance::Mean => "mean",
+        EvalAppearance::LeftHalf => "left-half",
+    };
+    let report = EvalReport { split: split.name().into(), psnr, ssim, images, seconds: started.elapsed().as_secs_f64(), appearance: appearance.into() };
     let text = serde_json::to_string_pretty(&report)?;
     let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("eval-{}.json", split.name())));
     nerf_data::atomic_write(&out, text.as_bytes())?;

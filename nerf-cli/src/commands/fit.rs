@@ -183,6 +183,16 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
     run.write("config.toml", config.to_toml().as_bytes())?;
     let shape = SceneModelConfig::from_run(config, &train);
     let params = shape.init(&device).num_params();
+    if let Some(m) = resume.as_ref().and_then(|s| s.model.ngp()) {
+        let images = m.config.field.wild.images;
+        if images > 0 && images != train.frames.len() {
+            bail!(
+                "the checkpoint has NeRF-W latents for {images} training images but {} has {}; resume with the same scene",
+                train.source.display(),
+                train.frames.len()
+            );
+        }
+    }
     if !quiet {
         eprintln!(
             "{} train frames ({} rays, {:.1} MiB), {} params ({:.1} MiB with Adam's moments)",
@@ -192,6 +202,16 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
             params,
             params as f64 * 12.0 / (1024.0 * 1024.0)
         );
+        if config.data.wild.enabled {
+            let w = &config.data.wild;
+            eprintln!(
+                "data.wild: the {} training images are changed (seed {}, exposure ±{} stops, occluders in ~{:.0} %); val/test are not",
+                train.frames.len(),
+                w.seed,
+                w.exposure_stops,
+                100.0 * w.occluded_fraction
+            );
+        }
         if let SceneModelConfig::Ngp(c, Some(s)) = &shape {
             eprintln!(
                 "ngp: scene box spans {:.0} px; hash {} levels × {} features, 2^{} rows max, resolution {}..{}; \

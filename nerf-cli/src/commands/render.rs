@@ -5,7 +5,9 @@
 //! elevation, "up" being their mean up vector; `spiral` is the LLFF path of the NeRF code
 //! (two turns around the recentred average camera, radii = the 90th percentile of the camera
 //! offsets, looking at the focus depth `1 / (0.25/close + 0.75/inf)`); `split:NAME` renders the
-//! cameras of a split. Depth images map `[near, far]` to white … black.
+//! cameras of a split. Depth images map `[near, far]` to white … black. NeRF-W models render
+//! `split:train` with each image's own latents and transient field (also written alone as
+//! `static_*.png` and `transient_*.png`), every other camera with the mean appearance.
 
 use std::path::PathBuf;
 
@@ -13,7 +15,7 @@ use anyhow::{Context, Result, bail};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
 use nerf_core::config::load_config;
-use nerf_core::render_batch;
+use nerf_core::{Appearance, render_batch};
 use nerf_core::scene_source::load_scene_split;
 use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, look_at};
 
@@ -139,10 +141,23 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let model = &model;
     let background = reference.background;
     let (near, far) = (reference.near, reference.far);
+    // Training cameras render with their own image's latents (and NeRF-W's transient field,
+    // saved apart as static_*.png and transient_*.png); novel cameras with the mean latent.
+    let per_image = other_split.as_ref().is_some_and(|s| s.split == Split::Train);
     let mut gif_frames = Vec::with_capacity(cameras.len());
     for (i, cam) in cameras.iter().enumerate() {
-        let rays = camera_rays(cam, near, far, reference.ndc.as_ref(), background);
-        let r = render_batch(model, &rays, cam.width, cam.height, config.eval.chunk, &device);
+        let mut rays = camera_rays(cam, near, far, reference.ndc.as_ref(), background);
+        let appearance = if per_image {
+            rays.image.iter_mut().for_each(|im| *im = i as u32);
+            Appearance::PerImage
+        } else {
+            Appearance::Mean
+        };
+        let r = render_batch(model, &rays, cam.width, cam.height, config.eval.chunk, &device, &appearance);
+        if let Some(layers) = &r.layers {
+            layers.static_rgb.save_png(&out.join(format!("static_{i:03}.png")))?;
+            layers.transient_rgb.save_png(&out.join(format!("transient_{i:03}.png")))?;
+        }
         r.rgb.save_png(&out.join(format!("rgb_{i:03}.png")))?;
         grey(&r.depth, near, far, cam.width, cam.height, true).save_png(&out.join(format!("depth_{i:03}.png")))?;
         grey(&r.opacity, 0.0, 1.0, cam.width, cam.height, false).save_png(&out.join(format!("opacity_{i:03}.png")))?;

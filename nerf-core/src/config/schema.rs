@@ -115,6 +115,62 @@ pub struct DataSection {
     /// Procedural scene: training views (val/test get `val_views`).
     pub views: usize,
     pub val_views: usize,
+    /// A seeded "wild" transform of the training images (NeRF in the Wild experiments).
+    pub wild: WildSection,
+}
+
+/// `[data.wild]`: per-image exposure, white balance and tone changes, and striped occluders
+/// pasted into some **training** images (val/test are never changed). The transform is
+/// `nerf_data::WildChange` (documented there); `nerf-cli wild` writes the same data to disk.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WildSection {
+    pub enabled: bool,
+    /// Seeds the transform (independent of the run's `seed`).
+    pub seed: u64,
+    /// Probability that a training image gets occluders.
+    pub occluded_fraction: f32,
+    /// Occluders per occluded image: 1 ..= this.
+    pub max_occluders: usize,
+    /// Occluder half-size range, fractions of the image's smaller side.
+    pub occluder_size: [f32; 2],
+    /// Exposure gain 2^u, u ~ U(−stops, stops).
+    pub exposure_stops: f32,
+    /// Per-channel gain exp(u), u ~ U(−white_balance, white_balance).
+    pub white_balance: f32,
+    /// Gamma exp(u), u ~ U(−ln(1 + tone), ln(1 + tone)).
+    pub tone: f32,
+}
+
+impl Default for WildSection {
+    fn default() -> Self {
+        let o = nerf_data::WildOptions::default();
+        Self {
+            enabled: false,
+            seed: o.seed,
+            occluded_fraction: o.occluded_fraction,
+            max_occluders: o.max_occluders,
+            occluder_size: o.occluder_size,
+            exposure_stops: o.exposure_stops,
+            white_balance: o.white_balance,
+            tone: o.tone,
+        }
+    }
+}
+
+impl WildSection {
+    /// The generator's options.
+    pub fn options(&self) -> nerf_data::WildOptions {
+        nerf_data::WildOptions {
+            seed: self.seed,
+            occluded_fraction: self.occluded_fraction,
+            max_occluders: self.max_occluders,
+            occluder_size: self.occluder_size,
+            exposure_stops: self.exposure_stops,
+            white_balance: self.white_balance,
+            tone: self.tone,
+        }
+    }
 }
 
 impl Default for DataSection {
@@ -132,6 +188,7 @@ impl Default for DataSection {
             ndc: true,
             views: 24,
             val_views: 8,
+            wild: WildSection::default(),
         }
     }
 }
@@ -332,6 +389,45 @@ pub struct ModelSection {
     pub encoding: EncodingSection,
     pub nerf: NerfSection,
     pub ngp: NgpSection,
+    pub wild: WildModelSection,
+}
+
+/// `[model.wild]`: NeRF in the Wild (Martin-Brualla et al. 2021) on the `ngp` model. A
+/// per-training-image appearance latent feeds the colour MLP only (NeRF-A); a transient head
+/// gives each training image its own density, colour and uncertainty β (NeRF-W). Both off by
+/// default (0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WildModelSection {
+    /// Appearance latent size (the paper: 48; 0 = none).
+    pub appearance_dim: usize,
+    /// Transient latent size (the paper: 16; 0 = no transient head).
+    pub transient_dim: usize,
+    /// The transient MLP: hidden units and layers.
+    pub transient_width: usize,
+    pub transient_depth: usize,
+    /// β_min added to the rendered uncertainty (the paper: 0.03).
+    pub beta_min: f32,
+    /// λ_u on the mean transient density (the paper: 0.01).
+    pub transient_density_weight: f32,
+    /// Training steps with the static field alone (plain MSE) before the transient field and
+    /// the β-weighted loss start: without it the fresh transient fog and a large β̂ win
+    /// before any geometry forms (see `transient_head`).
+    pub transient_warmup: usize,
+}
+
+impl Default for WildModelSection {
+    fn default() -> Self {
+        Self {
+            appearance_dim: 0,
+            transient_dim: 0,
+            transient_width: 64,
+            transient_depth: 2,
+            beta_min: 0.03,
+            transient_density_weight: 0.01,
+            transient_warmup: 100,
+        }
+    }
 }
 
 impl Default for ModelSection {
@@ -345,6 +441,7 @@ impl Default for ModelSection {
             encoding: EncodingSection::default(),
             nerf: NerfSection::default(),
             ngp: NgpSection::default(),
+            wild: WildModelSection::default(),
         }
     }
 }
@@ -462,11 +559,39 @@ pub struct EvalSection {
     /// Also validate once training time (seconds, validation excluded) passes each of these
     /// (ascending): the bench's log-spaced evaluation points.
     pub at_seconds: Vec<f64>,
+    /// Which appearance latent scores a held-out image (models with `[model.wild]`
+    /// appearance): `"mean"` or `"left-half"` (NeRF-W's protocol).
+    pub appearance: EvalAppearance,
+    /// `"left-half"`: Adam steps and learning rate of the latent fit, rays per step.
+    pub appearance_steps: usize,
+    pub appearance_lr: f64,
+    pub appearance_rays: usize,
+}
+
+/// `[eval] appearance`
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum EvalAppearance {
+    /// The mean of the training images' latents; every pixel is scored.
+    #[default]
+    Mean,
+    /// A latent fitted (model frozen) on the left half of each image, which is then scored on
+    /// its right half only; models without latents are scored on the right half too.
+    LeftHalf,
 }
 
 impl Default for EvalSection {
     fn default() -> Self {
-        Self { every: 250, val_images: 2, chunk: 4096, at_seconds: Vec::new() }
+        Self {
+            every: 250,
+            val_images: 2,
+            chunk: 4096,
+            at_seconds: Vec::new(),
+            appearance: EvalAppearance::Mean,
+            appearance_steps: 64,
+            appearance_lr: 0.05,
+            appearance_rays: 1024,
+        }
     }
 }
 

@@ -104,6 +104,39 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
         }
     }
+    let w = &c.model.wild;
+    if (w.appearance_dim > 0 || w.transient_dim > 0) && c.model.kind != crate::config::ModelKind::Ngp {
+        let key = if w.appearance_dim > 0 { "model.wild.appearance_dim" } else { "model.wild.transient_dim" };
+        return Err(bad(key, format!("NeRF-W latents are built on the ngp model; set model.kind = \"ngp\" (it is \"{}\")", c.model.kind.name())));
+    }
+    if w.transient_dim > 0 {
+        at_least("model.wild.transient_width", w.transient_width, 1)?;
+        at_least("model.wild.transient_depth", w.transient_depth, 1)?;
+        positive("model.wild.beta_min", f64::from(w.beta_min))?;
+        if !(w.transient_density_weight.is_finite() && w.transient_density_weight >= 0.0) {
+            return Err(bad("model.wild.transient_density_weight", format!("{} must be finite and ≥ 0", w.transient_density_weight)));
+        }
+    }
+    let d = &c.data.wild;
+    if d.enabled {
+        if !(0.0..=1.0).contains(&d.occluded_fraction) {
+            return Err(bad("data.wild.occluded_fraction", format!("{} must lie in [0, 1]", d.occluded_fraction)));
+        }
+        at_least("data.wild.max_occluders", d.max_occluders, 1)?;
+        let [lo, hi] = d.occluder_size;
+        if !(lo > 0.0 && lo <= hi && hi <= 1.0) {
+            return Err(bad("data.wild.occluder_size", format!("{:?} must be [min, max] with 0 < min ≤ max ≤ 1", d.occluder_size)));
+        }
+        for (key, v) in [("data.wild.exposure_stops", d.exposure_stops), ("data.wild.white_balance", d.white_balance), ("data.wild.tone", d.tone)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(key, format!("{v} must be finite and ≥ 0")));
+            }
+        }
+    }
+    if c.eval.appearance == super::schema::EvalAppearance::LeftHalf {
+        at_least("eval.appearance_rays", c.eval.appearance_rays, 1)?;
+        positive("eval.appearance_lr", c.eval.appearance_lr)?;
+    }
     if c.model.kind.is_scene() {
         at_least("train.batch_size", c.train.batch_size, 1)?;
         at_least("eval.chunk", c.eval.chunk, 1)?;

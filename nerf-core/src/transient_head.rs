@@ -1,0 +1,56 @@
+//! NeRF-W's transient head: an image-dependent field with its own density, colour and
+//! uncertainty, fed the position's hash features and the image's transient latent.
+//!
+//! `[h(x), ℓ_τ] → MLP(width × depth) → [a, b₁..b₃, e]`, `σ_τ = softplus(a + TRANSIENT_DENSITY_SHIFT)`,
+//! `c_τ = sigmoid(b)`, `β = softplus(e)` (the paper's activations; `β_min` is added after
+//! compositing, see `render_packed_wild`).
+//!
+//! The shift: the paper's transient field starts as dense as its static one, which next to a
+//! NeRF-W coarse model (static, plain MSE) is harmless. Here there is one field and no coarse
+//! pass, and at `softplus(0) ≈ 0.69` through a 3-unit box the fresh transient is ~85 %
+//! opaque, so the loss is minimised by fog with a large β̂ and the static field never forms
+//! (measured: 10 dB on the procedural scene, where the shifted head reaches the plain model's
+//! PSNR). Shifted, a fresh transient is ~5 % opaque and grows only where the static field
+//! keeps failing.
+
+use burn::prelude::*;
+use burn::tensor::activation::{sigmoid, softplus};
+
+use crate::renderer::TransientSamples;
+use crate::{Activation, LatentTable, Mlp, MlpConfig, OutputActivation};
+
+/// Added to the transient density's pre-activation (`softplus(−4) ≈ 0.018`).
+pub const TRANSIENT_DENSITY_SHIFT: f32 = -4.0;
+
+/// The transient head.
+#[derive(Module, Debug)]
+pub struct TransientHead {
+    pub latents: LatentTable,
+    pub mlp: Mlp,
+}
+
+impl TransientHead {
+    /// A head for `images` training images on `features`-dimensional position features.
+    pub fn new(features: usize, images: usize, dim: usize, width: usize, depth: usize, seed: u64, device: &Device) -> Self {
+        let mlp = MlpConfig::new(features + dim, 5)
+            .with_width(width)
+            .with_depth(depth)
+            .with_activation(Activation::Relu)
+            .with_output_activation(OutputActivation::None)
+            .with_seed(seed)
+            .init(device);
+        Self { latents: LatentTable::new(images, dim, seed.wrapping_add(1), device), mlp }
+    }
+
+    /// # Shapes
+    /// - `features`: `[n, F]` position features; `images`: `n` image indices
+    pub fn forward(&self, features: Tensor<2>, images: &[i32]) -> TransientSamples {
+        let n = images.len();
+        let out = self.mlp.forward(Tensor::cat(vec![features, self.latents.rows(images)], 1)); // [n, 5]
+        TransientSamples {
+            sigma: softplus(out.clone().narrow(1, 0, 1) + TRANSIENT_DENSITY_SHIFT, 1.0).reshape([n]),
+            rgb: sigmoid(out.clone().narrow(1, 1, 3)),
+            beta: softplus(out.narrow(1, 4, 1), 1.0).reshape([n]),
+        }
+    }
+}
