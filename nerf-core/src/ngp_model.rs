@@ -184,11 +184,11 @@ pub struct TransientRender {
     pub beta: Tensor<1>,
     /// `[samples]` transient densities (their mean is regularised).
     pub sigma: Tensor<1>,
-    pub static_only: RenderOutput,
-    pub transient_only: RenderOutput,
-    /// λ_u and β_min of the config.
+    /// Each field alone (renders only: `forward` without `rng`).
+    pub static_only: Option<RenderOutput>,
+    pub transient_only: Option<RenderOutput>,
+    /// λ_u of the config.
     pub density_weight: f32,
-    pub beta_min: f32,
 }
 
 /// How much of the grid and the hash table the scene uses (reported at the end of a fit).
@@ -248,9 +248,11 @@ impl NgpModel {
     /// rendering only the first rays (0 = all rays); `early_stop` runs the gradient-free
     /// density pass for early ray termination (when the config's `early_stop > 0`; it sees the
     /// static density only). `appearance` picks the NeRF-W latents ([`Appearance::PerImage`]
-    /// reads `rays.image`, which must index training images).
+    /// reads `rays.image`, which must index training images). Without `rng` (a render, not a
+    /// training step) a NeRF-W render also composites each field alone.
     pub fn forward(&self, rays: &RayBatchCpu, sample_budget: usize, early_stop: bool, rng: Option<&mut Rng>, appearance: &Appearance) -> NgpOutput {
         let device = self.field.position_encoding.table.device();
+        let rendering = rng.is_none();
         let marched = self.march(rays, sample_budget, rng);
         let n_rays = marched.rays();
         let marched_count = marched.len();
@@ -283,14 +285,13 @@ impl NgpModel {
             }
             Some(tr) => {
                 let w = &self.config.field.wild;
-                let r = render_packed_wild(out.sigma, out.rgb, &tr, w.beta_min, &packed.ray_start, &packed.t, &packed.delta, background);
+                let r = render_packed_wild(out.sigma, out.rgb, &tr, w.beta_min, rendering, &packed.ray_start, &packed.t, &packed.delta, background);
                 let transient = TransientRender {
                     beta: r.beta,
                     sigma: tr.sigma,
                     static_only: r.static_only,
                     transient_only: r.transient_only,
                     density_weight: w.transient_density_weight,
-                    beta_min: w.beta_min,
                 };
                 NgpOutput { render: r.full, rays: n_rays, marched: marched_count, samples: packed.len(), transient: Some(transient) }
             }

@@ -190,10 +190,10 @@ pub struct WildRender {
     pub full: RenderOutput,
     /// `[rays]` the rendered uncertainty `β̂ = Σ Tᵢ α(σ_τ,ᵢδᵢ) βᵢ + β_min`.
     pub beta: Tensor<1>,
-    /// The static field alone (what novel views show).
-    pub static_only: RenderOutput,
-    /// The transient field alone, on the background.
-    pub transient_only: RenderOutput,
+    /// The static field alone (what novel views show), when `layers` was asked for.
+    pub static_only: Option<RenderOutput>,
+    /// The transient field alone, on the background, when `layers` was asked for.
+    pub transient_only: Option<RenderOutput>,
 }
 
 /// NeRF-W's composite (Martin-Brualla et al. 2021, eqs. 8 and 10) of a static and a transient
@@ -205,7 +205,8 @@ pub struct WildRender {
 /// - `β̂ = Σ w_τ β + β_min`.
 ///
 /// With `σ_τ = 0` everything but β̂ is [`render_packed`] of the static field. Optical depths
-/// are clamped as in [`compositing_weights`].
+/// are clamped as in [`compositing_weights`]. `layers` also composites each field alone
+/// (for renders; training does not need them).
 ///
 /// # Shapes
 /// - `sigma`: `[samples]`, `rgb`: `[samples, 3]`; `transient` the same
@@ -215,6 +216,7 @@ pub fn render_packed_wild(
     rgb: Tensor<2>,
     transient: &TransientSamples,
     beta_min: f32,
+    layers: bool,
     ray_start: &[usize],
     t: &[f32],
     delta: &[f32],
@@ -227,9 +229,10 @@ pub fn render_packed_wild(
     let rgb_s = layout.colour(rgb);
     let rgb_t = layout.colour(transient.rgb.clone());
     let beta = layout.scalar(transient.beta.clone());
-    let static_only = composite(compositing_weights(sigma_s.clone(), layout.delta.clone()), rgb_s.clone(), layout.t.clone(), background.clone());
-    let transient_only =
-        composite(compositing_weights(sigma_t.clone(), layout.delta.clone()), rgb_t.clone(), layout.t.clone(), background.clone());
+    let alone = |sigma: &Tensor<2>, rgb: &Tensor<3>| {
+        layers.then(|| composite(compositing_weights(sigma.clone(), layout.delta.clone()), rgb.clone(), layout.t.clone(), background.clone()))
+    };
+    let (static_only, transient_only) = (alone(&sigma_s, &rgb_s), alone(&sigma_t, &rgb_t));
     let tau_s = (sigma_s.clamp_min(0.0) * layout.delta.clone()).clamp_max(MAX_OPTICAL_DEPTH); // [rays, width]
     let tau_t = (sigma_t.clamp_min(0.0) * layout.delta.clone()).clamp_max(MAX_OPTICAL_DEPTH);
     let inclusive = (tau_s.clone() + tau_t.clone()).cumsum(1);

@@ -124,9 +124,9 @@ pub fn render_batch(model: &SceneModel, rays: &RayBatchCpu, width: usize, height
         rgb.extend(colours(best.rgb.clone()));
         depth.extend(values(best.depth.clone().unsqueeze_dim::<2>(1)));
         opacity.extend(values(best.opacity.clone().unsqueeze_dim::<2>(1)));
-        if let Some(t) = &out.transient {
-            static_rgb.extend(colours(t.static_only.rgb.clone()));
-            transient_rgb.extend(colours(t.transient_only.rgb.clone()));
+        if let Some((s, t)) = out.transient.as_ref().and_then(|t| t.static_only.as_ref().zip(t.transient_only.as_ref())) {
+            static_rgb.extend(colours(s.rgb.clone()));
+            transient_rgb.extend(colours(t.rgb.clone()));
         }
         start += len;
     }

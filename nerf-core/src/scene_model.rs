@@ -65,12 +65,7 @@ pub struct SceneOutput {
 impl SceneOutput {
     /// The loss against `target` `[rays, 3]`: the MSE of the render (plus the coarse
     /// pass's); with a transient field NeRF-W's eq. 13,
-    /// `mean_r(‖C − Ĉ‖² / 2β̂² + ln β̂) + λ_u · mean(σ_τ)` (`ln β̂ = ½ ln β̂²`), times the
-    /// constant `2β_min²/3`: then at `β̂ = β_min` its data term is the MSE, so the gradients
-    /// keep their scale when the transient warm-up ends (unscaled they grow ~500×, and Adam's
-    /// second moments, still those of the MSE, turn that into steps that wreck the field:
-    /// measured on lego_100, train PSNR 17.6 → 11.9 dB at the switch). A constant factor
-    /// leaves the optimum the paper's.
+    /// `mean_r(‖C − Ĉ‖² / 2β̂² + ln β̂) + λ_u · mean(σ_τ)` (`ln β̂ = ½ ln β̂²`).
     pub fn loss(&self, target: Tensor<2>) -> Tensor<1> {
         let mse = |r: &RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean();
         if let Some(t) = &self.transient {
@@ -78,8 +73,7 @@ impl SceneOutput {
             let squared = (self.render.rgb.clone() - target).powf_scalar(2.0).sum_dim(1).reshape([rays]); // [rays]
             let beta = t.beta.clone();
             let data = (squared / (beta.clone().powf_scalar(2.0) * 2.0)).mean() + beta.log().mean();
-            let scale = 2.0 * t.beta_min * t.beta_min / 3.0;
-            return (data + t.sigma.clone().mean() * t.density_weight) * scale;
+            return data + t.sigma.clone().mean() * t.density_weight;
         }
         match &self.coarse {
             Some(c) => mse(&self.render) + mse(c),

@@ -5,13 +5,11 @@
 //! `c_τ = sigmoid(b)`, `β = softplus(e)` (the paper's activations; `β_min` is added after
 //! compositing, see `render_packed_wild`).
 //!
-//! The shift: the paper's transient field starts as dense as its static one, which next to a
-//! NeRF-W coarse model (static, plain MSE) is harmless. Here there is one field and no coarse
-//! pass, and at `softplus(0) ≈ 0.69` through a 3-unit box the fresh transient is ~85 %
-//! opaque, so the loss is minimised by fog with a large β̂ and the static field never forms
-//! (measured: 10 dB on the procedural scene, where the shifted head reaches the plain model's
-//! PSNR). Shifted, a fresh transient is ~5 % opaque and grows only where the static field
-//! keeps failing.
+//! The shift: through a 3-unit box at `softplus(0) ≈ 0.69` a fresh transient is ~85 % opaque
+//! and hides the static field; at `softplus(−4) ≈ 0.018` it is ~5 % opaque and has to grow
+//! where the static field keeps failing. The shift alone does not stop the transient from
+//! taking over at the start (measured on the procedural scene with β_min = 0.03: 10.2 dB with
+//! or without it); the static-only warm-up (`model.wild.transient_warmup`) does (21.3 dB).
 
 use burn::prelude::*;
 use burn::tensor::activation::{sigmoid, softplus};

@@ -78,7 +78,7 @@ fn wild_probe(backend: Backend, x: &Inputs, sigma_t: &[f32]) -> WildProbe {
     let beta = t1(&x.beta).require_grad();
     let transient = TransientSamples { sigma: st.clone(), rgb: t2(&x.rgb_t), beta: beta.clone() };
     let bg = t2(&BG.repeat(4));
-    let out = render_packed_wild(t1(&x.sigma), t2(&x.rgb), &transient, BETA_MIN, &RAY_START, &x.t, &x.delta, bg);
+    let out = render_packed_wild(t1(&x.sigma), t2(&x.rgb), &transient, BETA_MIN, true, &RAY_START, &x.t, &x.delta, bg);
     let w = t2(&(0..12).map(|i| 0.5 + 0.1 * i as f32).collect::<Vec<_>>());
     let grads = ((out.full.rgb.clone() * w).sum() + out.beta.clone().sum()).backward();
     WildProbe {
@@ -86,7 +86,7 @@ fn wild_probe(backend: Backend, x: &Inputs, sigma_t: &[f32]) -> WildProbe {
         beta: tensor_values(out.beta),
         depth: tensor_values(out.full.depth),
         opacity: tensor_values(out.full.opacity),
-        static_rgb: tensor_values(out.static_only.rgb),
+        static_rgb: tensor_values(out.static_only.expect("layers").rgb),
         d_sigma_t: tensor_values(st.grad(&grads).expect("σ_τ gradient")),
         d_beta: tensor_values(beta.grad(&grads).expect("β gradient")),
     }
@@ -205,7 +205,7 @@ fn a_latent_fitted_on_the_left_half_recovers_the_appearance_on_the_right_half() 
     let device = Device::flex();
     let train = load_scene_split(&config.data, Split::Train).expect("train");
     let model = SceneModelConfig::from_run(&config, &train).init(&device.clone().autodiff());
-    let z_star: Vec<f32> = (0..8).map(|k| if k % 2 == 0 { 1.5 } else { -1.5 }).collect();
+    let z_star: Vec<f32> = (0..8).map(|k| if k % 2 == 0 { 4.0 } else { -4.0 }).collect();
     let target = rendered_copy(&model, &val, &Appearance::Latent(Tensor::from_data(TensorData::new(z_star.clone(), [8]), &device)), &device);
     let w = target.frames[0].image.width;
     let fit = LatentFit { steps: 60, lr: 0.05, rays: 512 };
@@ -214,8 +214,9 @@ fn a_latent_fitted_on_the_left_half_recovers_the_appearance_on_the_right_half() 
     let fitted = score(&Appearance::Latent(Tensor::from_data(TensorData::new(z.clone(), [8]), &device)));
     let mean = score(&Appearance::Mean);
     eprintln!("right half: mean latent {mean:.2} dB, fitted {fitted:.2} dB; z = {z:?}");
-    assert!(fitted > mean + 6.0, "fitted {fitted} dB vs mean {mean} dB");
-    assert!(fitted > 35.0, "fitted {fitted} dB");
+    // Measured: mean latent 30.92 dB, fitted 52.95 dB (flex).
+    assert!(fitted > mean + 10.0, "fitted {fitted} dB vs mean {mean} dB");
+    assert!(fitted > 40.0, "fitted {fitted} dB");
     // Reproducible: the same fit again gives the same latent.
     assert_eq!(fit_appearance(&model, &target, 0, 0..w / 2, &fit), Some(z));
     // A model without latents has nothing to fit.

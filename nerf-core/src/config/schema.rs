@@ -406,13 +406,15 @@ pub struct WildModelSection {
     /// The transient MLP: hidden units and layers.
     pub transient_width: usize,
     pub transient_depth: usize,
-    /// β_min added to the rendered uncertainty (the paper: 0.03).
+    /// β_min added to the rendered uncertainty: the colour error below which a pixel is not
+    /// treated as transient (the paper: 0.03; measured too low for CPU budgets, see
+    /// configs/README.md).
     pub beta_min: f32,
     /// λ_u on the mean transient density (the paper: 0.01).
     pub transient_density_weight: f32,
     /// Training steps with the static field alone (plain MSE) before the transient field and
-    /// the β-weighted loss start: without it the fresh transient fog and a large β̂ win
-    /// before any geometry forms (see `transient_head`).
+    /// the β-weighted loss start: without it the fresh transient fog and a large β̂ won before
+    /// any geometry formed (measured with β_min = 0.03, see `transient_head`).
     pub transient_warmup: usize,
 }
 
@@ -423,7 +425,7 @@ impl Default for WildModelSection {
             transient_dim: 0,
             transient_width: 64,
             transient_depth: 2,
-            beta_min: 0.03,
+            beta_min: 0.2,
             transient_density_weight: 0.01,
             transient_warmup: 100,
         }
