@@ -28,7 +28,7 @@ pub struct LatentFit {
 
 /// Fits an appearance latent to the pixels of frame `frame` of `split` in `columns`, the model
 /// frozen. `None` when the model has no appearance latents. `model` must live on an autodiff
-/// device (the trainer's model, or one loaded with `load_scene_checkpoint`).
+/// device (the trainer's model, or one loaded on `device.autodiff()`).
 pub fn fit_appearance(model: &SceneModel, split: &SceneSplit, frame: usize, columns: Range<usize>, options: &LatentFit) -> Option<Vec<f32>> {
     let table = model.appearance()?;
     let device = table.latents.val().device();

@@ -173,8 +173,8 @@ pub struct FrameScore {
 
 /// Renders and scores frame `frame` of a held-out `split`: with the mean latent on every
 /// pixel, or (`"left-half"`) with a latent fitted on the left half, scored on the right half.
-/// The left-half fit needs `model` on an autodiff device (the trainer's, or
-/// `load_scene_checkpoint`'s).
+/// The left-half fit needs `model` on an autodiff device (the trainer's, or one loaded on
+/// `device.autodiff()` as `nerf-cli eval` does); renders run without gradients on `device`.
 pub fn score_frame(model: &SceneModel, split: &SceneSplit, frame: usize, eval: &EvalSection, device: &Device) -> FrameScore {
     let width = split.frames[frame].image.width;
     let (appearance, columns) = match eval.appearance {
