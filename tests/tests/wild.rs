@@ -300,3 +300,24 @@ fn the_wild_lego_changes_only_training_images_and_the_written_copy_matches() {
     assert!(write_wild_blender(&lego, &out, &WildOptions::default()).is_err(), "a non-empty output folder is refused");
     let _ = std::fs::remove_dir_all(&out);
 }
+
+#[test]
+fn the_left_half_protocol_scores_only_the_right_half() {
+    // A render equal to the target on the right half and black on the left: the right half
+    // scores as a perfect match, the whole image does not.
+    let (config, _) = wild_setup(&[]);
+    let val = load_scene_split(&config.data, Split::Val).expect("val");
+    let target = val.frames[0].image.composite(val.background).round_trip_8bit();
+    let (w, h) = (target.width, target.height);
+    let mut pixels = target.pixels.clone();
+    for r in 0..h {
+        for c in 0..w / 2 {
+            pixels[(r * w + c) * 3..(r * w + c) * 3 + 3].fill(0.0);
+        }
+    }
+    let render = nerf_core::FrameRender { rgb: nerf_data::ImageData::new(w, h, pixels), depth: vec![0.0; w * h], opacity: vec![1.0; w * h], layers: None };
+    let (right, right_ssim) = nerf_core::frame_quality_in(&render, &val, 0, w / 2..w);
+    let (whole, _) = nerf_core::frame_quality(&render, &val, 0);
+    assert!(right > 90.0 && right_ssim.is_some_and(|s| s > 0.999), "right half {right} dB, SSIM {right_ssim:?}");
+    assert!(whole < 15.0, "whole image {whole} dB");
+}
