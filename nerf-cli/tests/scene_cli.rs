@@ -454,5 +454,17 @@ fn the_wild_command_is_seeded_and_copies_val_untouched() {
     let again = cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", a.to_str().expect("utf8")]);
     let err = String::from_utf8_lossy(&again.stderr);
     assert!(!again.status.success() && err.contains("not empty"), "{err}");
+    // Not a Blender folder; a frame without file_path (named, and nothing written).
+    let refused = |data: &Path, out: &Path, needle: &str| {
+        let r = cli(&["wild", "--data", data.to_str().expect("utf8"), "--out", out.to_str().expect("utf8")]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success() && err.contains(needle), "{err}");
+    };
+    refused(&scene.join("train"), &dir.join("d"), "is not a Blender scene folder");
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).expect("mkdir");
+    std::fs::write(broken.join("transforms_train.json"), r#"{"camera_angle_x": 0.7, "frames": [{"transform_matrix": []}]}"#).expect("json");
+    refused(&broken, &dir.join("e"), "frame 0 has no file_path");
+    assert!(!dir.join("e").join("wild.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }

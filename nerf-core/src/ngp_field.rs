@@ -116,8 +116,12 @@ impl NgpField {
     /// # Shapes
     /// - returns `([n], [n, 1 + geo_features])`
     pub fn density(&self, lookup: &HashLookup) -> (Tensor<1>, Tensor<2>) {
-        let n = lookup.points;
-        let h = self.position_encoding.forward_lookup(lookup); // [n, L·F]
+        self.density_of(self.position_encoding.forward_lookup(lookup))
+    }
+
+    /// [`density`](Self::density) from the hash features `h` `[n, L·F]`.
+    fn density_of(&self, h: Tensor<2>) -> (Tensor<1>, Tensor<2>) {
+        let n = h.dims()[0];
         let out = self.density_mlp.forward(h); // [n, 1 + geo]
         let raw = out.clone().narrow(1, 0, 1).reshape([n]);
         (self.density_activation.apply(raw), out)
@@ -140,9 +144,7 @@ impl NgpField {
     pub fn forward_wild(&self, lookup: &HashLookup, sh: Tensor<2>, appearance: &Appearance, images: &[i32]) -> (FieldOutput, Option<TransientSamples>) {
         let n = lookup.points;
         let h = self.position_encoding.forward_lookup(lookup); // [n, L·F]
-        let out = self.density_mlp.forward(h.clone()); // [n, 1 + geo]
-        let raw = out.clone().narrow(1, 0, 1).reshape([n]);
-        let sigma = self.density_activation.apply(raw);
+        let (sigma, out) = self.density_of(h.clone()); // [n], [n, 1 + geo]
         let mut colour_in = vec![out, sh];
         if let Some(table) = &self.appearance {
             let a = table.dim();

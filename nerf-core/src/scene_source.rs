@@ -32,15 +32,20 @@ pub fn load_options(data: &DataSection) -> LoadOptions {
 /// Loads `split` of the scene `data` describes, the training split made wild when
 /// `[data.wild] enabled` (val/test never are). `image` data is not a scene.
 pub fn load_scene_split(data: &DataSection, split: Split) -> Result<SceneSplit, DataError> {
+    let mut scene = load_clean_split(data, split)?;
+    if data.wild.enabled && split == Split::Train {
+        make_wild(&mut scene, &data.wild.options())?;
+    }
+    Ok(scene)
+}
+
+/// `split` as the files (or the procedural scene) hold it.
+fn load_clean_split(data: &DataSection, split: Split) -> Result<SceneSplit, DataError> {
     let options = load_options(data);
     let format = match data.kind {
         DataKind::Procedural => {
             let views = if split == Split::Train { data.views } else { data.val_views };
-            let mut scene = ProceduralScene::default().split(split, views, data.image_size, options.background);
-            if data.wild.enabled && split == Split::Train {
-                make_wild(&mut scene, &data.wild.options())?;
-            }
-            return Ok(scene);
+            return Ok(ProceduralScene::default().split(split, views, data.image_size, options.background));
         }
         DataKind::Blender => SceneFormat::Blender,
         DataKind::InstantNgp => SceneFormat::InstantNgp,
@@ -58,9 +63,5 @@ pub fn load_scene_split(data: &DataSection, split: Split) -> Result<SceneSplit, 
             message: format!("data.kind = \"{}\" needs data.path (the scene folder)", data.kind.name()),
         });
     }
-    let mut scene = load_scene(Path::new(&data.path), format, split, &options)?;
-    if data.wild.enabled && split == Split::Train {
-        make_wild(&mut scene, &data.wild.options())?;
-    }
-    Ok(scene)
+    load_scene(Path::new(&data.path), format, split, &options)
 }

@@ -54,6 +54,17 @@ fn documented_errors() {
     );
 }
 
+/// Each `(extra, key, needle)`: `base` + `extra` is refused as invalid, naming `key`, with a
+/// message containing `needle`.
+fn assert_invalid(base: &str, cases: &[(&str, &str, &str)]) {
+    for (extra, key, needle) in cases {
+        let e = load_config_str(&format!("{base}{extra}"), "case.toml", &[]).expect_err(extra);
+        assert!(matches!(e, ConfigError::Invalid { .. }), "{extra}: {e}");
+        let text = e.to_string();
+        assert!(text.contains(key) && text.contains(needle), "{extra}: {text}");
+    }
+}
+
 #[test]
 fn ngp_values_are_checked_naming_the_key() {
     let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
@@ -67,12 +78,7 @@ fn ngp_values_are_checked_naming_the_key() {
         ("[model.ngp]\nearly_stop = 1.0\n", "`model.ngp.early_stop`", "must lie in [0, 1)"),
         ("[model.ngp]\ngrid_fraction = 2.0\n", "`model.ngp.grid_fraction`", "must lie in [0, 1]"),
     ];
-    for (extra, key, needle) in cases {
-        let e = load_config_str(&format!("{ngp}{extra}"), "n.toml", &[]).expect_err(extra);
-        assert!(matches!(e, ConfigError::Invalid { .. }), "{extra}: {e}");
-        let text = e.to_string();
-        assert!(text.contains(key) && text.contains(needle), "{extra}: {text}");
-    }
+    assert_invalid(ngp, &cases);
     let e = load_config_str(ngp, "n.toml", &["train.precrop_fraction=0.0".into()]).expect_err("precrop");
     assert!(e.to_string().contains("`train.precrop_fraction`") && e.to_string().contains("must lie in (0, 1]"), "{e}");
     let e = load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"many\"\n"), "n.toml", &[]).expect_err("type");
@@ -92,13 +98,12 @@ fn wild_values_are_checked_naming_the_key() {
         ("[data.wild]\nenabled = true\noccluder_size = [0.3, 0.1]\n", "`data.wild.occluder_size`", "0 < min ≤ max ≤ 1"),
         ("[data.wild]\nenabled = true\ntone = -0.5\n", "`data.wild.tone`", "≥ 0"),
         ("[eval]\nappearance = \"left-half\"\nappearance_rays = 0\n", "`eval.appearance_rays`", "at least 1"),
+        ("[eval]\nappearance = \"left-half\"\nappearance_lr = 0.0\n", "`eval.appearance_lr`", "finite number > 0"),
+        ("[data.wild]\nenabled = true\nmax_occluders = 0\n", "`data.wild.max_occluders`", "at least 1"),
+        ("[data.wild]\nenabled = true\nexposure_stops = -1.0\n", "`data.wild.exposure_stops`", "≥ 0"),
+        ("[model.wild]\ntransient_dim = 4\ntransient_depth = 0\n", "`model.wild.transient_depth`", "at least 1"),
     ];
-    for (extra, key, needle) in cases {
-        let e = load_config_str(&format!("{ngp}{extra}"), "w.toml", &[]).expect_err(extra);
-        assert!(matches!(e, ConfigError::Invalid { .. }), "{extra}: {e}");
-        let text = e.to_string();
-        assert!(text.contains(key) && text.contains(needle), "{extra}: {text}");
-    }
+    assert_invalid(ngp, &cases);
     // Latents exist on the ngp model only.
     let nerf = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"nerf\"\n[model.wild]\ntransient_dim = 4\n";
     let e = load_config_str(nerf, "w.toml", &[]).expect_err("nerf + transient");
