@@ -29,6 +29,9 @@ pub enum Command {
     /// Write a "wild" copy of a Blender scene (per-image exposure, white balance, tone and
     /// occluders in the training images) for NeRF in the Wild experiments.
     Wild(crate::commands::wild::WildArgs),
+    /// Train Stereo Magnification's network (two images → an MPI) on a posed scene's training
+    /// images and score it on the held-out views.
+    Stereo(crate::commands::stereo::StereoArgs),
 }
 
 #[derive(Debug, Args)]
@@ -75,6 +78,7 @@ where
         Command::Render(args) => crate::commands::render::render_command(&args),
         Command::Bench(args) => crate::commands::bench::bench_command(&args),
         Command::Wild(args) => crate::commands::wild::wild_command(&args),
+        Command::Stereo(args) => crate::commands::stereo::stereo_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -17,6 +17,7 @@ pub use checkpoint::{CheckpointInfo, load_checkpoint_model, write_checkpoint};
 pub use cli::{Cli, Command, FitArgs, main_with_args};
 pub use commands::bench::{BenchPoint, Suite, SuiteRun, eval_times, load_suite};
 pub use commands::fit::{FitOutcome, config_differences, run_fit};
+pub use commands::stereo::{StereoReport, StereoViewReport};
 pub use scene_checkpoint::{SceneCheckpointInfo, load_scene_checkpoint, load_scene_model, write_scene_checkpoint};
 pub use run_dir::RunDir;
 pub use summary::{NgpSummary, Summary};

@@ -11,7 +11,7 @@ use burn::prelude::*;
 use burn::store::ModuleRecord;
 use burn::tensor::Bytes;
 use nerf_core::config::RunConfig;
-use nerf_core::{NerfModelConfig, NgpModelConfig, Rng, SceneModel, SceneModelConfig, TrainState, optimizer};
+use nerf_core::{MpiModelConfig, NerfModelConfig, NgpModelConfig, Rng, SceneModel, SceneModelConfig, TrainState, optimizer};
 use serde::{Deserialize, Serialize};
 
 use crate::RunDir;
@@ -31,6 +31,9 @@ pub struct SceneCheckpointInfo {
     /// this, without the scene).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ngp: Option<NgpModelConfig>,
+    /// MPI runs: the planes and reference camera, `"auto"` resolved.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mpi: Option<MpiModelConfig>,
     /// NGP runs: the occupancy grid's densities (`occupancy-<step>.bin`, f32 little-endian)
     /// and its update count.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -50,6 +53,7 @@ fn model_bytes(model: &SceneModel) -> Result<Vec<u8>> {
     let bytes = match model {
         SceneModel::Nerf(m) => m.clone().into_record().into_bytes(),
         SceneModel::Ngp(m) => m.clone().into_record().into_bytes(),
+        SceneModel::Mpi(m) => m.clone().into_record().into_bytes(),
     };
     Ok(bytes.context("cannot serialise the model")?.to_vec())
 }
@@ -65,7 +69,7 @@ pub fn write_scene_checkpoint(run: &RunDir, config: &RunConfig, state: &TrainSta
             run.write(&name, &m.grid.density_bytes())?;
             Some((name, m.grid.updates))
         }
-        SceneModel::Nerf(_) => None,
+        SceneModel::Nerf(_) | SceneModel::Mpi(_) => None,
     };
     let bytes = state.optim.into_bytes().context("cannot serialise the optimizer state")?;
     run.write(&optimizer, &bytes)?;
@@ -78,6 +82,7 @@ pub fn write_scene_checkpoint(run: &RunDir, config: &RunConfig, state: &TrainSta
         rng_state: state.rng.state(),
         lr_scale: state.lr_scale,
         ngp: state.model.ngp().map(|m| m.config.clone()),
+        mpi: state.model.mpi().map(|m| m.config.clone()),
         occupancy_updates: occupancy.as_ref().map_or(0, |o| o.1),
         occupancy: occupancy.map(|o| o.0),
         culled: state.culled,
@@ -101,7 +106,7 @@ pub fn read_info(run: &Path) -> Result<SceneCheckpointInfo> {
     serde_json::from_str(&text).with_context(|| format!("malformed {}", info_path.display()))
 }
 
-/// The model a checkpoint holds, on `device`: its shape from `info` (NGP) or `config` (NeRF),
+/// The model a checkpoint holds, on `device`: its shape from `info` (NGP, MPI) or `config` (NeRF),
 /// its weights (and occupancy grid) from the run's files.
 fn load_model(run: &Path, info: &SceneCheckpointInfo, config: &RunConfig, device: &Device) -> Result<SceneModel> {
     let read = |name: &str| -> Result<Vec<u8>> {
@@ -111,6 +116,11 @@ fn load_model(run: &Path, info: &SceneCheckpointInfo, config: &RunConfig, device
     let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(read(&info.weights)?))
         .with_context(|| format!("{} is not a burnpack record", info.weights))?;
     let misfit = || format!("{} does not fit the model of config.toml", info.weights);
+    if let Some(shape) = &info.mpi {
+        let model = SceneModelConfig::Mpi(shape.clone()).init(device);
+        let SceneModel::Mpi(m) = model else { unreachable!("an MPI shape builds an MPI model") };
+        return Ok(SceneModel::Mpi(m.try_load_record(record).with_context(misfit)?));
+    }
     match &info.ngp {
         None => {
             let model = NerfModelConfig::from_run(config).init(device).try_load_record(record).with_context(misfit)?;

@@ -468,3 +468,86 @@ fn the_wild_command_is_seeded_and_copies_val_untouched() {
     assert!(!dir.join("e").join("wild.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// fern, or `None` (loudly) when ../shared is absent.
+fn fern_or_skip(test: &str) -> Option<PathBuf> {
+    let fern = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/nerf_llff_data/fern");
+    if fern.exists() {
+        return Some(fern);
+    }
+    assert!(std::env::var("NERF_REQUIRE_DATA").as_deref() != Ok("1"), "NERF_REQUIRE_DATA=1 but {} is missing", fern.display());
+    eprintln!("\n!!!!!!!! SKIPPED {test}: {} is absent !!!!!!!!\n", fern.display());
+    None
+}
+
+/// configs/fern-mpi.toml, small: images_8 ÷ 4 and 8 planes.
+fn mpi_config(dir: &Path, fern: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(nerf_cli_root().join("configs/fern-mpi.toml")).expect("preset");
+    let p = dir.join("mpi.toml");
+    let text = text
+        .replace("path = \"../shared/data/nerf_llff_data/fern\"", &format!("path = \"{}\"", fern.display()))
+        .replace("downscale = 2", "downscale = 4")
+        .replace("planes = 32", "planes = 8");
+    std::fs::write(&p, text).expect("config");
+    p
+}
+
+#[test]
+fn an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral() {
+    let Some(fern) = fern_or_skip("an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral") else { return };
+    let dir = scratch("mpi");
+    let cfg = mpi_config(&dir, &fern);
+    let sets = ["--set", "backend=\"ndarray\"", "--set", "eval.every=0", "--set", "eval.val_images=0", "--set", "train.checkpoint_every=10", "--set", "train.lr_decay_steps=40", "--quiet"];
+    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
+    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let (ia, ib) = (read_info(&straight), read_info(&split));
+    assert_eq!((ia.step, ib.step), (40, 40));
+    let shape = ia.mpi.clone().expect("the checkpoint stores the MPI's shape");
+    assert_eq!(ia.mpi, ib.mpi);
+    assert_eq!(shape.geometry.planes(), 8);
+    assert!(ia.ngp.is_none() && ia.occupancy.is_none());
+    assert!(checkpoint_values(&straight) == checkpoint_values(&split), "20 + resume + 20 steps equal 40 steps");
+    let json = ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]));
+    let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
+    let summary = read_summary(&straight);
+    assert!((report["psnr"].as_f64().expect("psnr") - summary.final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    assert!(summary.final_psnr > 15.0, "40 steps reach only {:.2} dB", summary.final_psnr);
+    let out = dir.join("spiral");
+    ok(&cli(&["render", "--run", straight.to_str().expect("utf8"), "--path", "spiral", "--frames", "2", "--out", out.to_str().expect("utf8")]));
+    for i in 0..2 {
+        let img = nerf_data::ImageData::load(&out.join(format!("rgb_{i:03}.png"))).expect("frame");
+        assert_eq!((img.width, img.height), (126, 94));
+        assert!(out.join(format!("depth_{i:03}.png")).is_file());
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() {
+    let Some(fern) = fern_or_skip("the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views") else { return };
+    let dir = scratch("stereo");
+    let cfg = mpi_config(&dir, &fern);
+    let run = dir.join("run");
+    let out = ok(&cli(&[
+        "stereo", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
+        "--set", "train.steps=3", "--set", "train.batch_size=512", "--set", "model.mpi.net_width=4",
+    ]));
+    assert!(out.contains("stereo: 3 steps"), "{out}");
+    let report: nerf_cli::StereoReport = serde_json::from_str(&std::fs::read_to_string(run.join("stereo.json")).expect("stereo.json")).expect("typed");
+    assert_eq!(report.steps, 3);
+    // fern's held-out views are images 0, 8 and 16; each is predicted from its two nearest
+    // training images.
+    assert_eq!(report.views.len(), 3);
+    for v in &report.views {
+        assert!(v.psnr.is_finite() && v.psnr > 5.0, "{v:?}");
+        assert_ne!(v.reference, v.source);
+        let png = run.join("stereo-val").join(format!("{}.png", Path::new(&v.name).file_stem().expect("stem").to_string_lossy()));
+        let img = nerf_data::ImageData::load(&png).expect("render");
+        assert_eq!((img.width, img.height), (126, 94));
+    }
+    assert!(run.join("mpi-net.bpk").is_file() && run.join("metrics.jsonl").is_file());
+    // Another model kind is refused, naming the key.
+    let bad = cli(&["stereo", "--config", cfg.to_str().expect("utf8"), "--out", dir.join("bad").to_str().expect("utf8"), "--set", "model.kind=\"ngp\""]);
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("model.kind = \"mpi\""));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -13,6 +13,13 @@ mod image_fitter;
 mod latent_table;
 pub mod metrics;
 mod mlp;
+mod mpi;
+mod mpi_compositor;
+pub mod mpi_geometry;
+mod mpi_model;
+mod mpi_net;
+mod plane_sweep;
+mod stereo_fitter;
 mod nerf_field;
 mod nerf_model;
 mod ngp_field;
@@ -43,6 +50,13 @@ pub use image_fitter::{
     render_image,
 };
 pub use mlp::{Mlp, MlpConfig};
+pub use mpi::{Mpi, MpiSamples, logit, sample_planes};
+pub use mpi_compositor::{Compositing, MIN_TRANSMITTANCE, over_composite, volume_composite};
+pub use mpi_geometry::{MpiGeometry, MpiNdc, PlaneSamples, apply_homography, plane_depths};
+pub use mpi_model::{MpiModel, MpiModelConfig, MpiOutput};
+pub use mpi_net::{MpiNet, MpiNetConfig};
+pub use plane_sweep::plane_sweep_volume;
+pub use stereo_fitter::{StereoFit, StereoView, fit_stereo, nearest_frames};
 pub use nerf_field::{DensityActivation, FieldOutput, NerfField, NerfFieldConfig};
 pub use nerf_model::{NerfModel, NerfModelConfig, NerfOutput, RayBatch};
 pub use ngp_field::{NgpField, NgpFieldConfig, WildFieldConfig};

@@ -1,5 +1,5 @@
-//! The model a scene fit trains: plain NeRF (coarse + fine MLPs) or instant-ngp (hash grid,
-//! occupancy grid, ray marching), chosen by `model.kind`. One forward interface for the
+//! The model a scene fit trains: plain NeRF (coarse + fine MLPs), instant-ngp (hash grid,
+//! occupancy grid, ray marching) or a multiplane image, chosen by `model.kind`. One forward interface for the
 //! trainer, the evaluator and the renderer.
 
 use burn::prelude::*;
@@ -7,13 +7,14 @@ use nerf_data::{RayBatchCpu, SceneSplit};
 
 use crate::config::{ModelKind, RunConfig};
 use crate::renderer::RenderOutput;
-use crate::{Appearance, NerfModel, NerfModelConfig, NgpModel, NgpModelConfig, NgpSizing, RayBatch, Rng, TransientRender};
+use crate::{Appearance, MpiModel, MpiModelConfig, NerfModel, NerfModelConfig, NgpModel, NgpModelConfig, NgpSizing, RayBatch, Rng, TransientRender};
 
 /// A scene model.
 #[derive(Module, Debug)]
 pub enum SceneModel {
     Nerf(NerfModel),
     Ngp(NgpModel),
+    Mpi(MpiModel),
 }
 
 /// The resolved shape of a scene model: what a checkpoint needs to rebuild it.
@@ -22,6 +23,7 @@ pub enum SceneModelConfig {
     Nerf(NerfModelConfig),
     /// The NGP model with its `"auto"` sizes resolved, and what the sizing saw.
     Ngp(NgpModelConfig, Option<NgpSizing>),
+    Mpi(MpiModelConfig),
 }
 
 impl SceneModelConfig {
@@ -32,6 +34,7 @@ impl SceneModelConfig {
                 let (c, sizing) = NgpModelConfig::from_run(config, train);
                 Self::Ngp(c, Some(sizing))
             }
+            ModelKind::Mpi => Self::Mpi(MpiModelConfig::from_run(config, train)),
             _ => Self::Nerf(NerfModelConfig::from_run(config)),
         }
     }
@@ -41,6 +44,7 @@ impl SceneModelConfig {
         match self {
             Self::Nerf(c) => SceneModel::Nerf(c.init(device)),
             Self::Ngp(c, _) => SceneModel::Ngp(c.init(device)),
+            Self::Mpi(c) => SceneModel::Mpi(c.init(device)),
         }
     }
 }
@@ -60,13 +64,24 @@ pub struct SceneOutput {
     pub marched: usize,
     /// NeRF-W's transient parts (training renders of a model with a transient head).
     pub transient: Option<TransientRender>,
+    /// A weighted regulariser added to the loss (the MPI's total variation).
+    pub regulariser: Option<Tensor<1>>,
 }
 
 impl SceneOutput {
     /// The loss against `target` `[rays, 3]`: the MSE of the render (plus the coarse
     /// pass's); with a transient field NeRF-W's eq. 13,
-    /// `mean_r(‖C − Ĉ‖² / 2β̂² + ln β̂) + λ_u · mean(σ_τ)` (`ln β̂ = ½ ln β̂²`).
+    /// `mean_r(‖C − Ĉ‖² / 2β̂² + ln β̂) + λ_u · mean(σ_τ)` (`ln β̂ = ½ ln β̂²`); plus the
+    /// regulariser, if any.
     pub fn loss(&self, target: Tensor<2>) -> Tensor<1> {
+        let data = self.data_loss(target);
+        match &self.regulariser {
+            Some(r) => data + r.clone(),
+            None => data,
+        }
+    }
+
+    fn data_loss(&self, target: Tensor<2>) -> Tensor<1> {
         let mse = |r: &RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean();
         if let Some(t) = &self.transient {
             let rays = self.rays;
@@ -94,13 +109,18 @@ impl SceneModel {
                 let count = |t: &Tensor<2>| t.dims().iter().product::<usize>();
                 let samples = count(&out.coarse_t) + out.fine_t.as_ref().map_or(0, count);
                 match out.fine {
-                    Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples, transient: None },
-                    None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples, transient: None },
+                    Some(fine) => SceneOutput { render: fine, coarse: Some(out.coarse), rays: rays.len(), samples, marched: samples, transient: None, regulariser: None },
+                    None => SceneOutput { render: out.coarse, coarse: None, rays: rays.len(), samples, marched: samples, transient: None, regulariser: None },
                 }
             }
             Self::Ngp(m) => {
                 let out = m.forward(rays, sample_budget, early_stop, rng, appearance);
-                SceneOutput { render: out.render, coarse: None, rays: out.rays, samples: out.samples, marched: out.marched, transient: out.transient }
+                SceneOutput { render: out.render, coarse: None, rays: out.rays, samples: out.samples, marched: out.marched, transient: out.transient, regulariser: None }
+            }
+            Self::Mpi(m) => {
+                let out = m.forward(rays);
+                let n = rays.len();
+                SceneOutput { render: out.render, coarse: None, rays: n, samples: out.samples, marched: out.samples, transient: None, regulariser: Some(out.regulariser) }
             }
         }
     }
@@ -114,7 +134,15 @@ impl SceneModel {
     pub fn ngp(&self) -> Option<&NgpModel> {
         match self {
             Self::Ngp(m) => Some(m),
-            Self::Nerf(_) => None,
+            Self::Nerf(_) | Self::Mpi(_) => None,
+        }
+    }
+
+    /// The MPI model, if this is one.
+    pub fn mpi(&self) -> Option<&MpiModel> {
+        match self {
+            Self::Mpi(m) => Some(m),
+            _ => None,
         }
     }
 
@@ -122,7 +150,7 @@ impl SceneModel {
     pub fn ngp_mut(&mut self) -> Option<&mut NgpModel> {
         match self {
             Self::Ngp(m) => Some(m),
-            Self::Nerf(_) => None,
+            Self::Nerf(_) | Self::Mpi(_) => None,
         }
     }
 }

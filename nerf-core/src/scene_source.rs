@@ -24,6 +24,7 @@ pub fn load_options(data: &DataSection) -> LoadOptions {
         downscale: data.downscale,
         skip_missing: data.skip_missing,
         holdout_every: data.holdout_every,
+        holdout_outer: data.holdout_outer,
         llff_factor: data.llff_factor,
         ndc: data.ndc,
     }

@@ -27,7 +27,7 @@ pub use camera::{Camera, Distortion, IDENTITY_POSE, Rays, look_at, ndc_rays};
 pub use error::DataError;
 pub use image_data::ImageData;
 pub use instant_ngp::load_instant_ngp;
-pub use llff::load_llff;
+pub use llff::{load_llff, mean_pose};
 pub use npy::{NpyArray, npy_bytes, parse_npy, read_npy};
 pub use procedural_image::procedural_image;
 pub use procedural_scene::{CAMERA_RADIUS, FOV_X, ProceduralScene, Sphere};

@@ -9,7 +9,8 @@
 //!    mean back axis, mean up), so the average camera sits at the origin looking down −z;
 //! 4. intrinsics: `h, w, f` scaled to the loaded images' size;
 //! 5. split: frame `i` (sorted file order) is **test** and **val** when `i % 8 == 0`
-//!    (`llffhold = 8`), else train;
+//!    (`llffhold = 8`), else train; with `holdout_outer = N > 0`, the N cameras farthest from
+//!    the mean camera centre are val/test instead (an extrapolation split);
 //! 6. NDC (default): rays are mapped with `near = 1` and sampled for `t ∈ [0, 1]`; without NDC,
 //!    `near = 0.9 · min bound` and `far = max bound` (after rescaling).
 
@@ -48,6 +49,12 @@ fn average_pose(poses: &[Mat34]) -> Mat34 {
     let x = normalize(cross(up, z));
     let y = cross(z, x);
     [[x[0], y[0], z[0], centre[0]], [x[1], y[1], z[1], centre[1]], [x[2], y[2], z[2], centre[2]]]
+}
+
+/// [`average_pose`] of camera-to-world poses in f32 (the MPI's reference camera sits there).
+pub fn mean_pose(poses: &[[[f32; 4]; 3]]) -> [[f32; 4]; 3] {
+    let wide: Vec<Mat34> = poses.iter().map(|p| p.map(|r| r.map(f64::from))).collect();
+    average_pose(&wide).map(|r| r.map(|v| v as f32))
 }
 
 /// `inverse(a) · b` for rigid 3×4 poses.
@@ -90,6 +97,17 @@ fn list_images(dir: &Path) -> Result<Vec<std::path::PathBuf>, DataError> {
         .collect();
     files.sort();
     Ok(files)
+}
+
+/// The `count` poses whose camera centres lie farthest from their mean (ties: file order).
+fn outer_cameras(poses: &[Mat34], count: usize) -> Vec<usize> {
+    let n = poses.len() as f64;
+    let mean = [0, 1, 2].map(|a| poses.iter().map(|p| p[a][3]).sum::<f64>() / n);
+    let dist = |p: &Mat34| (0..3).map(|a| (p[a][3] - mean[a]).powi(2)).sum::<f64>();
+    let mut order: Vec<usize> = (0..poses.len()).collect();
+    order.sort_by(|&a, &b| dist(&poses[b]).total_cmp(&dist(&poses[a])).then(a.cmp(&b)));
+    order.truncate(count.min(poses.len().saturating_sub(1)));
+    order
 }
 
 /// Loads one split of an LLFF scene folder.
@@ -140,9 +158,11 @@ pub fn load_llff(root: &Path, split: Split, options: &LoadOptions) -> Result<Sce
     let avg = average_pose(&poses);
     let poses: Vec<Mat34> = poses.iter().map(|p| relative(&avg, p)).collect();
     let every = options.holdout_every.max(1);
+    let outer = outer_cameras(&poses, options.holdout_outer);
+    let held_out = |i: usize| if options.holdout_outer > 0 { outer.contains(&i) } else { i % every == 0 };
     let mut frames = Vec::new();
     for (i, file) in files.iter().enumerate() {
-        if (i % every == 0) == (split == Split::Train) {
+        if held_out(i) == (split == Split::Train) {
             continue;
         }
         let image = ByteImage::load(file)?.downscale(options.downscale);

@@ -155,6 +155,9 @@ pub struct LoadOptions {
     pub skip_missing: bool,
     /// instant-ngp and LLFF: frame `i` is held out (val/test) when `i % holdout_every == 0`.
     pub holdout_every: usize,
+    /// LLFF: when > 0, hold out instead the `holdout_outer` cameras farthest from the mean
+    /// camera centre (views outside the training cameras' baseline: extrapolation).
+    pub holdout_outer: usize,
     /// LLFF: which `images_N` folder to read (N = 1 reads `images`).
     pub llff_factor: usize,
     /// LLFF: use NDC rays (forward-facing).
@@ -163,7 +166,7 @@ pub struct LoadOptions {
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        Self { background: [1.0; 3], downscale: 1, skip_missing: false, holdout_every: 8, llff_factor: 8, ndc: true }
+        Self { background: [1.0; 3], downscale: 1, skip_missing: false, holdout_every: 8, holdout_outer: 0, llff_factor: 8, ndc: true }
     }
 }
 

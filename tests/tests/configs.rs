@@ -114,6 +114,26 @@ fn wild_values_are_checked_naming_the_key() {
 }
 
 #[test]
+fn mpi_values_are_checked_naming_the_key() {
+    let mpi = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"mpi\"\n";
+    let cases = [
+        ("[model.mpi]\nplanes = 1\n", "`model.mpi.planes`", "at least 2"),
+        ("[model.mpi]\nwidth = 1\n", "`model.mpi.width`", "at least 2"),
+        ("[model.mpi]\nheight = 0\n", "`model.mpi.height`", "at least 2"),
+        ("[model.mpi]\npadding = -0.1\n", "`model.mpi.padding`", "must lie in [0, 2]"),
+        ("[model.mpi]\nnear = 0.0\n", "`model.mpi.near`", "finite number > 0"),
+        ("[model.mpi]\nfar = -1.0\n", "`model.mpi.far`", "must be > 0"),
+        ("[model.mpi]\nnear = 2.0\nfar = 1.0\n", "`model.mpi.far`", "beyond model.mpi.near"),
+        ("[model.mpi]\ntv_weight = -1.0\n", "`model.mpi.tv_weight`", "≥ 0"),
+    ];
+    assert_invalid(mpi, &cases);
+    let e = load_config_str(&format!("{mpi}[model.mpi]\ncompositing = \"under\"\n"), "m.toml", &[]).expect_err("unknown compositing");
+    assert!(e.to_string().contains("model.mpi.compositing"), "{e}");
+    let ok = load_config_str(&format!("{mpi}[model.mpi]\nplanes = 8\nwidth = 64\nnear = 1.0\nfar = 10.0\ncompositing = \"volume\"\n"), "m.toml", &[]).expect("a valid MPI config");
+    assert_eq!(ok.config.model.mpi.compositing, nerf_core::Compositing::Volume);
+}
+
+#[test]
 fn the_reference_names_every_key() {
     let doc = std::fs::read_to_string(repo_root().join("configs/README.md")).expect("configs/README.md");
     fn keys(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {

@@ -82,7 +82,7 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
             render.save_png(&out_dir.join("image.png"))?;
             images.push(ImageScore { name: "image".into(), psnr, ssim });
         }
-        ModelKind::Nerf | ModelKind::Ngp => {
+        ModelKind::Nerf | ModelKind::Ngp | ModelKind::Mpi => {
             // The left-half latent fit differentiates through the (frozen) model.
             let model_device = if config.eval.appearance == EvalAppearance::LeftHalf { device.clone().autodiff() } else { device.clone() };
             let (model, _) = load_scene_model(&args.run, &config, &model_device)?;

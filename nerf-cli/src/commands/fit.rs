@@ -87,7 +87,7 @@ fn check_pairing(loaded: &LoadedConfig) -> Result<()> {
             kind.name(),
             loaded.origin("model.kind")
         ),
-        (_, ModelKind::Nerf | ModelKind::Ngp) => Ok(()),
+        (_, ModelKind::Nerf | ModelKind::Ngp | ModelKind::Mpi) => Ok(()),
     }
 }
 
@@ -210,6 +210,18 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
                 w.seed,
                 w.exposure_stops,
                 100.0 * w.occluded_fraction
+            );
+        }
+        if let SceneModelConfig::Mpi(c) = &shape {
+            let g = &c.geometry;
+            eprintln!(
+                "mpi: {} planes of {}×{} texels at depths {:.3}..{:.3}{}",
+                g.planes(),
+                g.width,
+                g.height,
+                g.depths.first().copied().unwrap_or(0.0),
+                g.depths.last().copied().unwrap_or(0.0),
+                if g.ndc.is_some() { " (rays in NDC)" } else { "" }
             );
         }
         if let SceneModelConfig::Ngp(c, Some(s)) = &shape {

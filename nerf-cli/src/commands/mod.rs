@@ -5,4 +5,5 @@ pub mod eval;
 pub mod fit;
 pub mod inspect;
 pub mod render;
+pub mod stereo;
 pub mod wild;

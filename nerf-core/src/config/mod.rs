@@ -16,7 +16,7 @@ pub use error::ConfigError;
 pub use loader::{LoadedConfig, load_config, load_config_str};
 pub use schema::{
     Backend, DataKind, DataSection, DivergencePolicy, EncodingKind, EncodingSection, EvalAppearance, EvalSection,
-    Holdout, ModelKind, ModelSection, NerfSection, NgpSection, RunConfig, TrainSection, WildModelSection, WildSection,
+    Holdout, ModelKind, ModelSection, MpiSection, NerfSection, NgpSection, RunConfig, TrainSection, WildModelSection, WildSection,
 };
 pub use suggest::edit_distance;
 

@@ -108,6 +108,9 @@ pub struct DataSection {
     pub skip_missing: bool,
     /// instant-ngp and LLFF: frame `i` is held out when `i % holdout_every == 0`.
     pub holdout_every: usize,
+    /// LLFF: when > 0, the N cameras farthest from the mean camera centre are held out
+    /// instead (views outside the training baseline).
+    pub holdout_outer: usize,
     /// LLFF: read `images_<llff_factor>` (1 reads `images`).
     pub llff_factor: usize,
     /// LLFF: normalised device coordinates (forward-facing scenes).
@@ -184,6 +187,7 @@ impl Default for DataSection {
             downscale: 1,
             skip_missing: false,
             holdout_every: 8,
+            holdout_outer: 0,
             llff_factor: 8,
             ndc: true,
             views: 24,
@@ -228,6 +232,9 @@ pub enum ModelKind {
     /// instant-ngp: a multiresolution hash encoding with tiny MLPs, an occupancy grid and ray
     /// marching with empty-space skipping and early termination (`[model.ngp]`).
     Ngp,
+    /// A multiplane image (Stereo Magnification): RGBA planes at fixed depths in a reference
+    /// camera, warped by homographies and over-composited (`[model.mpi]`).
+    Mpi,
 }
 
 /// `[model.nerf]`: the NeRF model (used with `model.kind = "nerf"`). Defaults are the paper's.
@@ -272,7 +279,7 @@ impl Default for NerfSection {
 impl ModelKind {
     /// Whether this model is fitted to a posed scene (NeRF, NGP) rather than an image.
     pub fn is_scene(self) -> bool {
-        matches!(self, Self::Nerf | Self::Ngp)
+        matches!(self, Self::Nerf | Self::Ngp | Self::Mpi)
     }
 
     /// The config spelling.
@@ -281,6 +288,7 @@ impl ModelKind {
             Self::Mlp => "mlp",
             Self::Nerf => "nerf",
             Self::Ngp => "ngp",
+            Self::Mpi => "mpi",
         }
     }
 }
@@ -390,6 +398,57 @@ pub struct ModelSection {
     pub nerf: NerfSection,
     pub ngp: NgpSection,
     pub wild: WildModelSection,
+    pub mpi: MpiSection,
+}
+
+/// `[model.mpi]`: the multiplane image (used with `model.kind = "mpi"`; see
+/// `nerf-core/src/mpi_geometry.rs` for the conventions). `"auto"` values follow from the
+/// training cameras and the scene's depth bounds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MpiSection {
+    /// Planes D (the paper: 32).
+    pub planes: usize,
+    /// Texture size in texels; auto = the reference image grown by `padding` on each side.
+    pub width: Auto<usize>,
+    pub height: Auto<usize>,
+    /// Extra texture on each side, as a fraction of the reference image (views beside the
+    /// reference camera look past its border).
+    pub padding: f32,
+    /// Depths of the nearest and farthest plane (world units, before NDC); auto = the scene's
+    /// depth bounds (LLFF: 0.9 × the nearest bound, the farthest bound).
+    pub near: Auto<f32>,
+    pub far: Auto<f32>,
+    /// `"over"` (back-to-front over operator, the paper's) or `"volume"` (the same planes as
+    /// densities through the volume renderer; equal up to rounding).
+    pub compositing: crate::Compositing,
+    /// The farthest plane is opaque.
+    pub opaque_back: bool,
+    /// Weight of the total-variation term on the texels read (0 = off).
+    pub tv_weight: f32,
+    /// `nerf-cli stereo`: channels of the UNet's first level.
+    pub net_width: usize,
+    /// `nerf-cli stereo`: triplets are drawn among this many training cameras nearest to the
+    /// reference.
+    pub net_neighbours: usize,
+}
+
+impl Default for MpiSection {
+    fn default() -> Self {
+        Self {
+            planes: 32,
+            width: Auto::Auto,
+            height: Auto::Auto,
+            padding: 0.1,
+            near: Auto::Auto,
+            far: Auto::Auto,
+            compositing: crate::Compositing::Over,
+            opaque_back: true,
+            tv_weight: 0.0,
+            net_width: 16,
+            net_neighbours: 4,
+        }
+    }
 }
 
 /// `[model.wild]`: NeRF in the Wild (Martin-Brualla et al. 2021) on the `ngp` model. A
@@ -444,6 +503,7 @@ impl Default for ModelSection {
             nerf: NerfSection::default(),
             ngp: NgpSection::default(),
             wild: WildModelSection::default(),
+            mpi: MpiSection::default(),
         }
     }
 }

@@ -104,6 +104,36 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
         }
     }
+    if c.model.kind == crate::config::ModelKind::Mpi {
+        let m = &c.model.mpi;
+        at_least("model.mpi.planes", m.planes, 2)?;
+        for (key, v) in [("model.mpi.width", m.width), ("model.mpi.height", m.height)] {
+            if let Auto::Value(v) = v {
+                at_least(key, v, 2)?;
+            }
+        }
+        if !(m.padding.is_finite() && (0.0..=2.0).contains(&m.padding)) {
+            return Err(bad("model.mpi.padding", format!("{} must lie in [0, 2]", m.padding)));
+        }
+        if let Auto::Value(near) = m.near {
+            positive("model.mpi.near", f64::from(near))?;
+        }
+        if let Auto::Value(far) = m.far {
+            if !(far > 0.0) {
+                return Err(bad("model.mpi.far", format!("{far} must be > 0")));
+            }
+            if let Auto::Value(near) = m.near {
+                if !(far > near) {
+                    return Err(bad("model.mpi.far", format!("{far} must be beyond model.mpi.near ({near})")));
+                }
+            }
+        }
+        at_least("model.mpi.net_width", m.net_width, 1)?;
+        at_least("model.mpi.net_neighbours", m.net_neighbours, 2)?;
+        if !(m.tv_weight.is_finite() && m.tv_weight >= 0.0) {
+            return Err(bad("model.mpi.tv_weight", format!("{} must be finite and ≥ 0", m.tv_weight)));
+        }
+    }
     let w = &c.model.wild;
     if (w.appearance_dim > 0 || w.transient_dim > 0) && c.model.kind != crate::config::ModelKind::Ngp {
         let key = if w.appearance_dim > 0 { "model.wild.appearance_dim" } else { "model.wild.transient_dim" };

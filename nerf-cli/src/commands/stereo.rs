@@ -1,0 +1,139 @@
+//! `nerf-cli stereo --config FILE [--out RUN_DIR] [--set KEY=VALUE]... [--quiet]`: trains Stereo
+//! Magnification's network (a small UNet from a reference image and the plane-sweep volume of
+//! a second image to an MPI) on triplets of a posed scene's training images, then predicts
+//! every held-out view from its two nearest training images and scores it. Writes the run
+//! directory: `config.toml`, `metrics.jsonl`, `stereo.json` (scores, seconds, which images each
+//! view used), `mpi-net.bpk` (the weights) and `stereo-val/<view>.png`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use burn::module::Module;
+use nerf_core::config::{ModelKind, load_config};
+use nerf_core::scene_source::load_scene_split;
+use nerf_core::{MpiNetConfig, fit_stereo};
+use nerf_data::Split;
+use serde::{Deserialize, Serialize};
+
+use crate::progress::Progress;
+use crate::{RunDir, backend};
+
+/// Arguments of `stereo`.
+#[derive(Debug, clap::Args)]
+pub struct StereoArgs {
+    /// The TOML config: a posed scene, `model.kind = "mpi"` ([model.mpi] planes, net_width,
+    /// net_neighbours) and [train].
+    #[arg(long, value_name = "FILE")]
+    pub config: PathBuf,
+    /// Run directory to create (default: runs/<config name>-stereo, numbered if taken).
+    #[arg(long, value_name = "RUN_DIR")]
+    pub out: Option<PathBuf>,
+    /// Override a config key (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Do not draw the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `stereo.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct StereoReport {
+    pub backend: String,
+    pub steps: usize,
+    pub train_seconds: f64,
+    pub params: usize,
+    pub network: MpiNetConfig,
+    /// Mean over the held-out views.
+    pub psnr: f64,
+    pub ssim: Option<f64>,
+    pub views: Vec<StereoViewReport>,
+}
+
+/// One held-out view of `stereo.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct StereoViewReport {
+    pub name: String,
+    pub psnr: f64,
+    pub ssim: Option<f64>,
+    /// The training images it was predicted from (reference, source).
+    pub reference: String,
+    pub source: String,
+}
+
+fn file_stem(name: &str) -> String {
+    Path::new(name).file_stem().map_or_else(|| name.replace('/', "_"), |s| s.to_string_lossy().into_owned())
+}
+
+pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
+    let loaded = load_config(&args.config, &args.sets)?;
+    let config = &loaded.config;
+    if config.model.kind != ModelKind::Mpi {
+        bail!("stereo trains an MPI network: set model.kind = \"mpi\" ({} sets \"{}\")", loaded.origin("model.kind"), config.model.kind.name());
+    }
+    let train = load_scene_split(&config.data, Split::Train)?;
+    if train.frames.len() < 3 {
+        bail!("{}: stereo needs at least 3 training images (it has {})", train.source.display(), train.frames.len());
+    }
+    let val = match load_scene_split(&config.data, Split::Val) {
+        Ok(v) => Some(v),
+        Err(nerf_data::DataError::NotFound { .. }) => None,
+        Err(e) => return Err(e.into()),
+    };
+    let device = backend::usable_device(config.backend)?;
+    let stem = format!("{}-stereo", args.config.file_stem().map_or("stereo".into(), |s| s.to_string_lossy().into_owned()));
+    let mut run = RunDir::create(args.out.as_deref(), &stem)?;
+    run.write("config.toml", config.to_toml().as_bytes())?;
+    let progress = Progress::new(config.train.steps, args.quiet, "rays");
+    let mut failure = None;
+    let fit = fit_stereo(config, &train, val.as_ref(), &device, &mut |r| {
+        progress.update(&r);
+        let line = serde_json::json!({"step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr, "lr": r.lr});
+        if let Err(e) = run.log_metrics(&line) {
+            failure.get_or_insert(e);
+        }
+    });
+    progress.finish();
+    let fit = fit.context("stereo training failed")?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let bytes = fit.net.clone().into_record().into_bytes().context("cannot serialise the network")?;
+    run.write("mpi-net.bpk", &bytes)?;
+    let dir = run.path.join("stereo-val");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut views = Vec::new();
+    for v in &fit.views {
+        v.render.rgb.save_png(&dir.join(format!("{}.png", file_stem(&v.name))))?;
+        views.push(StereoViewReport {
+            name: v.name.clone(),
+            psnr: v.psnr,
+            ssim: v.ssim,
+            reference: train.frames[v.reference].name.clone(),
+            source: train.frames[v.source].name.clone(),
+        });
+    }
+    let n = views.len().max(1) as f64;
+    let ssims: Vec<f64> = views.iter().filter_map(|v| v.ssim).collect();
+    let report = StereoReport {
+        backend: config.backend.name().into(),
+        steps: fit.steps,
+        train_seconds: fit.train_seconds,
+        params: fit.params,
+        network: fit.config,
+        psnr: views.iter().map(|v| v.psnr).sum::<f64>() / n,
+        ssim: (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64),
+        views,
+    };
+    run.write("stereo.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
+    println!(
+        "stereo: {} steps in {:.0} s ({} params); held-out views {:.2} dB{} -> {}",
+        report.steps,
+        report.train_seconds,
+        report.params,
+        report.psnr,
+        report.ssim.map_or(String::new(), |s| format!(", SSIM {s:.3}")),
+        run.path.display()
+    );
+    Ok(())
+}
