@@ -540,6 +540,7 @@ fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() 
     assert_eq!(report.views.len(), 3);
     for v in &report.views {
         assert!(v.psnr.is_finite() && v.psnr > 5.0, "{v:?}");
+        assert!(v.copy_psnr.is_finite() && v.copy_psnr > 10.0, "{v:?}");
         assert_ne!(v.reference, v.source);
         let png = run.join("stereo-val").join(format!("{}.png", Path::new(&v.name).file_stem().expect("stem").to_string_lossy()));
         let img = nerf_data::ImageData::load(&png).expect("render");

@@ -49,6 +49,9 @@ pub struct StereoView {
     pub ssim: Option<f64>,
     pub reference: usize,
     pub source: usize,
+    /// PSNR of the reference image itself against the view: what copying the nearest
+    /// training image scores (the floor a useful MPI must beat).
+    pub copy_psnr: f64,
 }
 
 /// Training frames other than `i`, nearest camera centre first.
@@ -191,7 +194,10 @@ pub fn fit_stereo(config: &RunConfig, train: &SceneSplit, val: Option<&SceneSpli
             let (depth, opacity) = (values(out.depth.unsqueeze_dim::<2>(1)), values(out.opacity.unsqueeze_dim::<2>(1)));
             let render = FrameRender { rgb: ImageData::new(frame.image.width, frame.image.height, rgb), depth, opacity, layers: None };
             let (psnr, ssim) = frame_quality(&render, v, f);
-            views.push(StereoView { name: frame.name.clone(), render, psnr, ssim, reference, source });
+            let n = frame.image.len();
+            let copy = FrameRender { rgb: train.frames[reference].image.composite(v.background), depth: vec![0.0; n], opacity: vec![1.0; n], layers: None };
+            let copy_psnr = frame_quality(&copy, v, f).0;
+            views.push(StereoView { name: frame.name.clone(), render, psnr, ssim, reference, source, copy_psnr });
         }
     }
     Ok(StereoFit { net, config: net_config, steps, train_seconds: seconds, params, views })

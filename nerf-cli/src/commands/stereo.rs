@@ -47,6 +47,8 @@ pub struct StereoReport {
     /// Mean over the held-out views.
     pub psnr: f64,
     pub ssim: Option<f64>,
+    /// Mean PSNR of copying each view's nearest training image.
+    pub copy_psnr: f64,
     pub views: Vec<StereoViewReport>,
 }
 
@@ -59,6 +61,8 @@ pub struct StereoViewReport {
     /// The training images it was predicted from (reference, source).
     pub reference: String,
     pub source: String,
+    /// PSNR of the reference image itself against the view (copying the nearest image).
+    pub copy_psnr: f64,
 }
 
 fn file_stem(name: &str) -> String {
@@ -111,6 +115,7 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
             ssim: v.ssim,
             reference: train.frames[v.reference].name.clone(),
             source: train.frames[v.source].name.clone(),
+            copy_psnr: v.copy_psnr,
         });
     }
     let n = views.len().max(1) as f64;
@@ -123,16 +128,18 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
         network: fit.config,
         psnr: views.iter().map(|v| v.psnr).sum::<f64>() / n,
         ssim: (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64),
+        copy_psnr: views.iter().map(|v| v.copy_psnr).sum::<f64>() / n,
         views,
     };
     run.write("stereo.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
     println!(
-        "stereo: {} steps in {:.0} s ({} params); held-out views {:.2} dB{} -> {}",
+        "stereo: {} steps in {:.0} s ({} params); held-out views {:.2} dB{} (copying the nearest training image: {:.2} dB) -> {}",
         report.steps,
         report.train_seconds,
         report.params,
         report.psnr,
         report.ssim.map_or(String::new(), |s| format!(", SSIM {s:.3}")),
+        report.copy_psnr,
         run.path.display()
     );
     Ok(())
