@@ -535,6 +535,7 @@ fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() 
     assert!(out.contains("stereo: 3 steps"), "{out}");
     let report: nerf_cli::StereoReport = serde_json::from_str(&std::fs::read_to_string(run.join("stereo.json")).expect("stereo.json")).expect("typed");
     assert_eq!(report.steps, 3);
+    assert!(report.psnr.is_some() && report.copy_psnr.is_some(), "{report:?}");
     // fern's held-out views are images 0, 8 and 16; each is predicted from its two nearest
     // training images.
     assert_eq!(report.views.len(), 3);

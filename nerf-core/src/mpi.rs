@@ -14,10 +14,11 @@ use crate::select_rows;
 
 /// `D` RGBA planes.
 ///
-/// One parameter per plane: a batch reads each plane with one `select` of `4·rays` rows, whose
-/// backward fills only that plane's gradient (a single select over the whole stack is split
-/// in chunks of `SELECT_CHUNK` rows, and each chunk's backward fills a gradient the size of
-/// the whole stack: measured 3.4× slower per step with 32 planes on fern).
+/// One parameter per plane: a batch reads each plane with one `select` of `4·rays` rows (one
+/// chunk of `SELECT_CHUNK` up to 16 383 rays), whose backward fills only that plane's
+/// gradient. (Measured over 20 steps on fern, 32 planes: 5 495 rays/s against 6 922 for one
+/// parameter for the whole stack, a short and noisy measurement; the bench's 5-minute fit ran
+/// at 14 306. Both layouts render the same; this one was kept.)
 #[derive(Module, Debug)]
 pub struct Mpi {
     /// Plane `k` (nearest first): `[H · W, 4]` logits, texel `(i, j)` at row `i·W + j`: RGB

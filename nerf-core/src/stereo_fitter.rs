@@ -99,7 +99,6 @@ fn stereo_input(reference: &Frame, source: &Frame, depths: &[f32], background: [
 
 /// Renders the rays of `target`'s pixels `pixels` (all when `None`) from the MPI the network
 /// predicts for (`reference`, `source`).
-///
 fn render_view(net: &MpiNet, reference: &Frame, source: &Frame, target: &Frame, pixels: Option<&[usize]>, depths: &[f32], background: [f32; 3], device: &Device) -> RenderOutput {
     let (input, geometry) = stereo_input(reference, source, depths, background, device);
     let rgba = net.forward(input);

@@ -127,6 +127,8 @@ fn mpi_values_are_checked_naming_the_key() {
         ("[model.mpi]\ntv_weight = -1.0\n", "`model.mpi.tv_weight`", "≥ 0"),
     ];
     assert_invalid(mpi, &cases);
+    let e = load_config_str(mpi, "m.toml", &["data.holdout_outer=3".into()]).expect_err("outer split on a procedural scene");
+    assert!(matches!(e, ConfigError::Invalid { .. }) && e.to_string().contains("`data.holdout_outer`") && e.to_string().contains("for LLFF scenes"), "{e}");
     let e = load_config_str(&format!("{mpi}[model.mpi]\ncompositing = \"under\"\n"), "m.toml", &[]).expect_err("unknown compositing");
     assert!(e.to_string().contains("model.mpi.compositing"), "{e}");
     let ok = load_config_str(&format!("{mpi}[model.mpi]\nplanes = 8\nwidth = 64\nnear = 1.0\nfar = 10.0\ncompositing = \"volume\"\n"), "m.toml", &[]).expect("a valid MPI config");

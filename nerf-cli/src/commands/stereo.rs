@@ -44,11 +44,11 @@ pub struct StereoReport {
     pub train_seconds: f64,
     pub params: usize,
     pub network: MpiNetConfig,
-    /// Mean over the held-out views.
-    pub psnr: f64,
+    /// Mean over the held-out views (none without a val split).
+    pub psnr: Option<f64>,
     pub ssim: Option<f64>,
     /// Mean PSNR of copying each view's nearest training image.
-    pub copy_psnr: f64,
+    pub copy_psnr: Option<f64>,
     pub views: Vec<StereoViewReport>,
 }
 
@@ -118,7 +118,9 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
             copy_psnr: v.copy_psnr,
         });
     }
-    let n = views.len().max(1) as f64;
+    let n = views.len() as f64;
+    let mean = |f: &dyn Fn(&StereoViewReport) -> f64| (!views.is_empty()).then(|| views.iter().map(f).sum::<f64>() / n);
+    let (psnr, copy_psnr) = (mean(&|v| v.psnr), mean(&|v| v.copy_psnr));
     let ssims: Vec<f64> = views.iter().filter_map(|v| v.ssim).collect();
     let report = StereoReport {
         backend: config.backend.name().into(),
@@ -126,21 +128,19 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
         train_seconds: fit.train_seconds,
         params: fit.params,
         network: fit.config,
-        psnr: views.iter().map(|v| v.psnr).sum::<f64>() / n,
+        psnr,
         ssim: (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64),
-        copy_psnr: views.iter().map(|v| v.copy_psnr).sum::<f64>() / n,
+        copy_psnr,
         views,
     };
     run.write("stereo.json", serde_json::to_string_pretty(&report)?.as_bytes())?;
-    println!(
-        "stereo: {} steps in {:.0} s ({} params); held-out views {:.2} dB{} (copying the nearest training image: {:.2} dB) -> {}",
-        report.steps,
-        report.train_seconds,
-        report.params,
-        report.psnr,
-        report.ssim.map_or(String::new(), |s| format!(", SSIM {s:.3}")),
-        report.copy_psnr,
-        run.path.display()
-    );
+    let scores = match (report.psnr, report.copy_psnr) {
+        (Some(p), Some(c)) => format!(
+            "held-out views {p:.2} dB{} (copying the nearest training image: {c:.2} dB)",
+            report.ssim.map_or(String::new(), |s| format!(", SSIM {s:.3}"))
+        ),
+        _ => "no held-out views to score".to_owned(),
+    };
+    println!("stereo: {} steps in {:.0} s ({} params); {scores} -> {}", report.steps, report.train_seconds, report.params, run.path.display());
     Ok(())
 }

@@ -31,6 +31,9 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
     at_least("data.image_size", c.data.image_size, 2)?;
     at_least("data.downscale", c.data.downscale, 1)?;
     at_least("data.holdout_every", c.data.holdout_every, 2)?;
+    if c.data.holdout_outer > 0 && c.data.kind != crate::config::DataKind::Llff {
+        return Err(bad("data.holdout_outer", format!("the outer-camera split is for LLFF scenes (data.kind is \"{}\")", c.data.kind.name())));
+    }
     at_least("data.views", c.data.views, 1)?;
     at_least("data.val_views", c.data.val_views, 1)?;
     if let crate::Background::Color(rgb) = c.data.background {
