@@ -9,10 +9,13 @@
 //! and one predicted background image, with `w_k = σ(·)`, `α_k = σ(·)` and `I_bg = σ(·)`.
 //! `H` and `W` must be multiples of 4 (the caller pads).
 
+use burn::module::Param;
 use burn::nn::PaddingConfig2d;
 use burn::nn::conv::{Conv2d, Conv2dConfig};
 use burn::prelude::*;
 use burn::tensor::activation::{relu, sigmoid};
+
+use crate::Rng;
 
 /// Configuration of [`MpiNet`].
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -20,6 +23,8 @@ pub struct MpiNetConfig {
     pub planes: usize,
     /// Channels of the first level `c`.
     pub width: usize,
+    /// Weights are drawn on the CPU from it (the same network on every backend and run).
+    pub seed: u64,
 }
 
 /// The UNet.
@@ -35,21 +40,30 @@ pub struct MpiNet {
     planes: usize,
 }
 
-fn conv(input: usize, output: usize, stride: usize, device: &Device) -> Conv2d {
-    Conv2dConfig::new([input, output], [3, 3]).with_stride([stride, stride]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(device)
+/// A 3×3 convolution with weights and biases drawn from `rng`, `U(±1/√fan_in)` (Burn's default
+/// Kaiming-uniform bound), `fan_in = 9·input`.
+fn conv(input: usize, output: usize, stride: usize, rng: &mut Rng, device: &Device) -> Conv2d {
+    let mut layer = Conv2dConfig::new([input, output], [3, 3]).with_stride([stride, stride]).with_padding(PaddingConfig2d::Explicit(1, 1, 1, 1)).init(device);
+    let bound = 1.0 / ((9 * input) as f64).sqrt();
+    let mut draw = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.uniform_in(-bound, bound) as f32).collect() };
+    layer.weight = Param::from_tensor(Tensor::from_data(TensorData::new(draw(output * input * 9), [output, input, 3, 3]), device));
+    layer.bias = Some(Param::from_tensor(Tensor::from_data(TensorData::new(draw(output), [output]), device)));
+    layer
 }
 
 impl MpiNetConfig {
-    /// Builds the network (Burn's default Kaiming initialisation, seeded by the device).
+    /// Builds the network, its weights drawn on the CPU from `seed`.
     pub fn init(&self, device: &Device) -> MpiNet {
         let (c, d) = (self.width.max(1), self.planes);
+        let mut rng = Rng::new(self.seed, 0x756e_6574); // stream "unet"
+        let r = &mut rng;
         MpiNet {
-            enc1: [conv(3 + 3 * d, c, 1, device), conv(c, c, 1, device)],
-            enc2: [conv(c, 2 * c, 2, device), conv(2 * c, 2 * c, 1, device)],
-            enc3: [conv(2 * c, 4 * c, 2, device), conv(4 * c, 4 * c, 1, device)],
-            dec2: conv(6 * c, 2 * c, 1, device),
-            dec1: conv(3 * c, c, 1, device),
-            head: conv(c, 2 * d + 3, 1, device),
+            enc1: [conv(3 + 3 * d, c, 1, r, device), conv(c, c, 1, r, device)],
+            enc2: [conv(c, 2 * c, 2, r, device), conv(2 * c, 2 * c, 1, r, device)],
+            enc3: [conv(2 * c, 4 * c, 2, r, device), conv(4 * c, 4 * c, 1, r, device)],
+            dec2: conv(6 * c, 2 * c, 1, r, device),
+            dec1: conv(3 * c, c, 1, r, device),
+            head: conv(c, 2 * d + 3, 1, r, device),
             planes: d,
         }
     }

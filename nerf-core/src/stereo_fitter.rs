@@ -126,7 +126,7 @@ pub fn fit_stereo(config: &RunConfig, train: &SceneSplit, val: Option<&SceneSpli
         return Err(FitError::EmptyImage);
     }
     let m = &config.model.mpi;
-    let net_config = MpiNetConfig { planes: m.planes, width: m.net_width };
+    let net_config = MpiNetConfig { planes: m.planes, width: m.net_width, seed: config.seed };
     let train_device = device.clone().autodiff();
     let mut net = net_config.init(&train_device);
     let params = net.num_params();
