@@ -225,6 +225,18 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_outer_cameras_are_the_farthest_from_the_mean_centre() {
+        // Centres on the x axis at 0, 1, 2, 3, 10: mean 3.2, distances 3.2, 2.2, 1.2, 0.2, 6.8.
+        let pose = |x: f64| -> Mat34 { [[1.0, 0.0, 0.0, x], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]] };
+        let poses: Vec<Mat34> = [0.0, 1.0, 2.0, 3.0, 10.0].into_iter().map(pose).collect();
+        assert_eq!(outer_cameras(&poses, 1), vec![4]);
+        assert_eq!(outer_cameras(&poses, 2), vec![4, 0]);
+        assert_eq!(outer_cameras(&poses, 0), Vec::<usize>::new());
+        // At least one camera always stays for training.
+        assert_eq!(outer_cameras(&poses, 9).len(), 4);
+    }
+
+    #[test]
     fn average_pose_of_identical_poses_is_that_pose_and_relative_is_identity() {
         let (s, c) = (0.6f64, 0.8f64);
         let p: Mat34 = [[c, 0.0, s, 1.0], [0.0, 1.0, 0.0, 2.0], [-s, 0.0, c, 3.0]];
