@@ -40,6 +40,15 @@ pub fn load_scene_split(data: &DataSection, split: Split) -> Result<SceneSplit, 
     Ok(scene)
 }
 
+/// The val split, or `None` when the scene has none (its files are absent).
+pub fn load_val_split(data: &DataSection) -> Result<Option<SceneSplit>, DataError> {
+    match load_scene_split(data, Split::Val) {
+        Ok(v) => Ok(Some(v)),
+        Err(DataError::NotFound { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
 /// `split` as the files (or the procedural scene) hold it.
 fn load_clean_split(data: &DataSection, split: Split) -> Result<SceneSplit, DataError> {
     let options = load_options(data);

@@ -17,7 +17,7 @@ use std::time::Instant;
 
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
-use nerf_data::{Frame, ImageData, SceneSplit, camera_rays};
+use nerf_data::{Frame, ImageData, SceneSplit, camera_pixel_rays, camera_rays};
 
 use crate::config::RunConfig;
 use crate::metrics::psnr_from_mse;
@@ -102,18 +102,10 @@ fn stereo_input(reference: &Frame, source: &Frame, depths: &[f32], background: [
 fn render_view(net: &MpiNet, reference: &Frame, source: &Frame, target: &Frame, pixels: Option<&[usize]>, depths: &[f32], background: [f32; 3], device: &Device) -> RenderOutput {
     let (input, geometry) = stereo_input(reference, source, depths, background, device);
     let rgba = net.forward(input);
-    let mut rays = camera_rays(&target.camera, 0.0, 1.0, None, background);
-    if let Some(p) = pixels {
-        rays = nerf_data::RayBatchCpu {
-            origins: p.iter().flat_map(|&i| rays.origins[3 * i..3 * i + 3].to_vec()).collect(),
-            directions: p.iter().flat_map(|&i| rays.directions[3 * i..3 * i + 3].to_vec()).collect(),
-            near: p.iter().map(|&i| rays.near[i]).collect(),
-            far: p.iter().map(|&i| rays.far[i]).collect(),
-            colors: p.iter().flat_map(|&i| rays.colors[3 * i..3 * i + 3].to_vec()).collect(),
-            background: p.iter().flat_map(|&i| rays.background[3 * i..3 * i + 3].to_vec()).collect(),
-            image: p.iter().map(|&i| rays.image[i]).collect(),
-        };
-    }
+    let rays = match pixels {
+        Some(p) => camera_pixel_rays(&target.camera, p, 0.0, 1.0, None, background),
+        None => camera_rays(&target.camera, 0.0, 1.0, None, background),
+    };
     let s = sample_planes(rgba, &geometry.samples(&rays), true, geometry.width * geometry.height);
     let n = rays.len();
     let bg = Tensor::<2>::from_data(TensorData::new(rays.background, [n, 3]), device);

@@ -31,7 +31,7 @@ pub use llff::{load_llff, mean_pose};
 pub use npy::{NpyArray, npy_bytes, parse_npy, read_npy};
 pub use procedural_image::procedural_image;
 pub use procedural_scene::{CAMERA_RADIUS, FOV_X, ProceduralScene, Sphere};
-pub use ray_sampler::{BatchOptions, RayBatchCpu, camera_rays};
+pub use ray_sampler::{BatchOptions, RayBatchCpu, camera_pixel_rays, camera_rays};
 pub use rng::Rng;
 pub use scene::{Aabb, Frame, LoadOptions, NdcSpace, SceneSplit, Split};
 pub use scene_loader::{SceneFormat, detect_format, load_scene};

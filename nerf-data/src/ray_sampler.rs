@@ -82,18 +82,23 @@ fn pixel_ray(camera: &Camera, row: usize, col: usize, ndc: Option<&NdcSpace>) ->
 /// Every pixel ray of a (novel) camera, row-major, with `near`/`far` and a fixed background;
 /// `colors` is the background (there is no target).
 pub fn camera_rays(camera: &Camera, near: f32, far: f32, ndc: Option<&NdcSpace>, background: [f32; 3]) -> RayBatchCpu {
+    let pixels: Vec<usize> = (0..camera.width * camera.height).collect();
+    camera_pixel_rays(camera, &pixels, near, far, ndc, background)
+}
+
+/// [`camera_rays`] for the pixels `pixels` only (row-major indices `row · width + col`), in
+/// that order.
+pub fn camera_pixel_rays(camera: &Camera, pixels: &[usize], near: f32, far: f32, ndc: Option<&NdcSpace>, background: [f32; 3]) -> RayBatchCpu {
     let mut out = RayBatchCpu::default();
-    for row in 0..camera.height {
-        for col in 0..camera.width {
-            let (o, d) = pixel_ray(camera, row, col, ndc);
-            out.origins.extend_from_slice(&o);
-            out.directions.extend_from_slice(&d);
-            out.near.push(near);
-            out.far.push(far);
-            out.colors.extend_from_slice(&background);
-            out.background.extend_from_slice(&background);
-            out.image.push(0);
-        }
+    for &p in pixels {
+        let (o, d) = pixel_ray(camera, p / camera.width, p % camera.width, ndc);
+        out.origins.extend_from_slice(&o);
+        out.directions.extend_from_slice(&d);
+        out.near.push(near);
+        out.far.push(far);
+        out.colors.extend_from_slice(&background);
+        out.background.extend_from_slice(&background);
+        out.image.push(0);
     }
     out
 }

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{DataKind, LoadedConfig, ModelKind, RunConfig, load_config};
-use nerf_core::scene_source::load_scene_split;
+use nerf_core::scene_source::{load_scene_split, load_val_split};
 use nerf_core::{FitEvent, ImageFit, SceneEvent, SceneModelConfig, StepReport, StopReason, TrainState, fit_image, fit_scene};
 use nerf_data::{ImageData, Split, procedural_image};
 use serde_json::json;
@@ -59,7 +59,7 @@ pub(crate) fn load_image(config: &RunConfig) -> Result<ImageData> {
     Ok(ImageData::load(Path::new(&config.data.path))?)
 }
 
-fn metrics_line(r: &StepReport, rays: bool) -> serde_json::Value {
+pub(crate) fn metrics_line(r: &StepReport, rays: bool) -> serde_json::Value {
     let mut line = json!({
         "step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr, "lr": r.lr,
     });
@@ -167,11 +167,7 @@ enum Target<'a> {
 
 fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainState>, quiet: bool) -> Result<FitOutcome> {
     let train = load_scene_split(&config.data, Split::Train)?;
-    let val = match load_scene_split(&config.data, Split::Val) {
-        Ok(v) => Some(v),
-        Err(nerf_data::DataError::NotFound { .. }) => None,
-        Err(e) => return Err(e.into()),
-    };
+    let val = load_val_split(&config.data)?;
     for w in train.warnings.iter() {
         eprintln!("warning: {w}");
     }

@@ -10,11 +10,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{ModelKind, load_config};
-use nerf_core::scene_source::load_scene_split;
+use nerf_core::scene_source::{load_scene_split, load_val_split};
 use nerf_core::{MpiNetConfig, fit_stereo};
 use nerf_data::Split;
 use serde::{Deserialize, Serialize};
 
+use crate::commands::fit::metrics_line;
 use crate::progress::Progress;
 use crate::{RunDir, backend};
 
@@ -79,11 +80,7 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
     if train.frames.len() < 3 {
         bail!("{}: stereo needs at least 3 training images (it has {})", train.source.display(), train.frames.len());
     }
-    let val = match load_scene_split(&config.data, Split::Val) {
-        Ok(v) => Some(v),
-        Err(nerf_data::DataError::NotFound { .. }) => None,
-        Err(e) => return Err(e.into()),
-    };
+    let val = load_val_split(&config.data)?;
     let device = backend::usable_device(config.backend)?;
     let stem = format!("{}-stereo", args.config.file_stem().map_or("stereo".into(), |s| s.to_string_lossy().into_owned()));
     let mut run = RunDir::create(args.out.as_deref(), &stem)?;
@@ -92,8 +89,7 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
     let mut failure = None;
     let fit = fit_stereo(config, &train, val.as_ref(), &device, &mut |r| {
         progress.update(&r);
-        let line = serde_json::json!({"step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr, "lr": r.lr});
-        if let Err(e) = run.log_metrics(&line) {
+        if let Err(e) = run.log_metrics(&metrics_line(&r, true)) {
             failure.get_or_insert(e);
         }
     });
