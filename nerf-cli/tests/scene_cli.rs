@@ -560,5 +560,12 @@ fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() 
     // Another model kind is refused, naming the key.
     let bad = cli(&["stereo", "--config", cfg.to_str().expect("utf8"), "--out", dir.join("bad").to_str().expect("utf8"), "--set", "model.kind=\"ngp\""]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("model.kind = \"mpi\""));
+    // Fewer than three training images cannot make a triplet: refused, naming the count.
+    let few = cli(&[
+        "stereo", "--config", cfg.to_str().expect("utf8"), "--out", dir.join("few").to_str().expect("utf8"),
+        "--set", "data.kind=\"procedural\"", "--set", "data.views=2", "--set", "data.image_size=16",
+    ]);
+    let err = String::from_utf8_lossy(&few.stderr);
+    assert!(!few.status.success() && err.contains("at least 3 training images (it has 2)"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
