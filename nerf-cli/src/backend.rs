@@ -21,14 +21,22 @@ pub fn available(backend: Backend) -> Result<(), String> {
     if backend != Backend::Wgpu {
         return Ok(());
     }
+    if let Some(problem) = gl_fallback() {
+        return Err(problem);
+    }
+    // A sum and a small matmul, checked: an adapter that cannot run or compile the kernels
+    // panics, and one that computes them wrong is named.
     let probe = std::panic::catch_unwind(|| {
         let d = device(Backend::Wgpu);
         let t = Tensor::<1>::from_floats([1.0f32, 2.0], &d);
-        t.sum().into_scalar::<f32>()
+        let m = Tensor::<2>::from_floats([[1.0f32, 2.0], [3.0, 4.0]], &d);
+        (t.sum().into_scalar::<f32>(), m.clone().matmul(m).sum().into_scalar::<f32>())
     });
     match probe {
-        Ok(v) if (v - 3.0).abs() < 1e-6 => Ok(()),
-        Ok(v) => Err(format!("the wgpu adapter computed 1 + 2 = {v}")),
+        Ok((sum, product)) if (sum - 3.0).abs() < 1e-6 && (product - 54.0).abs() < 1e-4 => Ok(()),
+        Ok((sum, product)) => Err(format!(
+            "the wgpu adapter computed 1 + 2 = {sum} and the sum of [[1, 2], [3, 4]]² = {product} (not 54)"
+        )),
         Err(panic) => {
             let msg = panic
                 .downcast_ref::<String>()
@@ -43,9 +51,60 @@ pub fn available(backend: Backend) -> Result<(), String> {
     }
 }
 
+/// Where no Vulkan driver is installed, wgpu on Linux falls back to OpenGL (Mesa's llvmpipe
+/// on a CPU-only machine), which runs this project's kernels: the quickstart's first 20 steps ran
+/// at 54 rays/s there against 1026 on flex, on the same 2-core machine (docs/reliability.md), so a fit that
+/// looks hung. That is refused with what to install, unless `NERF_ALLOW_GL=1`.
+fn gl_fallback() -> Option<String> {
+    if !cfg!(target_os = "linux") || std::env::var_os("NERF_ALLOW_GL").is_some_and(|v| v == "1") {
+        return None;
+    }
+    if vulkan_driver_present() {
+        return None;
+    }
+    Some(
+        "no Vulkan driver is installed, so wgpu would fall back to OpenGL, which runs these kernels about 20× \
+         slower than the CPU backends; install one (on a machine without a GPU, Mesa's software driver: apt-get \
+         install mesa-vulkan-drivers libvulkan1), use backend = \"flex\", or set NERF_ALLOW_GL=1 to run on GL \
+         anyway"
+            .to_owned(),
+    )
+}
+
+/// Whether the Vulkan loader can find a driver manifest (an ICD), where it looks on Linux: the
+/// files `VK_DRIVER_FILES` or `VK_ICD_FILENAMES` name when set (they replace the search), else
+/// `vulkan/icd.d` under `XDG_CONFIG_HOME`, `/etc`, `XDG_DATA_HOME`, `XDG_DATA_DIRS`, `/usr/share`
+/// and `/usr/local/share`.
+fn vulkan_driver_present() -> bool {
+    for var in ["VK_DRIVER_FILES", "VK_ICD_FILENAMES"] {
+        if let Some(list) = std::env::var_os(var).filter(|v| !v.is_empty()) {
+            return std::env::split_paths(&list).any(|p| p.is_file() || has_manifest(&p));
+        }
+    }
+    let home = std::env::var_os("HOME").map(std::path::PathBuf::from);
+    let mut dirs: Vec<std::path::PathBuf> = Vec::new();
+    let xdg = |var: &str, fallback: Option<std::path::PathBuf>| {
+        std::env::var_os(var).map(std::path::PathBuf::from).or(fallback)
+    };
+    dirs.extend(xdg("XDG_CONFIG_HOME", home.as_ref().map(|h| h.join(".config"))));
+    dirs.push("/etc/xdg".into());
+    dirs.push("/etc".into());
+    dirs.extend(xdg("XDG_DATA_HOME", home.as_ref().map(|h| h.join(".local/share"))));
+    if let Some(list) = std::env::var_os("XDG_DATA_DIRS") {
+        dirs.extend(std::env::split_paths(&list));
+    }
+    dirs.extend(["/usr/local/share".into(), "/usr/share".into()]);
+    dirs.iter().any(|d| has_manifest(&d.join("vulkan/icd.d")))
+}
+
+fn has_manifest(dir: &std::path::Path) -> bool {
+    std::fs::read_dir(dir)
+        .is_ok_and(|entries| entries.flatten().any(|e| e.path().extension().is_some_and(|x| x == "json")))
+}
+
 /// The device for `backend` after checking it can run here: the error names the backend and
 /// says how to get a CPU adapter for wgpu.
 pub fn usable_device(backend: Backend) -> anyhow::Result<Device> {
-    available(backend).map_err(|e| anyhow::anyhow!("backend \"{}\": {e}", backend.name()))?;
+    available(backend).map_err(|e| anyhow::anyhow!("backend \"{backend}\": {e}"))?;
     Ok(device(backend))
 }

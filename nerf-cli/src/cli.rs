@@ -56,6 +56,10 @@ pub struct FitArgs {
     /// Do not draw the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Refuse a config whose estimated memory exceeds this (default: the memory the machine
+    /// has available), e.g. 16GiB.
+    #[arg(long, value_name = "SIZE")]
+    pub max_memory: Option<crate::args::MemorySize>,
 }
 
 /// Parses `args`, runs the command, prints one clear error line on failure.

@@ -2,7 +2,7 @@
 //! pixels/s for image fits), ETA.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use nerf_core::StepReport;
+use nerf_core::train::StepReport;
 
 /// A progress bar over training steps; hidden with `quiet`.
 #[derive(Debug)]
@@ -18,11 +18,9 @@ impl Progress {
         if quiet {
             bar.set_draw_target(ProgressDrawTarget::hidden());
         }
-        let style = ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} {msg} ETA {eta}",
-        )
-        .unwrap_or_else(|_| ProgressStyle::default_bar())
-        .progress_chars("=> ");
+        let style = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} {msg} ETA {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> ");
         bar.set_style(style);
         Self { bar, unit }
     }

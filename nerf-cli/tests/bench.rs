@@ -1,5 +1,7 @@
 //! Smoke test of `nerf-cli bench`: the suite format, results.jsonl, the charts and the table.
 
+mod common;
+
 use std::process::Command;
 
 use nerf_cli::{BenchPoint, eval_times};
@@ -12,11 +14,13 @@ fn eval_times_are_log_spaced_up_to_the_budget() {
 
 /// Writes `suite` (a format string over `{c}`, the configs folder) to a fresh folder named for
 /// `tag`, runs `nerf-cli bench` on it with `env` set, and returns (the folder, its output, the output folder).
-fn run_suite(tag: &str, suite: &str, env: &[(&str, std::ffi::OsString)]) -> (std::path::PathBuf, std::process::Output, std::path::PathBuf) {
-    let dir = std::env::temp_dir().join(format!("nerf-bench-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let configs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+fn run_suite(
+    tag: &str,
+    suite: &str,
+    env: &[(&str, std::ffi::OsString)],
+) -> (std::path::PathBuf, std::process::Output, std::path::PathBuf) {
+    let dir = common::scratch("bench", tag);
+    let configs = common::configs();
     let path = dir.join("suite.toml");
     std::fs::write(&path, suite.replace("{c}", &configs.display().to_string())).expect("suite");
     let out = dir.join("out");
@@ -33,8 +37,10 @@ fn a_tiny_suite_writes_results_charts_and_table() {
     let (dir, o, out) = run_suite(
         "test",
         "name = \"tiny\"\nbudget_seconds = 1.2\neval_points = 3\n\
-         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\"]\n\
-         [[runs]]\nlabel = \"PE L=6\"\nconfig = \"{c}/image-pe.toml\"\nset = [\"train.steps=100000\", \"data.image_size=32\", \"model.encoding.num_frequencies=6\"]\n",
+         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\n\
+         set = [\"train.steps=100000\", \"data.image_size=32\"]\n\
+         [[runs]]\nlabel = \"PE L=6\"\nconfig = \"{c}/image-pe.toml\"\n\
+         set = [\"train.steps=100000\", \"data.image_size=32\", \"model.encoding.num_frequencies=6\"]\n",
         &[],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -48,19 +54,14 @@ fn a_tiny_suite_writes_results_charts_and_table() {
         // Validation at 0.3, 0.6 and 1.2 s of training (the last one at the budget).
         assert!(run.len() >= 3, "{label}: {} points", run.len());
         assert!(run.windows(2).all(|w| w[0].elapsed_s < w[1].elapsed_s && w[0].step < w[1].step));
-        assert!(run.last().is_some_and(|p| p.elapsed_s >= 1.2 && p.params > 0 && p.val_ssim.is_some()));
+        assert!(run.last().is_some_and(|p| p.elapsed_s >= 1.2 && p.val_ssim.is_some()));
+        // The parameter count is the model's own (image-base.toml: 3 layers of 128): the naive
+        // MLP reads (x, y), PE with L = 6 reads them and their 2·2·6 sines and cosines.
+        let input = if label == "naive" { 2 } else { 2 + 2 * 2 * 6 };
+        let want = (input + 1) * 128 + 2 * (128 + 1) * 128 + (128 + 1) * 3;
+        assert!(run.iter().all(|p| p.params == want), "{label}: {} params, not {want}", run[0].params);
     }
-    // Charts need DejaVu Sans (.ci/run installs fonts-dejavu-core).
-    if std::path::Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {
-        let svg = std::fs::read_to_string(out.join("psnr_vs_time.svg")).expect("svg");
-        assert!(svg.starts_with("<svg") && svg.contains("PE L=6") && svg.contains("naive"), "legend in the chart");
-        assert!(std::fs::read_to_string(out.join("psnr_vs_params.svg")).expect("svg").contains("<svg"));
-        let png = nerf_data::ImageData::load(&out.join("psnr_vs_time.png")).expect("png");
-        assert_eq!((png.width, png.height), (900, 560));
-        assert!(png.pixels.iter().any(|&v| v < 0.5), "something drawn");
-    } else {
-        eprintln!("\n!!!!!!!! bench charts not checked: DejaVu Sans is absent !!!!!!!!\n");
-    }
+    // The charts need DejaVu Sans: `the_bench_draws_its_charts` checks them.
     let table = std::fs::read_to_string(out.join("table.md")).expect("table");
     assert_eq!(table.lines().filter(|l| l.starts_with("| naive") || l.starts_with("| PE L=6")).count(), 2, "{table}");
     std::fs::remove_dir_all(&dir).ok();
@@ -72,8 +73,10 @@ fn a_reference_run_without_torch_is_skipped_loudly() {
     let (dir, o, out) = run_suite(
         "ref",
         "name = \"ref\"\nbudget_seconds = 0.5\neval_points = 1\n\
-         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\nset = [\"train.steps=100000\", \"data.image_size=16\"]\n\
-         [[runs]]\nlabel = \"torch\"\nconfig = \"{c}/lego-cpu.toml\"\nreference = \"{c}/../bench/reference/nerf_reference.py\"\n",
+         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\n\
+         set = [\"train.steps=100000\", \"data.image_size=16\"]\n\
+         [[runs]]\nlabel = \"torch\"\nconfig = \"{c}/lego-cpu.toml\"\n\
+         reference = \"{c}/../bench/reference/nerf_reference.py\"\n",
         &[("NERF_PYTHON", missing.into_os_string())],
     );
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -90,8 +93,16 @@ fn bad_suites_are_refused_naming_the_file() {
     std::fs::create_dir_all(&dir).expect("dir");
     let cases = [
         ("empty.toml", "name = \"e\"\nbudget_seconds = 1.0\nruns = []\n", "has no [[runs]]"),
-        ("typo.toml", "name = \"t\"\nbudget_secs = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n", "unknown field `budget_secs`"),
-        ("zero.toml", "name = \"z\"\nbudget_seconds = 0.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n", "budget_seconds must be > 0"),
+        (
+            "typo.toml",
+            "name = \"t\"\nbudget_secs = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n",
+            "unknown field `budget_secs`",
+        ),
+        (
+            "zero.toml",
+            "name = \"z\"\nbudget_seconds = 0.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n",
+            "budget_seconds must be > 0",
+        ),
     ];
     for (name, text, needle) in cases {
         let path = dir.join(name);
@@ -99,5 +110,25 @@ fn bad_suites_are_refused_naming_the_file() {
         let e = nerf_cli::load_suite(&path).expect_err(name).to_string();
         assert!(e.contains(name) && e.contains(needle), "{name}: {e}");
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+#[cfg_attr(nerf_no_fonts, ignore = "DejaVu Sans is absent: no bench charts (apt-get install fonts-dejavu-core)")]
+fn the_bench_draws_its_charts() {
+    let (dir, o, out) = run_suite(
+        "charts",
+        "name = \"charts\"\nbudget_seconds = 0.4\neval_points = 2\n\
+         [[runs]]\nlabel = \"naive\"\nconfig = \"{c}/image-naive.toml\"\n\
+         set = [\"train.steps=100000\", \"data.image_size=16\"]\n",
+        &[],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = std::fs::read_to_string(out.join("psnr_vs_time.svg")).expect("svg");
+    assert!(svg.starts_with("<svg") && svg.contains("naive"), "legend in the chart");
+    assert!(std::fs::read_to_string(out.join("psnr_vs_params.svg")).expect("svg").contains("<svg"));
+    let png = nerf_data::ImageData::load(&out.join("psnr_vs_time.png")).expect("png");
+    assert_eq!((png.width, png.height), (900, 560));
+    assert!(png.pixels.iter().any(|&v| v < 0.5), "something drawn");
     std::fs::remove_dir_all(&dir).ok();
 }

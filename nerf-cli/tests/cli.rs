@@ -1,40 +1,24 @@
 //! End-to-end tests of the `nerf-cli` binary: the run directory's contents and the
 //! one-line errors for bad input.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-use nerf_cli::{Summary, load_checkpoint_model};
+use std::process::Output;
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_nerf-cli"));
-    c.current_dir(env!("CARGO_MANIFEST_DIR")).arg("fit");
-    c
+use common::{assert_one_line_error, cli, configs};
+
+use nerf_cli::run::image_checkpoint::load_checkpoint_model;
+use nerf_cli::run::summary::Summary;
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    common::scratch("cli", name)
 }
 
-fn configs() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nerf-cli-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
-
+/// `nerf-cli fit ARGS`.
 fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("nerf-cli runs")
-}
-
-fn assert_one_line_error(out: &Output, needle: &str) {
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "expected failure, got success; stderr: {stderr}");
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-    assert_eq!(lines.len(), 1, "expected one error line, got:\n{stderr}");
-    assert!(lines[0].starts_with("error: "), "{stderr}");
-    assert!(lines[0].contains(needle), "error should mention {needle:?}: {stderr}");
-    assert!(!stderr.contains("panicked") && !stderr.contains("backtrace"), "{stderr}");
+    let mut all = vec!["fit"];
+    all.extend_from_slice(args);
+    cli(&all)
 }
 
 #[test]
@@ -43,11 +27,28 @@ fn fit_writes_a_complete_run_directory() {
     let out_dir = dir.join("run");
     let config = configs().join("image-pe.toml");
     let out = run(&[
-        "--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8"),
-        "--set", "train.steps=40", "--set", "eval.every=20", "--set", "train.log_every=10", "--quiet",
+        "--config",
+        config.to_str().expect("utf8"),
+        "--out",
+        out_dir.to_str().expect("utf8"),
+        "--set",
+        "train.steps=40",
+        "--set",
+        "eval.every=20",
+        "--set",
+        "train.log_every=10",
+        "--quiet",
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    for f in ["config.toml", "metrics.jsonl", "summary.json", "render.png", "target.png", "checkpoint.bpk", "checkpoint.json"] {
+    for f in [
+        "config.toml",
+        "metrics.jsonl",
+        "summary.json",
+        "render.png",
+        "target.png",
+        "checkpoint.bpk",
+        "checkpoint.json",
+    ] {
         assert!(out_dir.join(f).is_file(), "missing {f}");
     }
     // The resolved config carries the override and no `extends`.
@@ -80,12 +81,12 @@ fn fit_writes_a_complete_run_directory() {
     let render = nerf_data::ImageData::load(&out_dir.join("render.png")).expect("render");
     let target = nerf_data::ImageData::load(&out_dir.join("target.png")).expect("target");
     assert_eq!((render.width, render.height), (64, 64));
-    let psnr = nerf_core::metrics::psnr(&render.pixels, &target.pixels);
+    let psnr = nerf_core::eval::metrics::psnr(&render.pixels, &target.pixels);
     assert!((psnr - summary.final_psnr).abs() < 1e-6, "{psnr} vs {}", summary.final_psnr);
     let device = nerf_cli::backend::device(nerf_core::config::Backend::Flex);
     let (_, model, info) = load_checkpoint_model(&out_dir, &device).expect("checkpoint loads");
     assert_eq!(info.step, 40);
-    let again = nerf_core::render_image(&model, 64, 64, &device).round_trip_8bit();
+    let again = nerf_core::eval::render_image(&model, 64, 64, &device).round_trip_8bit();
     assert_eq!(again, render, "the checkpoint does not reproduce render.png");
     // A second fit into the same directory refuses and loses nothing.
     let before = std::fs::read(out_dir.join("checkpoint.bpk")).expect("bpk");
@@ -93,7 +94,7 @@ fn fit_writes_a_complete_run_directory() {
     assert_one_line_error(&out, "already holds a run");
     assert_eq!(std::fs::read(out_dir.join("checkpoint.bpk")).expect("bpk"), before);
     // --resume is for scene runs: an image run's checkpoint is refused with one line.
-    let out = bin().args(["--resume", out_dir.to_str().expect("utf8"), "--set", "train.steps=80"]).output().expect("runs");
+    let out = run(&["--resume", out_dir.to_str().expect("utf8"), "--set", "train.steps=80"]);
     assert_one_line_error(&out, "has no scene checkpoint to resume");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -104,8 +105,15 @@ fn max_seconds_stops_early_and_still_writes_everything() {
     let out_dir = dir.join("run");
     let config = configs().join("image-naive.toml");
     let out = run(&[
-        "--config", config.to_str().expect("utf8"), "--out", out_dir.to_str().expect("utf8"),
-        "--set", "train.steps=1000000", "--set", "train.max_seconds=1.0", "--quiet",
+        "--config",
+        config.to_str().expect("utf8"),
+        "--out",
+        out_dir.to_str().expect("utf8"),
+        "--set",
+        "train.steps=1000000",
+        "--set",
+        "train.max_seconds=1.0",
+        "--quiet",
     ]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let summary: Summary =
@@ -164,12 +172,14 @@ fn bad_input_gets_one_clear_line() {
 fn inspect_prints_the_scene_and_draws_its_cameras() {
     let dir = scratch("inspect");
     let cfg = dir.join("procedural.toml");
-    std::fs::write(&cfg, "[data]\nkind = \"procedural\"\nimage_size = 16\nviews = 5\nval_views = 3\n").expect("write");
+    std::fs::write(
+        &cfg,
+        "[data]\nkind = \"procedural\"\nimage_size = 16\nviews = 5\nval_views = 3\n\
+         [model]\nkind = \"nerf\"\n[train]\nbatch_size = 64\n",
+    )
+    .expect("write");
     let png = dir.join("cams.png");
-    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .args(["inspect", "--config", cfg.to_str().expect("utf8"), "--out", png.to_str().expect("utf8")])
-        .output()
-        .expect("runs");
+    let out = cli(&["inspect", "--config", cfg.to_str().expect("utf8"), "--out", png.to_str().expect("utf8")]);
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("train    5 frames  16x16") && stdout.contains("val      3 frames"), "{stdout}");
@@ -180,12 +190,9 @@ fn inspect_prints_the_scene_and_draws_its_cameras() {
     let rgb8 = img.to_rgb8();
     assert!(rgb8.chunks(3).any(|p| p == [31, 119, 180]) && rgb8.chunks(3).any(|p| p == [255, 127, 14]));
 
-    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .args(["inspect", "--data", dir.join("no-such-scene").to_str().expect("utf8")])
-        .output()
-        .expect("runs");
+    let out = cli(&["inspect", "--data", dir.join("no-such-scene").to_str().expect("utf8")]);
     assert_one_line_error(&out, "no-such-scene");
-    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli")).args(["inspect", "--data", dir.to_str().expect("utf8")]).output().expect("runs");
+    let out = cli(&["inspect", "--data", dir.to_str().expect("utf8")]);
     assert_one_line_error(&out, "not a scene folder");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,30 +1,17 @@
 //! End-to-end NeRF runs through the binary: fit on a small scene, resume equality, the
 //! divergence guard, eval and render outputs.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-use nerf_cli::{SceneCheckpointInfo, Summary};
-use nerf_data::{FOV_X, ProceduralScene, Split};
+use std::path::{Path, PathBuf};
+
+use common::{blender_copy, cli, ok, read_summary};
+
+use nerf_cli::run::scene_checkpoint::SceneCheckpointInfo;
+use nerf_data::{ProceduralScene, Split};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nerf-scene-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
-
-fn cli(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .output()
-        .expect("nerf-cli runs")
-}
-
-fn ok(out: &Output) -> String {
-    assert!(out.status.success(), "stdout: {}\nstderr: {}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    common::scratch("scene", name)
 }
 
 /// A tiny NeRF recipe on the procedural scene (24×24 views), seconds per run.
@@ -67,10 +54,6 @@ fn write_config(dir: &Path, name: &str, extra: &str) -> PathBuf {
     p
 }
 
-fn read_summary(run: &Path) -> Summary {
-    serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).expect("summary")).expect("typed")
-}
-
 /// Measured on this machine (flex, 300 steps, seed 3, ~5 s): val PSNR 21.3 dB; an untrained
 /// model scores ~10 dB (the white floor of this scene). The bar sits between.
 const TINY_VAL_PSNR_BAR: f64 = 18.0;
@@ -85,19 +68,25 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
     eprintln!("tiny procedural fit: val PSNR {:.2} dB in {:.1} s", s.final_psnr, s.train_seconds);
     assert_eq!(s.steps, 300);
     assert!(s.final_psnr > TINY_VAL_PSNR_BAR, "val PSNR {:.2} dB", s.final_psnr);
-    assert!(s.rays_per_s.is_some_and(|r| r > 0.0));
+    // 300 steps of 256 rays over the training time, and the model's own parameter count.
+    let rays = s.rays_per_s.expect("rays/s") * s.train_seconds;
+    assert!((rays - 300.0 * 256.0).abs() < 1e-6 * rays, "{rays} rays");
+    let config = nerf_core::config::load_config(&cfg, &[]).expect("config").config;
+    let model = nerf_core::models::nerf::NerfModelConfig::from_run(&config).init(&burn::prelude::Device::flex());
+    assert_eq!(s.params, burn::module::Module::num_params(&model));
     let info: SceneCheckpointInfo =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed");
     assert_eq!(info.step, 300);
     assert!(run.join(&info.weights).is_file() && run.join(&info.optimizer).is_file());
     // Only the latest step's files are kept.
-    let bpk = std::fs::read_dir(&run).expect("ls").filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".bpk"))).count();
+    let bpk = std::fs::read_dir(&run)
+        .expect("ls")
+        .filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().ends_with(".bpk")))
+        .count();
     assert_eq!(bpk, 2);
     let lines = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
-    let val: Vec<f64> = lines
-        .lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["val_psnr"].as_f64())
-        .collect();
+    let val: Vec<f64> =
+        lines.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()?["val_psnr"].as_f64()).collect();
     assert_eq!(val.len(), 2, "validation at steps 150 and 300");
 
     // eval: per-image scores, the mean, images on disk.
@@ -107,17 +96,33 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
     assert_eq!(images.len(), 2);
     let mean = images.iter().map(|i| i["psnr"].as_f64().expect("psnr")).sum::<f64>() / 2.0;
     assert!((report["psnr"].as_f64().expect("psnr") - mean).abs() < 1e-9);
-    assert!((report["psnr"].as_f64().expect("psnr") - s.final_psnr).abs() < 1e-6, "eval agrees with the fit's final validation");
+    assert!(
+        (report["psnr"].as_f64().expect("psnr") - s.final_psnr).abs() < 1e-6,
+        "eval agrees with the fit's final validation"
+    );
     let saved = nerf_data::ImageData::load(&run.join("eval-val/val_000.png")).expect("render saved");
     assert_eq!((saved.width, saved.height), (24, 24));
     // The saved render scores what the JSON says against the composited target.
-    let target = ProceduralScene::default().split(Split::Val, 2, 24, [1.0; 3]).frames[0].image.composite([1.0; 3]).round_trip_8bit();
-    let p = nerf_core::metrics::psnr(&saved.pixels, &target.pixels);
+    let target = ProceduralScene::default().split(Split::Val, 2, 24, [1.0; 3]).frames[0]
+        .image
+        .composite([1.0; 3])
+        .round_trip_8bit();
+    let p = nerf_core::eval::metrics::psnr(&saved.pixels, &target.pixels);
     assert!((p - images[0]["psnr"].as_f64().expect("psnr")).abs() < 1e-6);
 
     // render: an orbit of 4 cameras.
     let out = dir.join("orbit");
-    ok(&cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "orbit", "--frames", "4", "--out", out.to_str().expect("utf8")]));
+    ok(&cli(&[
+        "render",
+        "--run",
+        run.to_str().expect("utf8"),
+        "--path",
+        "orbit",
+        "--frames",
+        "4",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]));
     for i in 0..4 {
         for kind in ["rgb", "depth", "opacity"] {
             let img = nerf_data::ImageData::load(&out.join(format!("{kind}_{i:03}.png"))).expect("frame");
@@ -130,7 +135,10 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
         let c = o.pixels[(12 * 24 + 12) * 3];
         assert!(c > 0.5, "frame {i} centre opacity {c}");
     }
-    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(std::fs::File::open(out.join("video.gif")).expect("gif"))).expect("decodes");
+    let gif = image::codecs::gif::GifDecoder::new(std::io::BufReader::new(
+        std::fs::File::open(out.join("video.gif")).expect("gif"),
+    ))
+    .expect("decodes");
     use image::AnimationDecoder;
     assert_eq!(gif.into_frames().count(), 4);
     let bad = cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "bogus"]);
@@ -142,7 +150,7 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
 fn checkpoint_values(run: &Path) -> Vec<Vec<f32>> {
     let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
     let device = nerf_cli::backend::device(config.backend);
-    let (model, _) = nerf_cli::load_scene_model(run, &config, &device).expect("checkpoint");
+    let (model, _) = nerf_cli::run::scene_checkpoint::load_scene_model(run, &device).expect("checkpoint");
     struct V(Vec<Vec<f32>>);
     impl burn::module::ModuleVisitor for V {
         fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<burn::prelude::Tensor<D>>) {
@@ -164,7 +172,8 @@ fn read_info(run: &Path) -> SceneCheckpointInfo {
 fn fit_straight_and_split(dir: &Path, cfg: &Path, sets: &[&str]) -> (PathBuf, PathBuf) {
     let (straight, split) = (dir.join("straight"), dir.join("split"));
     for (run, steps) in [(&straight, "train.steps=40"), (&split, "train.steps=20")] {
-        let mut args = vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--set", steps];
+        let mut args =
+            vec!["fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--set", steps];
         args.extend_from_slice(sets);
         ok(&cli(&args));
     }
@@ -178,7 +187,16 @@ fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     let sets = ["--set", "backend=\"ndarray\"", "--set", "train.lr_decay_steps=40", "--set", "eval.every=0", "--quiet"];
     let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     // A resume that changes another key is refused with the differences listed.
-    let out = cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--set", "train.lr=0.5", "--quiet"]);
+    let out = cli(&[
+        "fit",
+        "--resume",
+        split.to_str().expect("utf8"),
+        "--set",
+        "train.steps=40",
+        "--set",
+        "train.lr=0.5",
+        "--quiet",
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("train.lr: 0.01 -> 0.5") && err.contains("--force"), "{err}");
@@ -189,7 +207,8 @@ fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     // Parameter values (the files also hold per-run parameter ids, so bytes differ).
     let (va, vb) = (checkpoint_values(&straight), checkpoint_values(&split));
     assert_eq!(va.len(), vb.len());
-    let max_diff = va.iter().zip(&vb).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
+    let max_diff =
+        va.iter().zip(&vb).flat_map(|(a, b)| a.iter().zip(b).map(|(x, y)| (x - y).abs())).fold(0.0f32, f32::max);
     assert!(max_diff == 0.0, "20 + resume + 20 steps differ from 40 steps by up to {max_diff}");
     // metrics.jsonl of the resumed run continues after step 20.
     let steps: Vec<u64> = std::fs::read_to_string(split.join("metrics.jsonl"))
@@ -203,52 +222,117 @@ fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
 }
 
 /// The NGP preset on the procedural scene, shortened.
-fn fast_config(dir: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(nerf_cli_root().join("configs/quickstart-fast.toml")).expect("preset");
-    let p = dir.join("fast.toml");
-    std::fs::write(&p, text.replace("image_size = 32", "image_size = 24")).expect("config");
+fn ngp_config(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(common::configs().join("quickstart-ngp.toml")).expect("preset");
+    let p = dir.join("ngp.toml");
+    // The preset at a quarter of its pixels and samples per step: these tests check that runs
+    // resume, evaluate and render exactly, not how well they learn.
+    let text = text
+        .replace("image_size = 32", "image_size = 16")
+        .replace("sample_budget = 16384", "sample_budget = 4096")
+        .replace("batch_size = 2048", "batch_size = 512");
+    std::fs::write(&p, text).expect("config");
     p
 }
 
-fn nerf_cli_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+/// Rewrites `run`'s checkpoint.json as format 1 wrote it (the model under an `ngp` key, NeRF-W's
+/// shape as `wild` where `nerfw`, the grid's file and counters at the top level) and returns the
+/// format-2 original, to restore.
+fn write_format_one(run: &Path, nerfw: bool) -> serde_json::Value {
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("json");
+    let mut old = info.clone();
+    let obj = old.as_object_mut().expect("object");
+    for key in ["format", "model", "state_values", "state_files"] {
+        obj.remove(key);
+    }
+    let mut ngp = info["model"].clone();
+    ngp.as_object_mut().expect("shape").remove("kind");
+    if nerfw {
+        let field = ngp["field"].as_object_mut().expect("field");
+        let shape = field.remove("nerfw").expect("the NeRF-W shape");
+        field.insert("wild".into(), shape); // its name in format 1
+    }
+    obj.insert("ngp".into(), ngp);
+    obj.insert("occupancy".into(), info["state_files"]["occupancy"].clone());
+    // Format 1 stored the update count as an integer.
+    let updates = info["state_values"]["occupancy_updates"].as_f64().expect("updates") as u64;
+    obj.insert("occupancy_updates".into(), serde_json::json!(updates));
+    obj.insert("culled".into(), info["state_values"]["culled"].clone());
+    std::fs::write(run.join("checkpoint.json"), serde_json::to_string_pretty(&old).expect("text")).expect("write");
+    info
 }
 
 #[test]
 fn ngp_fits_evaluates_renders_and_resumes_exactly_on_ndarray() {
     let dir = scratch("ngp");
-    let cfg = fast_config(&dir);
+    let cfg = ngp_config(&dir);
     let sets = [
-        "--set", "backend=\"ndarray\"", "--set", "eval.every=0", "--set", "eval.val_images=0", "--set", "train.checkpoint_every=10",
-        "--set", "train.lr_decay_steps=40", "--quiet",
+        "--set",
+        "backend=\"ndarray\"",
+        "--set",
+        "eval.every=0",
+        "--set",
+        "eval.val_images=0",
+        "--set",
+        "train.checkpoint_every=10",
+        "--set",
+        "train.lr_decay_steps=40",
+        "--quiet",
     ];
     let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
     let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
     assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
-    assert_eq!(ia.ngp, ib.ngp, "the resolved model shape is stored");
-    assert!(ia.ngp.is_some() && ia.occupancy_updates == 5, "{:?}", ia.occupancy_updates);
-    let read = |run: &Path, name: &Option<String>| std::fs::read(run.join(name.as_ref().expect("grid file"))).expect("grid");
-    assert!(read(&straight, &ia.occupancy) == read(&split, &ib.occupancy), "the occupancy grid resumed exactly");
+    let shape = |i: &SceneCheckpointInfo| serde_json::to_value(&i.model).expect("json");
+    assert_eq!(shape(&ia), shape(&ib), "the resolved model shape is stored");
+    assert_eq!(shape(&ia)["kind"], "ngp");
+    assert_eq!(ia.state_values.get("occupancy_updates"), Some(&5.0), "{:?}", ia.state_values);
+    let grid_file = |i: &SceneCheckpointInfo| i.state_files.get("occupancy").expect("grid file").clone();
+    let read = |run: &Path, name: String| std::fs::read(run.join(name)).expect("grid");
+    assert!(read(&straight, grid_file(&ia)) == read(&split, grid_file(&ib)), "the occupancy grid resumed exactly");
     // Only the latest grid is kept.
-    let grids = std::fs::read_dir(&split).expect("ls").filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().starts_with("occupancy-"))).count();
+    let grids = std::fs::read_dir(&split)
+        .expect("ls")
+        .filter(|e| e.as_ref().is_ok_and(|e| e.file_name().to_string_lossy().starts_with("occupancy-")))
+        .count();
     assert_eq!(grids, 1);
     assert!(checkpoint_values(&straight) == checkpoint_values(&split), "20 + resume + 20 steps equal 40 steps");
     // eval and render read the model (and its grid) back without the scene's sizing.
     let json = ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]));
     let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
-    assert!((report["psnr"].as_f64().expect("psnr") - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    let psnr = report["psnr"].as_f64().expect("psnr");
+    assert!((psnr - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    // A checkpoint.json of format 1 (the model named by an `ngp` key, the grid by
+    // `occupancy`) still loads, to the same scores.
+    let info = write_format_one(&straight, false);
+    let again: serde_json::Value =
+        serde_json::from_str(&ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"])))
+            .expect("json");
+    assert_eq!(again["psnr"].as_f64(), Some(psnr), "a format-1 checkpoint evaluates the same");
+    std::fs::write(straight.join("checkpoint.json"), serde_json::to_string_pretty(&info).expect("text"))
+        .expect("restore");
     let out = dir.join("orbit");
-    ok(&cli(&["render", "--run", straight.to_str().expect("utf8"), "--path", "orbit", "--frames", "2", "--out", out.to_str().expect("utf8")]));
+    ok(&cli(&[
+        "render",
+        "--run",
+        straight.to_str().expect("utf8"),
+        "--path",
+        "orbit",
+        "--frames",
+        "2",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]));
     let img = nerf_data::ImageData::load(&out.join("rgb_001.png")).expect("frame");
-    assert_eq!((img.width, img.height), (24, 24));
-    // A truncated occupancy grid is refused, naming the file.
-    let grid = ia.occupancy.clone().expect("grid file");
+    assert_eq!((img.width, img.height), (16, 16));
+    // A truncated occupancy grid is refused, naming the file: its checksum no longer matches.
+    let grid = grid_file(&ia);
     std::fs::write(straight.join(&grid), [0u8; 12]).expect("truncate");
     let bad = cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]);
     let err = String::from_utf8_lossy(&bad.stderr);
-    assert!(!bad.status.success() && err.contains(&grid) && err.contains("occupancy grid"), "{err}");
+    assert!(!bad.status.success() && err.contains(&grid) && err.contains("the file is damaged"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -258,8 +342,20 @@ fn the_divergence_guard_stops_and_keeps_the_last_good_checkpoint() {
     let cfg = write_config(&dir, "d.toml", "");
     let run = dir.join("run");
     let out = cli(&[
-        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
-        "--set", "train.lr=1e10", "--set", "train.checkpoint_every=1", "--set", "train.steps=100", "--set", "eval.every=0",
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "train.lr=1e10",
+        "--set",
+        "train.checkpoint_every=1",
+        "--set",
+        "train.steps=100",
+        "--set",
+        "eval.every=0",
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     // lr = 1e3 does not diverge here: Adam's steps are ~lr in size, the sigmoid and softplus
@@ -268,47 +364,49 @@ fn the_divergence_guard_stops_and_keeps_the_last_good_checkpoint() {
     assert!(!out.status.success(), "lr = 1e10 should diverge: {stderr}");
     let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
     assert_eq!(lines.len(), 1, "{stderr}");
-    assert!(lines[0].contains("training diverged at step") && lines[0].contains("not finite") && lines[0].contains("learning rate too high"), "{stderr}");
+    assert!(
+        lines[0].contains("training diverged at step")
+            && lines[0].contains("not finite")
+            && lines[0].contains("learning rate too high"),
+        "{stderr}"
+    );
     assert!(lines[0].contains("keeps its last good checkpoint"), "{stderr}");
-    let step: usize = lines[0].split("at step ").nth(1).and_then(|s| s.split(':').next()).and_then(|s| s.trim().parse().ok()).expect("step in message");
+    let step: usize = lines[0]
+        .split("at step ")
+        .nth(1)
+        .and_then(|s| s.split(':').next())
+        .and_then(|s| s.trim().parse().ok())
+        .expect("step in message");
     let info: SceneCheckpointInfo =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed");
     assert_eq!(info.step, step - 1, "the checkpoint is the last good step");
     let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
     let device = nerf_cli::backend::device(config.backend);
-    nerf_cli::load_scene_model(&run, &config, &device).expect("the last good checkpoint loads");
+    nerf_cli::run::scene_checkpoint::load_scene_model(&run, &device).expect("the last good checkpoint loads");
 
     // Rollback: three rollbacks with halved learning rates, then the same error.
     let run2 = dir.join("rollback");
     let out = cli(&[
-        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run2.to_str().expect("utf8"), "--quiet",
-        "--set", "train.lr=1e10", "--set", "train.divergence=\"rollback\"", "--set", "train.steps=100", "--set", "eval.every=0",
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run2.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "train.lr=1e10",
+        "--set",
+        "train.divergence=\"rollback\"",
+        "--set",
+        "train.steps=100",
+        "--set",
+        "eval.every=0",
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert_eq!(stderr.matches("rolled back to step").count(), 3, "{stderr}");
     assert!(stderr.contains("scaled by 0.125"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
-}
-
-/// Writes the procedural scene as a Blender-format folder (RGBA PNGs, transforms JSON), with
-/// `white = true` replacing every image by opaque white.
-fn blender_copy(dir: &Path, white: bool) {
-    let scene = ProceduralScene::default();
-    for (split, count) in [(Split::Train, 12), (Split::Val, 2)] {
-        let s = scene.split(split, count, 24, [1.0; 3]);
-        std::fs::create_dir_all(dir.join(split.name())).expect("mkdir");
-        let mut frames = Vec::new();
-        for (i, f) in s.frames.iter().enumerate() {
-            let data = if white { vec![255u8; 24 * 24 * 4] } else { f.image.data.clone() };
-            image::RgbaImage::from_raw(24, 24, data).expect("rgba").save(dir.join(format!("{}/r_{i}.png", split.name()))).expect("png");
-            let mut m: Vec<Vec<f32>> = f.camera.c2w.iter().map(|r| r.to_vec()).collect();
-            m.push(vec![0.0, 0.0, 0.0, 1.0]);
-            frames.push(serde_json::json!({"file_path": format!("./{}/r_{i}", split.name()), "transform_matrix": m}));
-        }
-        let json = serde_json::json!({"camera_angle_x": FOV_X, "frames": frames});
-        std::fs::write(dir.join(format!("transforms_{}.json", split.name())), json.to_string()).expect("json");
-    }
 }
 
 #[test]
@@ -323,19 +421,41 @@ fn eval_on_an_all_white_copy_scores_the_white_floor() {
     let cfg = write_config(&dir, "b.toml", "");
     let run = dir.join("run");
     ok(&cli(&[
-        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
-        "--set", "data.kind=\"blender\"", "--set", &format!("data.path={}", scene.display()),
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "data.kind=\"blender\"",
+        "--set",
+        &format!("data.path={}", scene.display()),
     ]));
     let trained = read_summary(&run).final_psnr;
-    let json = ok(&cli(&["eval", "--run", run.to_str().expect("utf8"), "--data", white.to_str().expect("utf8"), "--out", dir.join("w.json").to_str().expect("utf8")]));
+    let json = ok(&cli(&[
+        "eval",
+        "--run",
+        run.to_str().expect("utf8"),
+        "--data",
+        white.to_str().expect("utf8"),
+        "--out",
+        dir.join("w.json").to_str().expect("utf8"),
+    ]));
     let report: serde_json::Value = serde_json::from_str(&json).expect("json");
     let white_psnr = report["psnr"].as_f64().expect("psnr");
     // The floor: the true val images scored against white.
-    let truth = nerf_data::load_blender(&scene, Split::Val, &nerf_data::LoadOptions::default()).expect("val");
+    let truth =
+        nerf_data::formats::blender::load_blender(&scene, Split::Val, &nerf_data::DataSection::default()).expect("val");
     let floor = truth
         .frames
         .iter()
-        .map(|f| nerf_core::metrics::psnr(&f.image.composite([1.0; 3]).round_trip_8bit().pixels, &vec![1.0; 24 * 24 * 3]))
+        .map(|f| {
+            nerf_core::eval::metrics::psnr(
+                &f.image.composite([1.0; 3]).round_trip_8bit().pixels,
+                &vec![1.0; 24 * 24 * 3],
+            )
+        })
         .sum::<f64>()
         / truth.frames.len() as f64;
     eprintln!("trained {trained:.2} dB, eval on white {white_psnr:.2} dB, white floor {floor:.2} dB");
@@ -346,25 +466,46 @@ fn eval_on_an_all_white_copy_scores_the_white_floor() {
 
 /// The LLFF path end to end: a few steps on fern (NDC rays), then the spiral render.
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn fern_trains_briefly_and_renders_a_spiral() {
-    let fern = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/nerf_llff_data/fern");
-    if !fern.exists() {
-        assert!(std::env::var("NERF_REQUIRE_DATA").as_deref() != Ok("1"), "NERF_REQUIRE_DATA=1 but {} is missing", fern.display());
-        eprintln!("\n!!!!!!!! SKIPPED fern_trains_briefly_and_renders_a_spiral: {} is absent !!!!!!!!\n", fern.display());
-        return;
-    }
+    let fern = fern();
     let dir = scratch("fern");
     let cfg = write_config(&dir, "f.toml", "");
     let run = dir.join("run");
     ok(&cli(&[
-        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
-        "--set", "data.kind=\"llff\"", "--set", &format!("data.path={}", fern.display()),
-        "--set", "data.downscale=4", "--set", "train.steps=20", "--set", "eval.every=0", "--set", "model.nerf.raw_noise_std=1.0",
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "data.kind=\"llff\"",
+        "--set",
+        &format!("data.path={}", fern.display()),
+        "--set",
+        "data.downscale=4",
+        "--set",
+        "train.steps=20",
+        "--set",
+        "eval.every=0",
+        "--set",
+        "model.nerf.raw_noise_std=1.0",
     ]));
     let s = read_summary(&run);
     assert_eq!((s.width, s.height), (126, 94), "images_8 downscaled by 4");
     let out = dir.join("spiral");
-    ok(&cli(&["render", "--run", run.to_str().expect("utf8"), "--path", "spiral", "--frames", "3", "--out", out.to_str().expect("utf8")]));
+    ok(&cli(&[
+        "render",
+        "--run",
+        run.to_str().expect("utf8"),
+        "--path",
+        "spiral",
+        "--frames",
+        "3",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]));
     for i in 0..3 {
         let img = nerf_data::ImageData::load(&out.join(format!("rgb_{i:03}.png"))).expect("frame");
         assert_eq!((img.width, img.height), (126, 94));
@@ -374,8 +515,18 @@ fn fern_trains_briefly_and_renders_a_spiral() {
     blender_copy(&blender, false);
     let run2 = dir.join("run2");
     ok(&cli(&[
-        "fit", "--config", cfg.to_str().expect("utf8"), "--out", run2.to_str().expect("utf8"), "--quiet",
-        "--set", "data.kind=\"blender\"", "--set", &format!("data.path={}", blender.display()), "--set", "train.steps=2",
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run2.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "data.kind=\"blender\"",
+        "--set",
+        &format!("data.path={}", blender.display()),
+        "--set",
+        "train.steps=2",
     ]));
     let bad = cli(&["render", "--run", run2.to_str().expect("utf8"), "--path", "spiral"]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("forward-facing"));
@@ -385,25 +536,69 @@ fn fern_trains_briefly_and_renders_a_spiral() {
 #[test]
 fn nerf_w_resumes_exactly_scores_the_right_half_and_renders_its_layers() {
     let dir = scratch("nerfw");
-    let cfg = fast_config(&dir);
+    let cfg = ngp_config(&dir);
     let sets = [
-        "--set", "backend=\"ndarray\"", "--set", "data.wild.enabled=true", "--set", "model.wild.appearance_dim=4",
-        "--set", "model.wild.transient_dim=4", "--set", "model.wild.transient_warmup=10", "--set", "eval.every=0",
-        "--set", "eval.val_images=0", "--set", "eval.appearance=\"left-half\"", "--set", "eval.appearance_steps=4",
-        "--set", "eval.appearance_rays=128", "--set", "train.checkpoint_every=10", "--set", "train.lr_decay_steps=40", "--quiet",
+        "--set",
+        "backend=\"ndarray\"",
+        "--set",
+        "data.wild.enabled=true",
+        "--set",
+        "model.nerfw.appearance_dim=4",
+        "--set",
+        "model.nerfw.transient_dim=4",
+        "--set",
+        "model.nerfw.transient_warmup=10",
+        "--set",
+        "eval.every=0",
+        "--set",
+        "eval.val_images=0",
+        "--set",
+        "eval.appearance=\"left-half\"",
+        "--set",
+        "eval.appearance_steps=4",
+        "--set",
+        "eval.appearance_rays=128",
+        "--set",
+        "train.checkpoint_every=10",
+        "--set",
+        "train.lr_decay_steps=40",
+        "--quiet",
     ];
     let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
-    assert!(checkpoint_values(&straight) == checkpoint_values(&split), "latents, transient head and field resume exactly");
-    let shape = read_info(&straight).ngp.expect("ngp shape");
-    assert_eq!((shape.field.wild.images, shape.field.wild.appearance_dim, shape.field.wild.transient_dim), (24, 4, 4));
+    assert!(
+        checkpoint_values(&straight) == checkpoint_values(&split),
+        "latents, transient head and field resume exactly"
+    );
+    let nerf_core::models::SceneModelConfig::Ngp(shape) = read_info(&straight).model else { panic!("an ngp shape") };
+    let w = &shape.field.nerfw;
+    assert_eq!((w.images, w.appearance_dim, w.transient_dim), (24, 4, 4));
     // eval's left-half protocol reproduces the fit's final validation (same latent fits).
     let run = straight.to_str().expect("utf8");
     let json = ok(&cli(&["eval", "--run", run, "--split", "val"]));
     let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
     assert_eq!(report["appearance"], "left-half");
-    assert!((report["psnr"].as_f64().expect("psnr") - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
-    let mean: serde_json::Value = serde_json::from_str(&ok(&cli(&["eval", "--run", run, "--appearance", "mean", "--out", dir.join("m.json").to_str().expect("utf8")]))).expect("json");
+    let psnr = report["psnr"].as_f64().expect("psnr");
+    assert!((psnr - read_summary(&straight).final_psnr).abs() < 1e-6, "eval agrees with the fit");
+    // A checkpoint.json of format 1 (the model named by an `ngp` key, the grid by
+    // `occupancy`) still loads, to the same scores.
+    let info = write_format_one(&straight, true);
+    let again: serde_json::Value =
+        serde_json::from_str(&ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"])))
+            .expect("json");
+    assert_eq!(again["psnr"].as_f64(), Some(psnr), "a format-1 checkpoint evaluates the same");
+    std::fs::write(straight.join("checkpoint.json"), serde_json::to_string_pretty(&info).expect("text"))
+        .expect("restore");
+    let mean: serde_json::Value = serde_json::from_str(&ok(&cli(&[
+        "eval",
+        "--run",
+        run,
+        "--appearance",
+        "mean",
+        "--out",
+        dir.join("m.json").to_str().expect("utf8"),
+    ])))
+    .expect("json");
     assert_eq!(mean["appearance"], "mean");
     assert_ne!(mean["psnr"], report["psnr"]);
     // Training cameras render with their own latents and both layers; novel ones without.
@@ -415,14 +610,24 @@ fn nerf_w_resumes_exactly_scores_the_right_half_and_renders_its_layers() {
     let orbit = dir.join("orbit");
     ok(&cli(&["render", "--run", run, "--path", "orbit", "--frames", "1", "--out", orbit.to_str().expect("utf8")]));
     assert!(orbit.join("rgb_000.png").is_file() && !orbit.join("static_000.png").exists());
-    // Resuming on a scene with another number of training images is refused.
+    // Resuming on a scene with another number of training images is refused: the latent
+    // table's size is part of the model's shape.
     let bad = cli(&["fit", "--resume", run, "--set", "train.steps=50", "--set", "data.views=20", "--force", "--quiet"]);
     let err = String::from_utf8_lossy(&bad.stderr);
-    assert!(!bad.status.success() && err.contains("24 training images"), "{err}");
+    assert!(!bad.status.success() && err.contains("field.nerfw.images: 24 -> 20"), "{err}");
     // The latents need the ngp model.
-    let bad = cli(&["fit", "--config", cfg.to_str().expect("utf8"), "--set", "model.kind=\"nerf\"", "--set", "model.wild.appearance_dim=4", "--quiet"]);
+    let bad = cli(&[
+        "fit",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--set",
+        "model.kind=\"nerf\"",
+        "--set",
+        "model.nerfw.appearance_dim=4",
+        "--quiet",
+    ]);
     let err = String::from_utf8_lossy(&bad.stderr);
-    assert!(!bad.status.success() && err.contains("model.wild.appearance_dim") && err.contains("ngp"), "{err}");
+    assert!(!bad.status.success() && err.contains("model.nerfw.appearance_dim") && err.contains("ngp"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -433,10 +638,26 @@ fn the_wild_command_is_seeded_and_copies_val_untouched() {
     blender_copy(&scene, false);
     let (a, b, c) = (dir.join("a"), dir.join("b"), dir.join("c"));
     for out in [&a, &b] {
-        let text = ok(&cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", out.to_str().expect("utf8"), "--set", "data.wild.occluded_fraction=1.0"]));
+        let text = ok(&cli(&[
+            "wild",
+            "--data",
+            scene.to_str().expect("utf8"),
+            "--out",
+            out.to_str().expect("utf8"),
+            "--set",
+            "data.wild.occluded_fraction=1.0",
+        ]));
         assert!(text.contains("12 training images changed (12 with occluders"), "{text}");
     }
-    ok(&cli(&["wild", "--data", scene.to_str().expect("utf8"), "--out", c.to_str().expect("utf8"), "--set", "data.wild.seed=5"]));
+    ok(&cli(&[
+        "wild",
+        "--data",
+        scene.to_str().expect("utf8"),
+        "--out",
+        c.to_str().expect("utf8"),
+        "--set",
+        "data.wild.seed=5",
+    ]));
     let read = |d: &Path, name: &str| std::fs::read(d.join(name)).expect(name);
     for i in 0..12 {
         let name = format!("train/r_{i}.png");
@@ -463,26 +684,28 @@ fn the_wild_command_is_seeded_and_copies_val_untouched() {
     refused(&scene.join("train"), &dir.join("d"), "is not a Blender scene folder");
     let broken = dir.join("broken");
     std::fs::create_dir_all(&broken).expect("mkdir");
-    std::fs::write(broken.join("transforms_train.json"), r#"{"camera_angle_x": 0.7, "frames": [{"transform_matrix": []}]}"#).expect("json");
+    std::fs::write(
+        broken.join("transforms_train.json"),
+        r#"{"camera_angle_x": 0.7, "frames": [{"transform_matrix": []}]}"#,
+    )
+    .expect("json");
     refused(&broken, &dir.join("e"), "frame 0 has no file_path");
     assert!(!dir.join("e").join("wild.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 
 /// fern, or `None` (loudly) when ../shared is absent.
-fn fern_or_skip(test: &str) -> Option<PathBuf> {
+/// fern beside the checkout; tests that read it are ignored where the crate was built
+/// without `../shared/data` (`tests/skips.rs`), so here it must exist.
+fn fern() -> PathBuf {
     let fern = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/nerf_llff_data/fern");
-    if fern.exists() {
-        return Some(fern);
-    }
-    assert!(std::env::var("NERF_REQUIRE_DATA").as_deref() != Ok("1"), "NERF_REQUIRE_DATA=1 but {} is missing", fern.display());
-    eprintln!("\n!!!!!!!! SKIPPED {test}: {} is absent !!!!!!!!\n", fern.display());
-    None
+    assert!(fern.exists(), "{} is missing", fern.display());
+    fern
 }
 
 /// configs/fern-mpi.toml, small: images_8 ÷ 4 and 8 planes.
 fn mpi_config(dir: &Path, fern: &Path) -> PathBuf {
-    let text = std::fs::read_to_string(nerf_cli_root().join("configs/fern-mpi.toml")).expect("preset");
+    let text = std::fs::read_to_string(common::configs().join("fern-mpi.toml")).expect("preset");
     let p = dir.join("mpi.toml");
     let text = text
         .replace("path = \"../shared/data/nerf_llff_data/fern\"", &format!("path = \"{}\"", fern.display()))
@@ -493,19 +716,34 @@ fn mpi_config(dir: &Path, fern: &Path) -> PathBuf {
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral() {
-    let Some(fern) = fern_or_skip("an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral") else { return };
+    let fern = fern();
     let dir = scratch("mpi");
     let cfg = mpi_config(&dir, &fern);
-    let sets = ["--set", "backend=\"ndarray\"", "--set", "eval.every=0", "--set", "eval.val_images=0", "--set", "train.checkpoint_every=10", "--set", "train.lr_decay_steps=40", "--quiet"];
+    let sets = [
+        "--set",
+        "backend=\"ndarray\"",
+        "--set",
+        "eval.every=0",
+        "--set",
+        "eval.val_images=0",
+        "--set",
+        "train.checkpoint_every=10",
+        "--set",
+        "train.lr_decay_steps=40",
+        "--quiet",
+    ];
     let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
     ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
     let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
-    let shape = ia.mpi.clone().expect("the checkpoint stores the MPI's shape");
-    assert_eq!(ia.mpi, ib.mpi);
+    let nerf_core::models::SceneModelConfig::Mpi(shape) = &ia.model else {
+        panic!("the checkpoint stores the MPI's shape")
+    };
+    assert_eq!(serde_json::to_value(&ia.model).expect("json"), serde_json::to_value(&ib.model).expect("json"));
     assert_eq!(shape.geometry.planes(), 8);
-    assert!(ia.ngp.is_none() && ia.occupancy.is_none());
+    assert!(ia.state_values.is_empty() && ia.state_files.is_empty(), "an MPI has no state beside its weights");
     assert!(checkpoint_values(&straight) == checkpoint_values(&split), "20 + resume + 20 steps equal 40 steps");
     let json = ok(&cli(&["eval", "--run", straight.to_str().expect("utf8"), "--split", "val"]));
     let report: serde_json::Value = serde_json::from_str(&json).expect("eval json");
@@ -513,7 +751,17 @@ fn an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral() {
     assert!((report["psnr"].as_f64().expect("psnr") - summary.final_psnr).abs() < 1e-6, "eval agrees with the fit");
     assert!(summary.final_psnr > 15.0, "40 steps reach only {:.2} dB", summary.final_psnr);
     let out = dir.join("spiral");
-    ok(&cli(&["render", "--run", straight.to_str().expect("utf8"), "--path", "spiral", "--frames", "2", "--out", out.to_str().expect("utf8")]));
+    ok(&cli(&[
+        "render",
+        "--run",
+        straight.to_str().expect("utf8"),
+        "--path",
+        "spiral",
+        "--frames",
+        "2",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]));
     for i in 0..2 {
         let img = nerf_data::ImageData::load(&out.join(format!("rgb_{i:03}.png"))).expect("frame");
         assert_eq!((img.width, img.height), (126, 94));
@@ -523,28 +771,44 @@ fn an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral() {
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() {
-    let Some(fern) = fern_or_skip("the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views") else { return };
+    let fern = fern();
     let dir = scratch("stereo");
     let cfg = mpi_config(&dir, &fern);
     let run = dir.join("run");
     let out = ok(&cli(&[
-        "stereo", "--config", cfg.to_str().expect("utf8"), "--out", run.to_str().expect("utf8"), "--quiet",
-        "--set", "train.steps=3", "--set", "train.batch_size=512", "--set", "model.mpi.net_width=4",
+        "stereo",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        run.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "train.steps=3",
+        "--set",
+        "train.batch_size=512",
+        "--set",
+        "model.mpi.net_width=4",
     ]));
     assert!(out.contains("stereo: 3 steps"), "{out}");
-    let report: nerf_cli::StereoReport = serde_json::from_str(&std::fs::read_to_string(run.join("stereo.json")).expect("stereo.json")).expect("typed");
+    let report: nerf_cli::StereoReport =
+        serde_json::from_str(&std::fs::read_to_string(run.join("stereo.json")).expect("stereo.json")).expect("typed");
     assert_eq!(report.steps, 3);
     assert!(report.psnr.is_some() && report.copy_psnr.is_some(), "{report:?}");
     // fern's held-out views are images 0, 8 and 16; each is predicted from its two nearest
     // training images.
     assert_eq!(report.views.len(), 3);
+    let mean = |f: fn(&nerf_cli::StereoViewReport) -> f64| report.views.iter().map(f).sum::<f64>() / 3.0;
+    assert!((report.psnr.expect("psnr") - mean(|v| v.psnr)).abs() < 1e-9, "the report's PSNR is its views' mean");
     for v in &report.views {
         // Three steps of a 4-channel network: the pipeline runs, the quality is the bench's.
         assert!(v.psnr.is_finite() && v.psnr > 0.0, "{v:?}");
         assert!(v.copy_psnr.is_finite() && v.copy_psnr > 10.0, "{v:?}");
         assert_ne!(v.reference, v.source);
-        let png = run.join("stereo-val").join(format!("{}.png", Path::new(&v.name).file_stem().expect("stem").to_string_lossy()));
+        let png = run
+            .join("stereo-val")
+            .join(format!("{}.png", Path::new(&v.name).file_stem().expect("stem").to_string_lossy()));
         let img = nerf_data::ImageData::load(&png).expect("render");
         assert_eq!((img.width, img.height), (126, 94));
     }
@@ -552,18 +816,46 @@ fn the_stereo_network_trains_on_fern_triplets_and_predicts_the_held_out_views() 
     // The network is seeded: a second run scores the same.
     let again = dir.join("again");
     ok(&cli(&[
-        "stereo", "--config", cfg.to_str().expect("utf8"), "--out", again.to_str().expect("utf8"), "--quiet",
-        "--set", "train.steps=3", "--set", "train.batch_size=512", "--set", "model.mpi.net_width=4",
+        "stereo",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        again.to_str().expect("utf8"),
+        "--quiet",
+        "--set",
+        "train.steps=3",
+        "--set",
+        "train.batch_size=512",
+        "--set",
+        "model.mpi.net_width=4",
     ]));
-    let second: nerf_cli::StereoReport = serde_json::from_str(&std::fs::read_to_string(again.join("stereo.json")).expect("stereo.json")).expect("typed");
+    let second: nerf_cli::StereoReport =
+        serde_json::from_str(&std::fs::read_to_string(again.join("stereo.json")).expect("stereo.json")).expect("typed");
     assert_eq!(second.psnr, report.psnr, "same seed, same network, same scores");
     // Another model kind is refused, naming the key.
-    let bad = cli(&["stereo", "--config", cfg.to_str().expect("utf8"), "--out", dir.join("bad").to_str().expect("utf8"), "--set", "model.kind=\"ngp\""]);
+    let bad = cli(&[
+        "stereo",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        dir.join("bad").to_str().expect("utf8"),
+        "--set",
+        "model.kind=\"ngp\"",
+    ]);
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("model.kind = \"mpi\""));
     // Fewer than three training images cannot make a triplet: refused, naming the count.
     let few = cli(&[
-        "stereo", "--config", cfg.to_str().expect("utf8"), "--out", dir.join("few").to_str().expect("utf8"),
-        "--set", "data.kind=\"procedural\"", "--set", "data.views=2", "--set", "data.image_size=16",
+        "stereo",
+        "--config",
+        cfg.to_str().expect("utf8"),
+        "--out",
+        dir.join("few").to_str().expect("utf8"),
+        "--set",
+        "data.kind=\"procedural\"",
+        "--set",
+        "data.views=2",
+        "--set",
+        "data.image_size=16",
     ]);
     let err = String::from_utf8_lossy(&few.stderr);
     assert!(!few.status.success() && err.contains("at least 3 training images (it has 2)"), "{err}");

@@ -5,13 +5,10 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use crate::DataError;
+use crate::error::DataError;
 
 fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".to_owned());
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".to_owned());
     path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
 }
 
@@ -40,9 +37,43 @@ where
     result.map_err(err)
 }
 
+/// Removes the temporary files of writes that a killed process left in `dir`
+/// (`.<name>.tmp-<pid>` whose process no longer runs; Linux's `/proc` tells, elsewhere nothing
+/// is removed). Returns the names removed.
+pub fn remove_stale_temporaries(dir: &Path) -> Vec<String> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    let mut removed = Vec::new();
+    for entry in entries.filter_map(Result::ok) {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name.strip_prefix('.').and_then(|n| n.rsplit_once(".tmp-")).map(|(_, pid)| pid) else {
+            continue;
+        };
+        let running = Path::new("/proc").join(pid).exists() || !Path::new("/proc/self").exists();
+        if pid.parse::<u32>().is_ok() && !running && std::fs::remove_file(entry.path()).is_ok() {
+            removed.push(name);
+        }
+    }
+    removed
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_temporaries_of_dead_processes_are_removed_and_live_ones_kept() {
+        let dir = std::env::temp_dir().join(format!("nerf-atomic-stale-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        // No process has pid 4194304 (above Linux's pid_max); this process is alive.
+        let dead = format!(".model.bpk.tmp-{}", 4_194_304);
+        let live = format!(".model.bpk.tmp-{}", std::process::id());
+        for name in [&dead, &live, &"model.bpk".to_owned()] {
+            std::fs::write(dir.join(name), b"x").expect("write");
+        }
+        assert_eq!(remove_stale_temporaries(&dir), vec![dead.clone()]);
+        assert!(!dir.join(&dead).exists() && dir.join(&live).exists() && dir.join("model.bpk").exists());
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn replaces_whole_file_and_leaves_no_temporary() {

@@ -3,7 +3,8 @@
 
 use std::path::Path;
 
-use crate::{DataError, ImageData};
+use crate::error::DataError;
+use crate::image_data::ImageData;
 
 /// An 8-bit image, row-major, 3 (RGB) or 4 (RGBA, straight alpha) channels.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,13 +38,18 @@ impl ByteImage {
         let (w, h) = (self.width as u32, self.height as u32);
         let mut bytes = Vec::new();
         let cursor = &mut std::io::Cursor::new(&mut bytes);
-        let written = match self.channels {
-            4 => image::RgbaImage::from_raw(w, h, self.data.clone()).map(|b| b.write_to(cursor, image::ImageFormat::Png)),
-            3 => image::RgbImage::from_raw(w, h, self.data.clone()).map(|b| b.write_to(cursor, image::ImageFormat::Png)),
-            _ => None,
-        };
-        written.ok_or_else(|| encode("pixel buffer does not match the image size".into()))?.map_err(|e| encode(e.to_string()))?;
-        crate::atomic_write(path, &bytes)
+        let written =
+            match self.channels {
+                4 => image::RgbaImage::from_raw(w, h, self.data.clone())
+                    .map(|b| b.write_to(cursor, image::ImageFormat::Png)),
+                3 => image::RgbImage::from_raw(w, h, self.data.clone())
+                    .map(|b| b.write_to(cursor, image::ImageFormat::Png)),
+                _ => None,
+            };
+        written
+            .ok_or_else(|| encode("pixel buffer does not match the image size".into()))?
+            .map_err(|e| encode(e.to_string()))?;
+        crate::atomic_file::atomic_write(path, &bytes)
     }
 
     /// Number of pixels.

@@ -15,6 +15,8 @@
 //!   `y_d = y(1 + k₁r² + k₂r⁴) + p₁(r² + 2y²) + 2p₂xy` (instant-ngp's `k1 k2 p1 p2`). Rays are
 //!   undistorted by Newton iterations; `project` applies the distortion.
 
+use crate::vector::{cross, normalize, sub};
+
 /// Radial-tangential lens distortion coefficients.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Distortion {
@@ -75,6 +77,46 @@ pub struct Camera {
     pub distortion: Option<Distortion>,
 }
 
+/// How far `RᵀR` may be from the identity (and `det R` from 1) for a pose to count as rigid:
+/// poses stored as f32 after a recentring are orthonormal to about 1e-6.
+pub const ROTATION_TOLERANCE: f32 = 1e-3;
+
+impl Camera {
+    /// Why this camera cannot make meaningful rays, if it cannot: a value that is not finite,
+    /// a focal length that is not positive, an image with no pixels, or a rotation that is not
+    /// orthonormal with determinant +1 (a scaled, sheared or mirrored pose; a zero matrix).
+    pub fn problem(&self) -> Option<String> {
+        let intrinsics = [self.fx, self.fy, self.cx, self.cy];
+        if !intrinsics.iter().chain(self.c2w.iter().flatten()).all(|v| v.is_finite()) {
+            return Some("has a value that is not finite".into());
+        }
+        if !(self.fx > 0.0 && self.fy > 0.0) {
+            return Some(format!("focal length ({}, {}) must be positive", self.fx, self.fy));
+        }
+        if self.width == 0 || self.height == 0 {
+            return Some(format!("image is {}x{}", self.width, self.height));
+        }
+        let col = |c: usize| [self.c2w[0][c], self.c2w[1][c], self.c2w[2][c]];
+        for a in 0..3 {
+            for b in 0..3 {
+                let want = if a == b { 1.0 } else { 0.0 };
+                let got = crate::vector::dot(col(a), col(b));
+                if (got - want).abs() > ROTATION_TOLERANCE {
+                    return Some(format!(
+                        "rotation is not orthonormal (column {a} · column {b} = {got}, not {want}): a scaled, sheared \
+                         or degenerate pose"
+                    ));
+                }
+            }
+        }
+        let det = crate::vector::dot(crate::vector::cross(col(0), col(1)), col(2));
+        if (det - 1.0).abs() > ROTATION_TOLERANCE {
+            return Some(format!("rotation has determinant {det}, not 1 (a mirrored pose)"));
+        }
+        None
+    }
+}
+
 /// Rays on the CPU, row-major `[n, 3]` origins and directions.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Rays {
@@ -97,23 +139,14 @@ impl Rays {
 /// The camera-to-world pose of a camera at `eye` looking at `target`, with `up` projected to
 /// the image's up direction (OpenGL: the camera looks down its −z).
 pub fn look_at(eye: [f32; 3], target: [f32; 3], up: [f32; 3]) -> [[f32; 4]; 3] {
-    let norm = |v: [f32; 3]| {
-        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt().max(1e-12);
-        v.map(|x| x / n)
-    };
-    let cross = |a: [f32; 3], b: [f32; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-    let back = norm([eye[0] - target[0], eye[1] - target[1], eye[2] - target[2]]);
+    let back = normalize(sub(eye, target));
     let mut right = cross(up, back);
     if right.iter().map(|v| v * v).sum::<f32>() < 1e-10 {
         right = cross([0.0, 1.0, 0.0], back); // `up` parallel to the view: pick another
     }
-    let right = norm(right);
+    let right = normalize(right);
     let up = cross(back, right);
-    [
-        [right[0], up[0], back[0], eye[0]],
-        [right[1], up[1], back[1], eye[1]],
-        [right[2], up[2], back[2], eye[2]],
-    ]
+    [[right[0], up[0], back[0], eye[0]], [right[1], up[1], back[1], eye[1]], [right[2], up[2], back[2], eye[2]]]
 }
 
 /// The identity pose.
@@ -205,11 +238,7 @@ pub fn ndc_rays(rays: &Rays, fx: f32, fy: f32, width: usize, height: usize, near
         let d = &rays.directions[i * 3..i * 3 + 3];
         let t = -(near + o[2]) / d[2];
         let o = [o[0] + t * d[0], o[1] + t * d[1], o[2] + t * d[2]];
-        out.origins.extend_from_slice(&[
-            -fx / w2 * o[0] / o[2],
-            -fy / h2 * o[1] / o[2],
-            1.0 + 2.0 * near / o[2],
-        ]);
+        out.origins.extend_from_slice(&[-fx / w2 * o[0] / o[2], -fy / h2 * o[1] / o[2], 1.0 + 2.0 * near / o[2]]);
         out.directions.extend_from_slice(&[
             -fx / w2 * (d[0] / d[2] - o[0] / o[2]),
             -fy / h2 * (d[1] / d[2] - o[1] / o[2]),
@@ -248,7 +277,8 @@ mod tests {
         // A rotated, translated camera: 30° about y, then moved.
         let (s, c) = (0.5f32, 0.75f32.sqrt());
         let pose = [[c, 0.0, s, 1.0], [0.0, 1.0, 0.0, -2.0], [-s, 0.0, c, 3.0]];
-        let mut cam = Camera { fx: 50.0, fy: 55.0, cx: 31.0, cy: 24.5, width: 64, height: 48, c2w: pose, distortion: None };
+        let mut cam =
+            Camera { fx: 50.0, fy: 55.0, cx: 31.0, cy: 24.5, width: 64, height: 48, c2w: pose, distortion: None };
         for distortion in [None, Some(Distortion { k1: 0.0578, k2: -0.0805, p1: -0.00098, p2: 0.00016 })] {
             cam.distortion = distortion;
             for p in [[0.3f32, -1.7, 0.2], [2.0, -2.5, -1.0], [1.2, -1.0, 0.5]] {

@@ -48,6 +48,12 @@ pub enum DataError {
     /// A frame's image size differs from the first frame's.
     #[error("{path}: frame `{frame}` is {got_w}x{got_h} but the first frame is {want_w}x{want_h}")]
     MixedSizes { path: PathBuf, frame: String, want_w: usize, want_h: usize, got_w: usize, got_h: usize },
+    /// A frame's camera cannot make rays (see `Camera::problem`).
+    #[error("{path}: frame `{frame}`: the camera {reason}")]
+    BadCamera { path: PathBuf, frame: String, reason: String },
+    /// `data.downscale` leaves an image with no pixels.
+    #[error("{path}: data.downscale = {factor} leaves no pixels of this {width}x{height} image")]
+    DownscaleTooLarge { path: PathBuf, factor: usize, width: usize, height: usize },
     /// A split holds no frames.
     #[error("{path}: the {split} split has no frames")]
     EmptySplit { path: PathBuf, split: String },

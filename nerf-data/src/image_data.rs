@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use crate::DataError;
+use crate::error::DataError;
 
 /// An RGB image with `f32` channels in `[0, 1]`, stored row-major as `[height, width, 3]`.
 #[derive(Debug, Clone, PartialEq)]
@@ -86,15 +86,17 @@ impl ImageData {
 
     /// Saves as an 8-bit PNG, atomically.
     pub fn save_png(&self, path: &Path) -> Result<(), DataError> {
-        let buf = image::RgbImage::from_raw(self.width as u32, self.height as u32, self.to_rgb8())
-            .ok_or_else(|| DataError::Encode {
-                path: path.to_path_buf(),
-                message: "pixel buffer does not match the image size".into(),
+        let buf =
+            image::RgbImage::from_raw(self.width as u32, self.height as u32, self.to_rgb8()).ok_or_else(|| {
+                DataError::Encode {
+                    path: path.to_path_buf(),
+                    message: "pixel buffer does not match the image size".into(),
+                }
             })?;
         let mut bytes = Vec::new();
         buf.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
             .map_err(|e| DataError::Encode { path: path.to_path_buf(), message: e.to_string() })?;
-        crate::atomic_write(path, &bytes)
+        crate::atomic_file::atomic_write(path, &bytes)
     }
 }
 

@@ -2,7 +2,9 @@
 //! (seeded), builds their rays from the frame's camera, and composites the pixel colours on
 //! the background, so memory is the 8-bit images alone.
 
-use crate::{Camera, NdcSpace, Rays, Rng, SceneSplit, ndc_rays};
+use crate::camera::{Camera, Rays, ndc_rays};
+use crate::rng::Rng;
+use crate::scene::{NdcSpace, SceneSplit};
 
 /// A batch of rays with their target colours, row-major on the CPU.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -72,7 +74,8 @@ fn pixel_ray(camera: &Camera, row: usize, col: usize, ndc: Option<&NdcSpace>) ->
     let (o, d) = camera.pixel_ray(row, col);
     match ndc {
         Some(n) => {
-            let r = ndc_rays(&Rays { origins: o.to_vec(), directions: d.to_vec() }, n.fx, n.fy, n.width, n.height, n.near);
+            let r =
+                ndc_rays(&Rays { origins: o.to_vec(), directions: d.to_vec() }, n.fx, n.fy, n.width, n.height, n.near);
             ([r.origins[0], r.origins[1], r.origins[2]], [r.directions[0], r.directions[1], r.directions[2]])
         }
         None => (o, d),
@@ -88,7 +91,14 @@ pub fn camera_rays(camera: &Camera, near: f32, far: f32, ndc: Option<&NdcSpace>,
 
 /// [`camera_rays`] for the pixels `pixels` only (row-major indices `row · width + col`), in
 /// that order.
-pub fn camera_pixel_rays(camera: &Camera, pixels: &[usize], near: f32, far: f32, ndc: Option<&NdcSpace>, background: [f32; 3]) -> RayBatchCpu {
+pub fn camera_pixel_rays(
+    camera: &Camera,
+    pixels: &[usize],
+    near: f32,
+    far: f32,
+    ndc: Option<&NdcSpace>,
+    background: [f32; 3],
+) -> RayBatchCpu {
     let mut out = RayBatchCpu::default();
     for &p in pixels {
         let (o, d) = pixel_ray(camera, p / camera.width, p % camera.width, ndc);
@@ -124,7 +134,8 @@ impl SceneSplit {
         }
         let (w, h) = (self.frames[0].image.width, self.frames[0].image.height);
         let frac = options.crop_fraction.clamp(0.0, 1.0);
-        let (cw, ch) = (((w as f32 * frac).round() as usize).clamp(1, w), ((h as f32 * frac).round() as usize).clamp(1, h));
+        let (cw, ch) =
+            (((w as f32 * frac).round() as usize).clamp(1, w), ((h as f32 * frac).round() as usize).clamp(1, h));
         let (c0, r0) = ((w - cw) / 2, (h - ch) / 2);
         for _ in 0..n {
             let frame = rng.below(self.frames.len());
@@ -152,7 +163,13 @@ impl SceneSplit {
 
     /// `n` random rays of frame `frame` whose pixel column lies in `columns`, on the split's
     /// background (NeRF-W's test-time latent is fitted on the left half of an image).
-    pub fn sample_frame_rays(&self, rng: &mut Rng, frame: usize, n: usize, columns: std::ops::Range<usize>) -> RayBatchCpu {
+    pub fn sample_frame_rays(
+        &self,
+        rng: &mut Rng,
+        frame: usize,
+        n: usize,
+        columns: std::ops::Range<usize>,
+    ) -> RayBatchCpu {
         let mut out = RayBatchCpu::default();
         let (w, h) = (self.frames[frame].image.width, self.frames[frame].image.height);
         let (c0, c1) = (columns.start.min(w), columns.end.min(w));
@@ -169,7 +186,10 @@ impl SceneSplit {
 
 #[cfg(test)]
 mod tests {
-    use crate::{BatchOptions, ProceduralScene, Rng, Split};
+    use crate::procedural::scene::ProceduralScene;
+    use crate::ray_sampler::BatchOptions;
+    use crate::rng::Rng;
+    use crate::scene::Split;
 
     #[test]
     fn batches_are_seeded_cropped_and_consistent_with_the_image() {
@@ -183,7 +203,7 @@ mod tests {
         // direction is −1, so 1/|d| bounds the angle to the optical axis.
         let f = split.frames[0].camera.fx;
         let min_cos = 1.0 / (1.0 + 2.0 * (3.5 / f).powi(2)).sqrt();
-        let cos_axis = |b: &crate::RayBatchCpu, i: usize| {
+        let cos_axis = |b: &crate::ray_sampler::RayBatchCpu, i: usize| {
             let d = &b.directions[i * 3..i * 3 + 3];
             1.0 / (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
         };

@@ -6,36 +6,22 @@
 
 use std::path::PathBuf;
 
-use crate::{ByteImage, Camera};
+use serde::{Deserialize, Serialize};
 
-/// Which part of a scene.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+use crate::byte_image::ByteImage;
+use crate::camera::Camera;
+
+/// Which part of a scene (`"train"`, `"val"`, `"test"`: its `Display` and
+/// [`config_value`](crate::names::config_value) spelling).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,
     Val,
     Test,
 }
 
-impl Split {
-    /// `"train"`, `"val"`, `"test"`.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Train => "train",
-            Self::Val => "val",
-            Self::Test => "test",
-        }
-    }
-
-    /// Parses `"train" | "val" | "test"`.
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "train" => Some(Self::Train),
-            "val" => Some(Self::Val),
-            "test" => Some(Self::Test),
-            _ => None,
-        }
-    }
-}
+crate::display_as_config_name!(Split);
 
 /// An axis-aligned box.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -114,8 +100,7 @@ impl SceneSplit {
 
     /// Bytes the images take in memory (rays are generated per batch, never stored).
     pub fn memory_bytes(&self) -> usize {
-        self.frames.iter().map(|f| f.image.data.len()).sum::<usize>()
-            + self.frames.len() * std::mem::size_of::<Frame>()
+        self.frames.iter().map(|f| f.image.data.len()).sum::<usize>() + self.frames.len() * std::mem::size_of::<Frame>()
     }
 
     /// The box around the camera centres.
@@ -123,14 +108,34 @@ impl SceneSplit {
         Aabb::around(self.frames.iter().map(|f| f.camera.centre()))
     }
 
-    /// Checks the split is not empty and every frame has the first frame's size.
-    pub(crate) fn check(&self) -> Result<(), crate::DataError> {
+    /// Checks the split is not empty, every frame has the first frame's size, every camera
+    /// can make rays ([`Camera::problem`]) and `near < far`.
+    pub(crate) fn check(&self) -> Result<(), crate::error::DataError> {
+        if !(self.near.is_finite() && self.near >= 0.0 && self.far > self.near) {
+            return Err(crate::error::DataError::BadKey {
+                path: self.source.clone(),
+                message: format!(
+                    "the {} split's depth range near {} .. far {} is empty",
+                    self.split, self.near, self.far
+                ),
+            });
+        }
+        if let Some((f, why)) = self.frames.iter().find_map(|f| f.camera.problem().map(|why| (f, why))) {
+            return Err(crate::error::DataError::BadCamera {
+                path: self.source.clone(),
+                frame: f.name.clone(),
+                reason: why,
+            });
+        }
         let Some(first) = self.frames.first() else {
-            return Err(crate::DataError::EmptySplit { path: self.source.clone(), split: self.split.name().into() });
+            return Err(crate::error::DataError::EmptySplit {
+                path: self.source.clone(),
+                split: self.split.to_string(),
+            });
         };
         for f in &self.frames {
             if (f.image.width, f.image.height) != (first.image.width, first.image.height) {
-                return Err(crate::DataError::MixedSizes {
+                return Err(crate::error::DataError::MixedSizes {
                     path: self.source.clone(),
                     frame: f.name.clone(),
                     want_w: first.image.width,
@@ -144,42 +149,27 @@ impl SceneSplit {
     }
 }
 
-/// Options shared by the loaders.
-#[derive(Debug, Clone, PartialEq)]
-pub struct LoadOptions {
-    /// Colour for transparent pixels (Blender's RGBA); white is the benchmark's.
-    pub background: [f32; 3],
-    /// Integer downscale on load (area filter); 1 = full size.
-    pub downscale: usize,
-    /// Skip frames whose image is missing (with a warning) instead of failing.
-    pub skip_missing: bool,
-    /// instant-ngp and LLFF: frame `i` is held out (val/test) when `i % holdout_every == 0`.
-    pub holdout_every: usize,
-    /// LLFF: when > 0, hold out instead the `holdout_outer` cameras farthest from the mean
-    /// camera centre (views outside the training cameras' baseline: extrapolation).
-    pub holdout_outer: usize,
-    /// LLFF: which `images_N` folder to read (N = 1 reads `images`).
-    pub llff_factor: usize,
-    /// LLFF: use NDC rays (forward-facing).
-    pub ndc: bool,
-}
-
-impl Default for LoadOptions {
-    fn default() -> Self {
-        Self { background: [1.0; 3], downscale: 1, skip_missing: false, holdout_every: 8, holdout_outer: 0, llff_factor: 8, ndc: true }
-    }
-}
-
 /// Reads a transform matrix (4×4 rows, or 3×4) from JSON, checking size and finiteness.
 pub(crate) fn parse_transform(
     value: &serde_json::Value,
     path: &std::path::Path,
     frame: &str,
-) -> Result<[[f32; 4]; 3], crate::DataError> {
-    let bad = |reason: String| crate::DataError::BadTransform { path: path.to_path_buf(), frame: frame.to_owned(), reason };
+) -> Result<[[f32; 4]; 3], crate::error::DataError> {
+    let bad = |reason: String| crate::error::DataError::BadTransform {
+        path: path.to_path_buf(),
+        frame: frame.to_owned(),
+        reason,
+    };
     let rows = value.as_array().ok_or_else(|| bad("is not an array of rows".into()))?;
     if rows.len() != 4 && rows.len() != 3 {
         return Err(bad(format!("has {} rows, expected 4", rows.len())));
+    }
+    if let Some(bottom) = rows.get(3) {
+        let values: Vec<f64> =
+            bottom.as_array().map(|r| r.iter().filter_map(serde_json::Value::as_f64).collect()).unwrap_or_default();
+        if values.len() != 4 || values.iter().zip([0.0, 0.0, 0.0, 1.0]).any(|(v, w)| (v - w).abs() > 1e-6) {
+            return Err(bad(format!("has bottom row {bottom}, not [0, 0, 0, 1]: not a rigid pose")));
+        }
     }
     let mut m = [[0f32; 4]; 3];
     for (r, row) in rows.iter().enumerate() {

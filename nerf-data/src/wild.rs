@@ -24,27 +24,43 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::{ByteImage, DataError, Rng, SceneSplit, Split};
+use crate::byte_image::ByteImage;
+use crate::error::DataError;
+use crate::rng::Rng;
+use crate::scene::{SceneSplit, Split};
 
 /// Stream offset of the per-frame generators ("wild").
 pub const WILD_STREAM: u64 = 0x7769_6c64_0000_0000;
 
-/// How training images are made "wild" (see the module doc).
+/// `[data.wild]`: how training images are made "wild" (see the module doc). Per-image
+/// exposure, white balance and tone changes, and striped occluders pasted into some
+/// **training** images (val/test are never changed); `nerf-cli wild` writes the same data to
+/// disk.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct WildOptions {
+    /// Apply the transform when a run loads its training split (`nerf-cli wild` ignores it).
+    pub enabled: bool,
+    /// Seeds the transform (independent of the run's `seed`).
     pub seed: u64,
+    /// Probability that a training image gets occluders.
     pub occluded_fraction: f32,
+    /// Occluders per occluded image: 1 ..= this.
     pub max_occluders: usize,
     /// Occluder half-size range, as fractions of the image's smaller side.
     pub occluder_size: [f32; 2],
+    /// Exposure gain 2^u, u ~ U(−stops, stops).
     pub exposure_stops: f32,
+    /// Per-channel gain exp(u), u ~ U(−white_balance, white_balance).
     pub white_balance: f32,
+    /// Gamma exp(u), u ~ U(−ln(1 + tone), ln(1 + tone)).
     pub tone: f32,
 }
 
 impl Default for WildOptions {
     fn default() -> Self {
         Self {
+            enabled: false,
             seed: 0,
             occluded_fraction: 0.5,
             max_occluders: 2,
@@ -101,13 +117,13 @@ impl WildChange {
             let count = 1 + rng.below(options.max_occluders.max(1));
             let [lo, hi] = options.occluder_size;
             for _ in 0..count {
-                let colour = |rng: &mut Rng| [0, 1, 2].map(|_| rng.uniform() as f32);
+                let color = |rng: &mut Rng| [0, 1, 2].map(|_| rng.uniform() as f32);
                 occluders.push(Occluder {
                     shape: if rng.uniform() < 0.5 { OccluderShape::Rectangle } else { OccluderShape::Ellipse },
                     center: [rng.uniform() as f32, rng.uniform() as f32],
                     half_size: [0, 1].map(|_| rng.uniform_in(f64::from(lo), f64::from(hi.max(lo))) as f32),
-                    color: colour(&mut rng),
-                    stripe_color: colour(&mut rng),
+                    color: color(&mut rng),
+                    stripe_color: color(&mut rng),
                     stripe_period: rng.uniform_in(0.03, 0.1) as f32,
                     vertical: rng.uniform() < 0.5,
                 });
@@ -153,10 +169,10 @@ impl WildChange {
                     }
                     let along = if o.vertical { col as f32 } else { row as f32 };
                     let stripe = (along / (o.stripe_period * side)).floor() as i64 % 2 == 1;
-                    let colour = if stripe { o.stripe_color } else { o.color };
+                    let color = if stripe { o.stripe_color } else { o.color };
                     let p = &mut image.data[(row * image.width + col) * ch..][..ch];
                     for c in 0..3 {
-                        p[c] = (colour[c] * 255.0).round() as u8;
+                        p[c] = (color[c] * 255.0).round() as u8;
                     }
                     if ch == 4 {
                         p[3] = 255;
@@ -173,7 +189,7 @@ pub fn make_wild(split: &mut SceneSplit, options: &WildOptions) -> Result<Vec<Wi
     if split.split != Split::Train {
         return Err(DataError::BadKey {
             path: split.source.clone(),
-            message: format!("the wild transform applies to the train split only, not {}", split.split.name()),
+            message: format!("the wild transform applies to the train split only, not {}", split.split),
         });
     }
     Ok(split
@@ -201,12 +217,29 @@ pub struct WildManifest {
 /// images listed in `transforms_train.json` are rewritten as PNGs (at full resolution) with
 /// their [`WildChange`], and `wild.json` records every change.
 pub fn write_wild_blender(source: &Path, out: &Path, options: &WildOptions) -> Result<WildManifest, DataError> {
-    if out.exists() && std::fs::read_dir(out).map_err(|e| DataError::Io { path: out.to_path_buf(), source: e })?.next().is_some() {
-        return Err(DataError::BadKey { path: out.to_path_buf(), message: "the output folder exists and is not empty".into() });
+    if out.exists()
+        && std::fs::read_dir(out).map_err(|e| DataError::Io { path: out.to_path_buf(), source: e })?.next().is_some()
+    {
+        return Err(DataError::BadKey {
+            path: out.to_path_buf(),
+            message: "the output folder exists and is not empty".into(),
+        });
     }
+    // The folder was empty or absent: on any error what was written into it goes again, so a
+    // refused copy leaves no half-made scene behind.
+    let existed = out.exists();
+    write_wild_files(source, out, options).inspect_err(|_| {
+        let _ = std::fs::remove_dir_all(out);
+        if existed {
+            let _ = std::fs::create_dir_all(out);
+        }
+    })
+}
+
+fn write_wild_files(source: &Path, out: &Path, options: &WildOptions) -> Result<WildManifest, DataError> {
     let mut frames = Vec::new();
     for split in [Split::Train, Split::Val, Split::Test] {
-        let json = source.join(format!("transforms_{}.json", split.name()));
+        let json = source.join(format!("transforms_{split}.json"));
         if split != Split::Train && !json.is_file() {
             continue;
         }
@@ -214,16 +247,28 @@ pub fn write_wild_blender(source: &Path, out: &Path, options: &WildOptions) -> R
             std::io::ErrorKind::NotFound => DataError::NotFound { path: json.clone() },
             _ => DataError::Io { path: json.clone(), source: e },
         })?;
-        let parsed: serde_json::Value =
-            serde_json::from_slice(&text).map_err(|e| DataError::Json { path: json.clone(), message: e.to_string() })?;
-        let listed = parsed["frames"].as_array().ok_or_else(|| DataError::BadKey { path: json.clone(), message: "no `frames` array".into() })?;
+        let parsed: serde_json::Value = serde_json::from_slice(&text)
+            .map_err(|e| DataError::Json { path: json.clone(), message: e.to_string() })?;
+        let listed = parsed["frames"]
+            .as_array()
+            .ok_or_else(|| DataError::BadKey { path: json.clone(), message: "no `frames` array".into() })?;
         for (i, f) in listed.iter().enumerate() {
-            let name = f["file_path"]
-                .as_str()
-                .ok_or_else(|| DataError::BadKey { path: json.clone(), message: format!("frame {i} has no file_path") })?;
-            let from = crate::blender::image_path(source, name, "png");
-            let relative = from.strip_prefix(source).unwrap_or(&from).to_path_buf();
-            let to = out.join(&relative);
+            let name = f["file_path"].as_str().ok_or_else(|| DataError::BadKey {
+                path: json.clone(),
+                message: format!("frame {i} has no file_path"),
+            })?;
+            let from = crate::formats::blender::image_path(source, name, "png");
+            let relative = crate::formats::blender::image_path(Path::new(""), name, "png");
+            // A file_path that climbs out with `..` would write outside `out` (over the source
+            // image, even), and an absolute one would leave the copied JSON naming the clean
+            // source image instead of its wild copy: both refused.
+            let to = crate::paths::join_inside(out, &relative).ok_or_else(|| DataError::BadKey {
+                path: json.clone(),
+                message: format!(
+                    "frame {i}: file_path {name:?} leaves the scene folder; the wild copy writes only inside {}",
+                    out.display()
+                ),
+            })?;
             if let Some(dir) = to.parent() {
                 std::fs::create_dir_all(dir).map_err(|e| DataError::Write { path: dir.to_path_buf(), source: e })?;
             }
@@ -235,21 +280,22 @@ pub fn write_wild_blender(source: &Path, out: &Path, options: &WildOptions) -> R
                 frames.push(change);
             } else {
                 let bytes = std::fs::read(&from).map_err(|e| DataError::Io { path: from.clone(), source: e })?;
-                crate::atomic_write(&to, &bytes)?;
+                crate::atomic_file::atomic_write(&to, &bytes)?;
             }
         }
-        crate::atomic_write(&out.join(json.file_name().unwrap_or_default()), &text)?;
+        crate::atomic_file::atomic_write(&out.join(json.file_name().unwrap_or_default()), &text)?;
     }
     let manifest = WildManifest { source: source.display().to_string(), options: options.clone(), frames };
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| DataError::Json { path: out.join("wild.json"), message: e.to_string() })?;
-    crate::atomic_write(&out.join("wild.json"), text.as_bytes())?;
+    let text = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| DataError::Json { path: out.join("wild.json"), message: e.to_string() })?;
+    crate::atomic_file::atomic_write(&out.join("wild.json"), text.as_bytes())?;
     Ok(manifest)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ProceduralScene;
+    use crate::procedural::scene::ProceduralScene;
 
     #[test]
     fn the_transform_is_the_documented_curve_and_occluders_are_opaque() {
@@ -276,7 +322,8 @@ mod tests {
             assert_eq!(&img.data[p * 4..p * 4 + 4], &[255, 0, 0, 255], "pixel {p}");
         }
         // Elsewhere clamp(g·w·c)^γ per channel with alpha kept.
-        let want = [1.0f32, 0.5, 2.0].map(|w| ((1.5 * w * 100.0 / 255.0f32).clamp(0.0, 1.0).powf(2.0) * 255.0).round() as u8);
+        let want =
+            [1.0f32, 0.5, 2.0].map(|w| ((1.5 * w * 100.0 / 255.0f32).clamp(0.0, 1.0).powf(2.0) * 255.0).round() as u8);
         assert_eq!(&img.data[15 * 4..16 * 4], &[want[0], want[1], want[2], 128]);
         assert_eq!(want, [88, 22, 255]);
     }

@@ -8,18 +8,12 @@ pub fn repo_root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// Whether the wgpu tests can run. Without an adapter they skip with a loud message, unless
-/// `NERF_REQUIRE_WGPU=1` (set by `.ci/run`), where a missing adapter fails the test.
-pub fn require_wgpu(test: &str) -> bool {
-    match nerf_cli::backend::available(Backend::Wgpu) {
-        Ok(()) => true,
-        Err(why) => {
-            if std::env::var("NERF_REQUIRE_WGPU").as_deref() == Ok("1") {
-                panic!("{test}: NERF_REQUIRE_WGPU=1 but wgpu is unavailable: {why}");
-            }
-            eprintln!("\n!!!!!!!! SKIPPED {test}: wgpu is unavailable here: {why} !!!!!!!!\n");
-            false
-        }
+/// Checks that wgpu runs here. Tests that need it are `#[ignore]`d when the crate was built on
+/// a machine without a Vulkan driver (`tests/skips.rs`), so reaching this without a usable
+/// adapter is a failure, not a skip.
+pub fn require_wgpu(test: &str) {
+    if let Err(why) = nerf_cli::backend::available(Backend::Wgpu) {
+        panic!("{test}: wgpu is unavailable although a Vulkan driver is installed: {why}");
     }
 }
 
@@ -28,16 +22,10 @@ pub fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().iter::<f32>().collect()
 }
 
-/// `../shared/data` beside the checkout, or `None` (with a loud message) when it is absent.
-/// With `NERF_REQUIRE_DATA=1` (set by `.ci/run`) a missing folder fails the test instead.
-pub fn shared_data(test: &str, sub: &str) -> Option<PathBuf> {
+/// `../shared/data/<sub>` beside the checkout. Tests that read it are `#[ignore]`d when the
+/// crate was built without that folder (`tests/skips.rs`), so a missing path here fails.
+pub fn shared_data(test: &str, sub: &str) -> PathBuf {
     let path = repo_root().join("../shared/data").join(sub);
-    if path.exists() {
-        return Some(path);
-    }
-    if std::env::var("NERF_REQUIRE_DATA").as_deref() == Ok("1") {
-        panic!("{test}: NERF_REQUIRE_DATA=1 but {} is missing", path.display());
-    }
-    eprintln!("\n!!!!!!!! SKIPPED {test}: {} is absent !!!!!!!!\n", path.display());
-    None
+    assert!(path.exists(), "{test}: {} is missing", path.display());
+    path
 }

@@ -13,7 +13,7 @@ use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::Gradients;
 use nerf_core::config::{Backend, RunConfig, load_config};
-use nerf_core::{CoordinateField, CoordinateFieldConfig};
+use nerf_core::field::{CoordinateField, CoordinateFieldConfig};
 use nerf_data::procedural_image;
 use nerf_tests::{repo_root, require_wgpu, tensor_values};
 
@@ -119,20 +119,18 @@ fn flex_matches_ndarray_forward_and_gradients() {
 }
 
 #[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
 fn wgpu_matches_ndarray_forward_and_gradients() {
-    if !require_wgpu("wgpu_matches_ndarray_forward_and_gradients") {
-        return;
-    }
+    require_wgpu("wgpu_matches_ndarray_forward_and_gradients");
     let config = preset();
     let (a, b) = devices(Backend::Ndarray, Backend::Wgpu);
     compare(&probe(&config, &a), &probe(&config, &b), "ndarray vs wgpu");
 }
 
 #[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
 fn wgpu_and_ndarray_stay_close_over_20_adam_steps() {
-    if !require_wgpu("wgpu_and_ndarray_stay_close_over_20_adam_steps") {
-        return;
-    }
+    require_wgpu("wgpu_and_ndarray_stay_close_over_20_adam_steps");
     let config = preset();
     let (a, b) = devices(Backend::Ndarray, Backend::Wgpu);
     let (out_a, loss_a) = train(&config, &a, 20);

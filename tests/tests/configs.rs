@@ -44,7 +44,10 @@ fn documented_errors() {
 
     let e = load_config_str("[train]\nlr = \"fast\"\n", "t.toml", &[]).expect_err("type");
     assert!(matches!(e, ConfigError::WrongType { .. }));
-    assert!(e.to_string().starts_with("t.toml line 2: wrong type for `train.lr`: invalid type: string \"fast\""), "{e}");
+    assert!(
+        e.to_string().starts_with("t.toml line 2: wrong type for `train.lr`: invalid type: string \"fast\""),
+        "{e}"
+    );
 
     let e = load_config_str("backend = \"cuda\"\n", "b.toml", &[]).expect_err("backend");
     assert!(matches!(e, ConfigError::WrongType { .. }));
@@ -84,33 +87,51 @@ fn ngp_values_are_checked_naming_the_key() {
     let e = load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"many\"\n"), "n.toml", &[]).expect_err("type");
     assert!(matches!(e, ConfigError::WrongType { .. }), "{e}");
     assert!(e.to_string().contains("`model.ngp.levels`") && e.to_string().contains("\"auto\" or a number"), "{e}");
-    load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"auto\"\nstep = 0.05\n"), "n.toml", &[]).expect("auto and a number both parse");
+    load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"auto\"\nstep = 0.05\n"), "n.toml", &[])
+        .expect("auto and a number both parse");
 }
 
 #[test]
 fn wild_values_are_checked_naming_the_key() {
     let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
     let cases = [
-        ("[model.wild]\ntransient_dim = 4\nbeta_min = 0.0\n", "`model.wild.beta_min`", "finite number > 0"),
-        ("[model.wild]\ntransient_dim = 4\ntransient_density_weight = -1.0\n", "`model.wild.transient_density_weight`", "≥ 0"),
-        ("[model.wild]\ntransient_dim = 4\ntransient_width = 0\n", "`model.wild.transient_width`", "at least 1"),
-        ("[data.wild]\nenabled = true\noccluded_fraction = 1.5\n", "`data.wild.occluded_fraction`", "must lie in [0, 1]"),
+        ("[model.nerfw]\ntransient_dim = 4\nbeta_min = 0.0\n", "`model.nerfw.beta_min`", "finite number > 0"),
+        (
+            "[model.nerfw]\ntransient_dim = 4\ntransient_density_weight = -1.0\n",
+            "`model.nerfw.transient_density_weight`",
+            "≥ 0",
+        ),
+        ("[model.nerfw]\ntransient_dim = 4\ntransient_width = 0\n", "`model.nerfw.transient_width`", "at least 1"),
+        (
+            "[data.wild]\nenabled = true\noccluded_fraction = 1.5\n",
+            "`data.wild.occluded_fraction`",
+            "must lie in [0, 1]",
+        ),
         ("[data.wild]\nenabled = true\noccluder_size = [0.3, 0.1]\n", "`data.wild.occluder_size`", "0 < min ≤ max ≤ 1"),
         ("[data.wild]\nenabled = true\ntone = -0.5\n", "`data.wild.tone`", "≥ 0"),
         ("[eval]\nappearance = \"left-half\"\nappearance_rays = 0\n", "`eval.appearance_rays`", "at least 1"),
         ("[eval]\nappearance = \"left-half\"\nappearance_lr = 0.0\n", "`eval.appearance_lr`", "finite number > 0"),
         ("[data.wild]\nenabled = true\nmax_occluders = 0\n", "`data.wild.max_occluders`", "at least 1"),
         ("[data.wild]\nenabled = true\nexposure_stops = -1.0\n", "`data.wild.exposure_stops`", "≥ 0"),
-        ("[model.wild]\ntransient_dim = 4\ntransient_depth = 0\n", "`model.wild.transient_depth`", "at least 1"),
+        ("[model.nerfw]\ntransient_dim = 4\ntransient_depth = 0\n", "`model.nerfw.transient_depth`", "at least 1"),
     ];
     assert_invalid(ngp, &cases);
     // Latents exist on the ngp model only.
-    let nerf = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"nerf\"\n[model.wild]\ntransient_dim = 4\n";
+    let nerf = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n\
+                [model]\nkind = \"nerf\"\n[model.nerfw]\ntransient_dim = 4\n";
     let e = load_config_str(nerf, "w.toml", &[]).expect_err("nerf + transient");
-    assert!(e.to_string().contains("`model.wild.transient_dim`") && e.to_string().contains("model.kind = \"ngp\""), "{e}");
+    assert!(
+        e.to_string().contains("`model.nerfw.transient_dim`") && e.to_string().contains("model.kind = \"ngp\""),
+        "{e}"
+    );
     let e = load_config_str(ngp, "w.toml", &["eval.appearance=\"right-half\"".into()]).expect_err("bad protocol");
     assert!(e.to_string().contains("eval.appearance"), "{e}");
-    load_config_str(&format!("{ngp}[data.wild]\nenabled = true\n[model.wild]\nappearance_dim = 8\ntransient_dim = 8\n"), "w.toml", &[]).expect("a valid NeRF-W config");
+    load_config_str(
+        &format!("{ngp}[data.wild]\nenabled = true\n[model.nerfw]\nappearance_dim = 8\ntransient_dim = 8\n"),
+        "w.toml",
+        &[],
+    )
+    .expect("a valid NeRF-W config");
 }
 
 #[test]
@@ -127,12 +148,24 @@ fn mpi_values_are_checked_naming_the_key() {
         ("[model.mpi]\ntv_weight = -1.0\n", "`model.mpi.tv_weight`", "≥ 0"),
     ];
     assert_invalid(mpi, &cases);
-    let e = load_config_str(mpi, "m.toml", &["data.holdout_outer=3".into()]).expect_err("outer split on a procedural scene");
-    assert!(matches!(e, ConfigError::Invalid { .. }) && e.to_string().contains("`data.holdout_outer`") && e.to_string().contains("for LLFF scenes"), "{e}");
-    let e = load_config_str(&format!("{mpi}[model.mpi]\ncompositing = \"under\"\n"), "m.toml", &[]).expect_err("unknown compositing");
+    let e = load_config_str(mpi, "m.toml", &["data.holdout_outer=3".into()])
+        .expect_err("outer split on a procedural scene");
+    assert!(
+        matches!(e, ConfigError::Invalid { .. })
+            && e.to_string().contains("`data.holdout_outer`")
+            && e.to_string().contains("for LLFF scenes"),
+        "{e}"
+    );
+    let e = load_config_str(&format!("{mpi}[model.mpi]\ncompositing = \"under\"\n"), "m.toml", &[])
+        .expect_err("unknown compositing");
     assert!(e.to_string().contains("model.mpi.compositing"), "{e}");
-    let ok = load_config_str(&format!("{mpi}[model.mpi]\nplanes = 8\nwidth = 64\nnear = 1.0\nfar = 10.0\ncompositing = \"volume\"\n"), "m.toml", &[]).expect("a valid MPI config");
-    assert_eq!(ok.config.model.mpi.compositing, nerf_core::Compositing::Volume);
+    let ok = load_config_str(
+        &format!("{mpi}[model.mpi]\nplanes = 8\nwidth = 64\nnear = 1.0\nfar = 10.0\ncompositing = \"volume\"\n"),
+        "m.toml",
+        &[],
+    )
+    .expect("a valid MPI config");
+    assert_eq!(ok.config.model.mpi.compositing, nerf_core::models::mpi::Compositing::Volume);
 }
 
 #[test]
@@ -169,10 +202,52 @@ fn every_bench_suite_parses_and_its_runs_resolve() {
             let config = dir.join(&run.config);
             load_config(&config, &run.set).unwrap_or_else(|e| panic!("{} run `{}`: {e}", path.display(), run.label));
             if let Some(script) = &run.reference {
-                assert!(dir.join(script).is_file(), "{} run `{}`: no reference script {script}", path.display(), run.label);
+                assert!(
+                    dir.join(script).is_file(),
+                    "{} run `{}`: no reference script {script}",
+                    path.display(),
+                    run.label
+                );
             }
         }
         count += 1;
     }
     assert!(count >= 3, "expected the image, lego_100_cpu and fern_cpu suites");
+}
+
+#[test]
+fn the_old_model_wild_table_is_read_as_model_nerfw_with_a_warning() {
+    let base = "[train]\nbatch_size = 64\n[data]\nkind = \"procedural\"\n[model]\nkind = \"ngp\"\n";
+    let old =
+        load_config_str(&format!("{base}[model.wild]\nappearance_dim = 8\n"), "old.toml", &[]).expect("old name loads");
+    assert_eq!(old.config.model.nerfw.appearance_dim, 8);
+    assert_eq!(old.warnings.len(), 1, "{:?}", old.warnings);
+    assert!(
+        old.warnings[0].contains("old.toml line 7") && old.warnings[0].contains("`model.nerfw`"),
+        "{:?}",
+        old.warnings
+    );
+    assert!(
+        old.to_toml().contains("[model.nerfw]") && !old.to_toml().contains("[model.wild]"),
+        "written under the new name"
+    );
+    let set = load_config_str(base, "s.toml", &["model.wild.beta_min=0.3".into()]).expect("old --set");
+    assert_eq!(set.config.model.nerfw.beta_min, 0.3);
+    assert!(set.warnings.iter().any(|w| w.contains("--set model.wild.beta_min=0.3")), "{:?}", set.warnings);
+    let new =
+        load_config_str(&format!("{base}[model.nerfw]\nappearance_dim = 8\n"), "new.toml", &[]).expect("new name");
+    assert!(new.warnings.is_empty());
+    assert_eq!(new.config, old.config);
+    // A typo under the old name is still caught, under the new name.
+    let e = load_config_str(&format!("{base}[model.wild]\nbeta_mn = 0.3\n"), "t.toml", &[]).expect_err("typo");
+    assert!(e.to_string().contains("`model.nerfw.beta_mn`") && e.to_string().contains("model.nerfw.beta_min"), "{e}");
+}
+
+#[test]
+fn a_model_that_does_not_suit_the_data_is_refused_naming_where_it_was_set() {
+    let e = load_config_str("[model]\nkind = \"nerf\"\n", "p.toml", &[]).expect_err("nerf on an image");
+    assert_eq!(e.key(), Some("model.kind"));
+    assert!(e.to_string().starts_with("p.toml line 2:") && e.to_string().contains("needs a posed scene"), "{e}");
+    let e = load_config_str("[data]\nkind = \"procedural\"\n", "q.toml", &[]).expect_err("an mlp on a scene");
+    assert!(e.to_string().starts_with("default:") && e.to_string().contains("is a posed scene"), "{e}");
 }

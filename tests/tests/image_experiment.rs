@@ -5,7 +5,7 @@
 //! 10.61 dB, a 10.6 dB margin. The bar (8 dB, the issue's) sits below that margin.
 
 use nerf_core::config::load_config;
-use nerf_core::fit_image;
+use nerf_core::train::fit_image;
 use nerf_data::procedural_image;
 use nerf_tests::repo_root;
 
@@ -19,7 +19,7 @@ fn final_psnr(preset: &str) -> f64 {
     let config = load_config(&repo_root().join("configs").join(preset), &sets).expect("preset").config;
     let image = procedural_image(config.data.image_size);
     let device = nerf_cli::backend::device(config.backend);
-    let fit = fit_image(&config, &image, &device, &mut |_| {}).expect("fit");
+    let fit = fit_image(&config, &image, &device, &mut |_| std::ops::ControlFlow::Continue(())).expect("fit");
     assert_eq!(fit.steps, 300);
     fit.final_psnr
 }
@@ -34,12 +34,15 @@ fn positional_encoding_beats_the_naive_mlp_by_8_db() {
     assert!(naive < 15.0, "naive MLP reached {naive:.2} dB: the image is not high-frequency enough");
 }
 
-fn holdout_fit(preset: &str, sets: &[&str]) -> nerf_core::ImageFit {
+fn holdout_fit(preset: &str, sets: &[&str]) -> nerf_core::train::ImageFit {
     let mut all = vec!["train.steps=300".to_owned(), "backend=\"flex\"".to_owned(), "data.holdout=\"grid\"".to_owned()];
     all.extend(sets.iter().map(|s| (*s).to_owned()));
     let config = load_config(&repo_root().join("configs").join(preset), &all).expect("preset").config;
     let image = procedural_image(config.data.image_size);
-    let fit = fit_image(&config, &image, &nerf_cli::backend::device(config.backend), &mut |_| {}).expect("fit");
+    let fit = fit_image(&config, &image, &nerf_cli::backend::device(config.backend), &mut |_| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .expect("fit");
     assert_eq!((fit.train_pixels, fit.val_pixels), (32 * 32, 64 * 64 - 32 * 32));
     fit
 }
@@ -55,6 +58,16 @@ fn too_large_a_fourier_scale_overfits_held_out_pixels() {
         "held-out PSNR: sigma 3 {:.2} dB (train {:.2}), sigma 10 {:.2} dB (train {:.2})",
         moderate.final_psnr, moderate.train_psnr, large.final_psnr, large.train_psnr
     );
-    assert!(moderate.final_psnr - large.final_psnr >= MARGIN_SCALE, "σ=3 {:.2} vs σ=10 {:.2}", moderate.final_psnr, large.final_psnr);
-    assert!(large.train_psnr - large.final_psnr >= MARGIN_MEMORISE, "σ=10 train {:.2} vs held-out {:.2}", large.train_psnr, large.final_psnr);
+    assert!(
+        moderate.final_psnr - large.final_psnr >= MARGIN_SCALE,
+        "σ=3 {:.2} vs σ=10 {:.2}",
+        moderate.final_psnr,
+        large.final_psnr
+    );
+    assert!(
+        large.train_psnr - large.final_psnr >= MARGIN_MEMORISE,
+        "σ=10 train {:.2} vs held-out {:.2}",
+        large.train_psnr,
+        large.final_psnr
+    );
 }

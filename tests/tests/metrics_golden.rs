@@ -1,6 +1,6 @@
 //! (d) PSNR and SSIM against scikit-image golden values (`tests/golden/metrics_golden.py`).
 
-use nerf_core::metrics::{psnr, ssim};
+use nerf_core::eval::metrics::{psnr, ssim};
 use nerf_tests::repo_root;
 
 fn pattern(case: &str, h: usize, w: usize, ch: usize) -> (Vec<f32>, Vec<f32>) {
@@ -13,8 +13,7 @@ fn pattern(case: &str, h: usize, w: usize, ch: usize) -> (Vec<f32>, Vec<f32>) {
                 let (va, vb) = match case {
                     "smooth_vs_shifted" => (
                         0.5 + 0.4 * (0.31 * c + 0.17 * r + 1.3 * k).sin(),
-                        0.5 + 0.35 * (0.31 * c + 0.17 * r + 1.3 * k + 0.4).sin()
-                            + 0.05 * (2.1 * c - 1.3 * r + k).cos(),
+                        0.5 + 0.35 * (0.31 * c + 0.17 * r + 1.3 * k + 0.4).sin() + 0.05 * (2.1 * c - 1.3 * r + k).cos(),
                     ),
                     "quantised" => {
                         let a = 0.5 + 0.4 * (0.31 * c + 0.17 * r + 1.3 * k).sin();

@@ -5,8 +5,10 @@ use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
 use burn::tensor::Gradients;
 use nerf_core::config::Backend;
-use nerf_core::renderer::render_rays;
-use nerf_core::{NerfFieldConfig, NerfModelConfig, RayBatch, Rng};
+use nerf_core::models::nerf::{NerfFieldConfig, NerfModelConfig};
+use nerf_core::render::RayBatch;
+use nerf_core::render::render_rays;
+use nerf_data::Rng;
 use nerf_tests::{require_wgpu, tensor_values};
 
 const S: usize = 6;
@@ -16,9 +18,9 @@ fn t_values() -> Vec<f32> {
 }
 
 /// L(σ, c) = Σ a·rgb + b·depth + e·opacity for fixed random a, b, e, one ray.
-fn objective(sigma: &[f32], colours: &[f32], device: &Device) -> (f32, Vec<f32>, Vec<f32>) {
+fn objective(sigma: &[f32], colors: &[f32], device: &Device) -> (f32, Vec<f32>, Vec<f32>) {
     let sig = Tensor::<2>::from_data(TensorData::new(sigma.to_vec(), [1, S]), device).require_grad();
-    let col = Tensor::<3>::from_data(TensorData::new(colours.to_vec(), [1, S, 3]), device).require_grad();
+    let col = Tensor::<3>::from_data(TensorData::new(colors.to_vec(), [1, S, 3]), device).require_grad();
     let t = Tensor::<2>::from_data(TensorData::new(t_values(), [1, S]), device);
     let norm = Tensor::<2>::from_data(TensorData::new(vec![1.3f32], [1, 1]), device);
     let bg = Tensor::<2>::from_data(TensorData::new(vec![0.9f32, 0.5, 0.1], [1, 3]), device);
@@ -36,11 +38,11 @@ fn renderer_gradients_match_finite_differences() {
     let device = Device::flex().autodiff();
     let mut rng = Rng::new(5, 0);
     let sigma: Vec<f32> = (0..S).map(|_| rng.uniform_in(0.1, 2.0) as f32).collect();
-    let colours: Vec<f32> = (0..S * 3).map(|_| rng.uniform() as f32).collect();
-    let (_, gs, gc) = objective(&sigma, &colours, &device);
+    let colors: Vec<f32> = (0..S * 3).map(|_| rng.uniform() as f32).collect();
+    let (_, gs, gc) = objective(&sigma, &colors, &device);
     let h = 1e-2f32;
     let fd = |i: usize, is_sigma: bool| {
-        let (mut sp, mut sm, mut cp, mut cm) = (sigma.clone(), sigma.clone(), colours.clone(), colours.clone());
+        let (mut sp, mut sm, mut cp, mut cm) = (sigma.clone(), sigma.clone(), colors.clone(), colors.clone());
         if is_sigma {
             sp[i] += h;
             sm[i] -= h;
@@ -77,8 +79,10 @@ fn extreme_densities_and_degenerate_intervals_stay_finite() {
         let sig = Tensor::<2>::from_data(TensorData::new(sigma.clone(), [1, S]), &device).require_grad();
         let col = Tensor::<3>::full([1, S, 3], 0.5, &device).require_grad();
         let tt = Tensor::<2>::from_data(TensorData::new(t.clone(), [1, S]), &device);
-        let out = render_rays(sig.clone(), col.clone(), tt, Tensor::ones([1, 1], &device), Tensor::ones([1, 3], &device));
-        let loss = out.rgb.clone().sum() + out.depth.clone().sum() + out.opacity.clone().sum() + out.weights.clone().sum();
+        let out =
+            render_rays(sig.clone(), col.clone(), tt, Tensor::ones([1, 1], &device), Tensor::ones([1, 3], &device));
+        let loss =
+            out.rgb.clone().sum() + out.depth.clone().sum() + out.opacity.clone().sum() + out.weights.clone().sum();
         let grads = loss.backward();
         let mut all = tensor_values(out.rgb.clone());
         all.extend(tensor_values(out.depth.clone()));
@@ -141,10 +145,9 @@ fn nerf_probe(device: &Device) -> (Vec<f32>, Vec<f32>, Vec<Vec<f32>>) {
 }
 
 #[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
 fn nerf_model_backend_swap_ndarray_vs_wgpu() {
-    if !require_wgpu("nerf_model_backend_swap_ndarray_vs_wgpu") {
-        return;
-    }
+    require_wgpu("nerf_model_backend_swap_ndarray_vs_wgpu");
     let a = nerf_probe(&nerf_cli::backend::device(Backend::Ndarray));
     let b = nerf_probe(&nerf_cli::backend::device(Backend::Wgpu));
     let drgb = max_diff(&a.0, &b.0);
@@ -167,6 +170,8 @@ fn nerf_model_flex_vs_ndarray() {
     let a = nerf_probe(&nerf_cli::backend::device(Backend::Ndarray));
     let b = nerf_probe(&nerf_cli::backend::device(Backend::Flex));
     assert!(max_diff(&a.0, &b.0) < 1e-5);
+    assert_eq!(a.2.len(), b.2.len());
+    assert!(a.2.len() >= 20, "only {} gradients", a.2.len());
     for (ga, gb) in a.2.iter().zip(&b.2) {
         assert!(max_diff(ga, gb) < 1e-4);
     }
@@ -176,7 +181,7 @@ fn nerf_model_flex_vs_ndarray() {
 /// renderer) fits a constant colour in front of a white background: the fine loss must fall
 /// by over 10× and both fields must learn.
 #[test]
-fn nerf_model_fits_a_constant_colour_through_both_passes() {
+fn nerf_model_fits_a_constant_color_through_both_passes() {
     use burn::optim::{AdamConfig, GradientsParams};
     let device = Device::flex().autodiff();
     let config = NerfModelConfig {
@@ -198,9 +203,11 @@ fn nerf_model_fits_a_constant_colour_through_both_passes() {
         background: Tensor::ones([rays, 3], &device),
     };
     let target = Tensor::<2>::from_data(TensorData::new(vec![0.2f32, 0.4, 0.6], [1, 3]), &device).expand([rays, 3]);
-    let eval_loss = |m: &nerf_core::NerfModel| -> (f32, f32) {
+    let eval_loss = |m: &nerf_core::models::nerf::NerfModel| -> (f32, f32) {
         let out = m.forward(&batch, None);
-        let mse = |r: &nerf_core::RenderOutput| (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean().into_scalar::<f32>();
+        let mse = |r: &nerf_core::render::RenderOutput| {
+            (r.rgb.clone() - target.clone()).powf_scalar(2.0).mean().into_scalar::<f32>()
+        };
         (mse(&out.coarse), mse(out.fine.as_ref().expect("fine pass")))
     };
     let (c0, f0) = eval_loss(&model);

@@ -3,10 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use nerf_data::{
-    BatchOptions, DataError, LoadOptions, Rng, SceneFormat, Split, detect_format, load_blender, load_instant_ngp,
-    load_llff, npy_bytes,
-};
+use nerf_data::formats::blender::load_blender;
+use nerf_data::formats::instant_ngp::load_instant_ngp;
+use nerf_data::formats::llff::load_llff;
+use nerf_data::{BatchOptions, DataError, DataKind, DataSection, Rng, Split, detect_kind, npy_bytes};
 use nerf_tests::shared_data;
 
 fn scratch(name: &str) -> PathBuf {
@@ -21,10 +21,11 @@ fn norm(v: [f32; 3]) -> f32 {
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn lego_100_loads_as_published() {
-    let Some(root) = shared_data("lego_100_loads_as_published", "nerf_synthetic/lego_100") else { return };
-    assert_eq!(detect_format(&root).expect("layout"), SceneFormat::Blender);
-    let train = load_blender(&root, Split::Train, &LoadOptions::default()).expect("train");
+    let root = shared_data("lego_100_loads_as_published", "nerf_synthetic/lego_100");
+    assert_eq!(detect_kind(&root).expect("layout"), DataKind::Blender);
+    let train = load_blender(&root, Split::Train, &DataSection::default()).expect("train");
     assert_eq!(train.frames.len(), 100);
     let cam = &train.frames[0].camera;
     assert_eq!((cam.width, cam.height), (100, 100));
@@ -42,19 +43,21 @@ fn lego_100_loads_as_published() {
     assert_eq!(train.frames[0].image.rgb(0, [1.0; 3]), [1.0; 3]);
     assert_eq!(train.frames[0].image.rgb(0, [0.0; 3]), [0.0; 3]);
     // Ray batches: the lego's centre pixel is opaque in most views.
-    let batch = train.sample_rays(&mut Rng::new(0, 0), 512, BatchOptions { crop_fraction: 0.5, random_background: false });
+    let batch =
+        train.sample_rays(&mut Rng::new(0, 0), 512, BatchOptions { crop_fraction: 0.5, random_background: false });
     let non_white = (0..batch.len()).filter(|&i| batch.colors[i * 3..i * 3 + 3].iter().any(|&c| c < 0.95)).count();
     assert!(non_white > 256, "the central crop should mostly hit the lego: {non_white}/512");
     // Downscale on load: the area filter halves the size and the focal length.
-    let half = load_blender(&root, Split::Val, &LoadOptions { downscale: 2, ..LoadOptions::default() }).expect("val/2");
+    let half = load_blender(&root, Split::Val, &DataSection { downscale: 2, ..DataSection::default() }).expect("val/2");
     let c = &half.frames[0].camera;
     assert_eq!((c.width, c.height), (50, 50));
     assert!((c.fx - want_f / 2.0).abs() < 1e-3);
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn one_split_needs_only_its_own_files() {
-    let Some(root) = shared_data("one_split_needs_only_its_own_files", "nerf_synthetic/lego_100") else { return };
+    let root = shared_data("one_split_needs_only_its_own_files", "nerf_synthetic/lego_100");
     let dir = scratch("val-only");
     std::fs::copy(root.join("transforms_val.json"), dir.join("transforms_val.json")).expect("copy json");
     std::fs::create_dir_all(dir.join("val")).expect("mkdir");
@@ -62,18 +65,19 @@ fn one_split_needs_only_its_own_files() {
         let p = e.expect("entry").path();
         std::fs::copy(&p, dir.join("val").join(p.file_name().expect("name"))).expect("copy png");
     }
-    let val = load_blender(&dir, Split::Val, &LoadOptions::default()).expect("val alone");
+    let val = load_blender(&dir, Split::Val, &DataSection::default()).expect("val alone");
     assert!(!val.frames.is_empty());
-    let e = load_blender(&dir, Split::Train, &LoadOptions::default()).expect_err("no train");
+    let e = load_blender(&dir, Split::Train, &DataSection::default()).expect_err("no train");
     assert!(e.to_string().contains("transforms_train.json"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn fern_follows_the_llff_conventions() {
-    let Some(root) = shared_data("fern_follows_the_llff_conventions", "nerf_llff_data/fern") else { return };
-    assert_eq!(detect_format(&root).expect("layout"), SceneFormat::Llff);
-    let opts = LoadOptions::default();
+    let root = shared_data("fern_follows_the_llff_conventions", "nerf_llff_data/fern");
+    assert_eq!(detect_kind(&root).expect("layout"), DataKind::Llff);
+    let opts = DataSection::default();
     let train = load_llff(&root, Split::Train, &opts).expect("train");
     let test = load_llff(&root, Split::Test, &opts).expect("test");
     // 20 images, llffhold = 8: frames 0, 8, 16 are held out.
@@ -95,16 +99,17 @@ fn fern_follows_the_llff_conventions() {
     let rays = train.image_rays(0, 0, 10);
     assert!((0..10).all(|i| (rays.origins[i * 3 + 2] + 1.0).abs() < 1e-5));
     // Without NDC: metric bounds, rescaled so the nearest bound is 1/0.75.
-    let metric = load_llff(&root, Split::Train, &LoadOptions { ndc: false, ..opts }).expect("no ndc");
+    let metric = load_llff(&root, Split::Train, &DataSection { ndc: false, ..opts }).expect("no ndc");
     assert!((metric.near - 0.9 / 0.75).abs() < 1e-4, "{}", metric.near);
     assert!(metric.ndc.is_none() && metric.far > metric.near);
 }
 
 #[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn fox_names_its_missing_images_or_skips_them_when_asked() {
-    let Some(root) = shared_data("fox_names_its_missing_images_or_skips_them_when_asked", "instant_ngp/fox") else { return };
-    assert_eq!(detect_format(&root).expect("layout"), SceneFormat::InstantNgp);
-    let e = load_instant_ngp(&root, Split::Train, &LoadOptions::default()).expect_err("17 missing");
+    let root = shared_data("fox_names_its_missing_images_or_skips_them_when_asked", "instant_ngp/fox");
+    assert_eq!(detect_kind(&root).expect("layout"), DataKind::InstantNgp);
+    let e = load_instant_ngp(&root, Split::Train, &DataSection::default()).expect_err("17 missing");
     match &e {
         DataError::MissingImages { total, missing, .. } => {
             assert_eq!((*total, missing.len()), (67, 17));
@@ -113,7 +118,7 @@ fn fox_names_its_missing_images_or_skips_them_when_asked() {
         other => panic!("expected MissingImages, got {other}"),
     }
     assert!(e.to_string().contains("17 of 67") && e.to_string().contains("skip_missing"), "{e}");
-    let opts = LoadOptions { skip_missing: true, downscale: 8, ..LoadOptions::default() };
+    let opts = DataSection { skip_missing: true, downscale: 8, ..DataSection::default() };
     let train = load_instant_ngp(&root, Split::Train, &opts).expect("train");
     let val = load_instant_ngp(&root, Split::Val, &opts).expect("val");
     assert_eq!(train.frames.len() + val.frames.len(), 50);
@@ -135,7 +140,8 @@ fn tiny_blender(dir: &Path, frames: &str) {
     std::fs::create_dir_all(dir.join("train")).expect("mkdir");
     write_png(&dir.join("train/a.png"), 4, 4);
     write_png(&dir.join("train/b.png"), 4, 4);
-    std::fs::write(dir.join("transforms_train.json"), format!("{{\"camera_angle_x\": 0.7, \"frames\": [{frames}]}}")).expect("json");
+    std::fs::write(dir.join("transforms_train.json"), format!("{{\"camera_angle_x\": 0.7, \"frames\": [{frames}]}}"))
+        .expect("json");
 }
 
 const EYE: &str = "[[1,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]";
@@ -143,7 +149,7 @@ const EYE: &str = "[[1,0,0,0],[0,1,0,0],[0,0,1,4],[0,0,0,1]]";
 #[test]
 fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
     let dir = scratch("broken");
-    let load = |d: &Path| load_blender(d, Split::Train, &LoadOptions::default());
+    let load = |d: &Path| load_blender(d, Split::Train, &DataSection::default());
 
     let ok = dir.join("ok");
     tiny_blender(&ok, &format!("{{\"file_path\": \"./train/a\", \"transform_matrix\": {EYE}}}"));
@@ -152,7 +158,12 @@ fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
     let bad_json = dir.join("json");
     tiny_blender(&bad_json, "{\"file_path\": \"./train/a\",\n \"transform_matrix\": }");
     let e = load(&bad_json).expect_err("json");
-    assert!(matches!(e, DataError::Json { .. }) && e.to_string().contains("transforms_train.json") && e.to_string().contains("line 2"), "{e}");
+    assert!(
+        matches!(e, DataError::Json { .. })
+            && e.to_string().contains("transforms_train.json")
+            && e.to_string().contains("line 2"),
+        "{e}"
+    );
 
     let not4 = dir.join("3x3");
     tiny_blender(&not4, "{\"file_path\": \"./train/a\", \"transform_matrix\": [[1,0,0],[0,1,0],[0,0,1]]}");
@@ -160,15 +171,29 @@ fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
     assert!(matches!(e, DataError::BadTransform { .. }) && e.to_string().contains("./train/a"), "{e}");
 
     let nan = dir.join("nan");
-    tiny_blender(&nan, "{\"file_path\": \"./train/b\", \"transform_matrix\": [[1,0,0,0],[0,\"NaN\",0,0],[0,0,1,4],[0,0,0,1]]}");
+    tiny_blender(
+        &nan,
+        "{\"file_path\": \"./train/b\", \"transform_matrix\": [[1,0,0,0],[0,\"NaN\",0,0],[0,0,1,4],[0,0,0,1]]}",
+    );
     let e = load(&nan).expect_err("nan");
     assert!(e.to_string().contains("frame `./train/b`") && e.to_string().contains("[1][1]"), "{e}");
 
     let mixed = dir.join("mixed");
-    tiny_blender(&mixed, &format!("{{\"file_path\": \"./train/a\", \"transform_matrix\": {EYE}}}, {{\"file_path\": \"./train/b\", \"transform_matrix\": {EYE}}}"));
+    tiny_blender(
+        &mixed,
+        &format!(
+            "{{\"file_path\": \"./train/a\", \"transform_matrix\": {EYE}}}, \
+             {{\"file_path\": \"./train/b\", \"transform_matrix\": {EYE}}}"
+        ),
+    );
     write_png(&mixed.join("train/b.png"), 6, 4);
     let e = load(&mixed).expect_err("mixed");
-    assert!(matches!(e, DataError::MixedSizes { .. }) && e.to_string().contains("./train/b") && e.to_string().contains("6x4"), "{e}");
+    assert!(
+        matches!(e, DataError::MixedSizes { .. })
+            && e.to_string().contains("./train/b")
+            && e.to_string().contains("6x4"),
+        "{e}"
+    );
 
     let empty = dir.join("empty");
     tiny_blender(&empty, "");
@@ -190,13 +215,13 @@ fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
     let llff = dir.join("llff");
     std::fs::create_dir_all(llff.join("images_8")).expect("mkdir");
     std::fs::write(llff.join("poses_bounds.npy"), npy_bytes(&[2, 16], &[1.0; 32])).expect("npy");
-    let e = load_llff(&llff, Split::Train, &LoadOptions::default()).expect_err("shape");
+    let e = load_llff(&llff, Split::Train, &DataSection::default()).expect_err("shape");
     assert!(matches!(e, DataError::Npy { .. }) && e.to_string().contains("(N, 17)"), "{e}");
     let mut int = npy_bytes(&[2, 17], &[1.0; 34]);
     let at = int.windows(3).position(|w| w == b"<f8").expect("descr");
     int[at + 1] = b'i';
     std::fs::write(llff.join("poses_bounds.npy"), int).expect("npy");
-    let e = load_llff(&llff, Split::Train, &LoadOptions::default()).expect_err("dtype");
+    let e = load_llff(&llff, Split::Train, &DataSection::default()).expect_err("dtype");
     assert!(e.to_string().contains("poses_bounds.npy") && e.to_string().contains("<i8"), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -207,7 +232,13 @@ fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
 #[test]
 fn parsers_never_panic_on_mutated_input() {
     let dir = scratch("fuzz");
-    tiny_blender(&dir, &format!("{{\"file_path\": \"./train/a\", \"transform_matrix\": {EYE}}}, {{\"file_path\": \"train/b.png\", \"transform_matrix\": {EYE}}}"));
+    tiny_blender(
+        &dir,
+        &format!(
+            "{{\"file_path\": \"./train/a\", \"transform_matrix\": {EYE}}}, \
+             {{\"file_path\": \"train/b.png\", \"transform_matrix\": {EYE}}}"
+        ),
+    );
     let json = std::fs::read(dir.join("transforms_train.json")).expect("json");
     let npy = npy_bytes(&[3, 17], &(0..51).map(f64::from).collect::<Vec<_>>());
     let mut rng = Rng::new(2026, 0);
@@ -234,7 +265,9 @@ fn parsers_never_panic_on_mutated_input() {
     let (mut oks, mut errs) = (0, 0);
     for _ in 0..400 {
         std::fs::write(dir.join("transforms_train.json"), mutate(&json, &mut rng)).expect("write");
-        let r = std::panic::catch_unwind(|| load_blender(&dir, Split::Train, &LoadOptions::default()).map(|s| s.frames.len()));
+        let r = std::panic::catch_unwind(|| {
+            load_blender(&dir, Split::Train, &DataSection::default()).map(|s| s.frames.len())
+        });
         match r.expect("load_blender panicked on mutated JSON") {
             Ok(_) => oks += 1,
             Err(_) => errs += 1,

@@ -28,8 +28,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::Summary;
-use crate::bench_chart::{Series, draw_charts};
+use crate::charts::bench_chart::{Series, draw_charts};
+use crate::run::summary::Summary;
 
 /// Arguments of `bench`.
 #[derive(Debug, clap::Args)]
@@ -77,7 +77,10 @@ fn reference_python() -> std::result::Result<String, String> {
     let python = std::env::var("NERF_PYTHON").unwrap_or_else(|_| "python3".to_owned());
     match std::process::Command::new(&python).args(["-c", "import torch"]).output() {
         Ok(o) if o.status.success() => Ok(python),
-        Ok(o) => Err(format!("{python} cannot import torch ({})", String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("").trim())),
+        Ok(o) => Err(format!(
+            "{python} cannot import torch ({})",
+            String::from_utf8_lossy(&o.stderr).lines().last().unwrap_or("").trim()
+        )),
         Err(e) => Err(format!("cannot run {python}: {e}")),
     }
 }
@@ -140,7 +143,11 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
         let config = base.join(&run.config);
         let at = times.iter().map(|t| format!("{t}")).collect::<Vec<_>>().join(", ");
         let mut sets = run.set.clone();
-        sets.extend([format!("train.max_seconds={budget}"), "eval.every=0".to_owned(), format!("eval.at_seconds=[{at}]")]);
+        sets.extend([
+            format!("train.max_seconds={budget}"),
+            "eval.every=0".to_owned(),
+            format!("eval.at_seconds=[{at}]"),
+        ]);
         let mut cmd = match &run.reference {
             None => {
                 let mut cmd = std::process::Command::new(&exe);
@@ -169,10 +176,16 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
         eprintln!("bench {}: {} ({budget} s)", suite.name, run.label);
         let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
         if !status.success() {
-            bail!("bench run `{}` ({}) failed; its run directory is {}", run.label, config.display(), run_dir.display());
+            bail!(
+                "bench run `{}` ({}) failed; its run directory is {}",
+                run.label,
+                config.display(),
+                run_dir.display()
+            );
         }
         let summary: Summary = serde_json::from_str(
-            &std::fs::read_to_string(run_dir.join("summary.json")).with_context(|| format!("no summary in {}", run_dir.display()))?,
+            &std::fs::read_to_string(run_dir.join("summary.json"))
+                .with_context(|| format!("no summary in {}", run_dir.display()))?,
         )?;
         let metrics = std::fs::read_to_string(run_dir.join("metrics.jsonl"))?;
         for line in metrics.lines() {
@@ -209,8 +222,9 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
         })
         .collect();
     let charts = draw_charts(&series, &out, &suite.name)?;
-    let mut table = format!(
-        "| run | params | steps | train s | eval s | final val PSNR | SSIM | samples/s | peak MiB |\n|---|---|---|---|---|---|---|---|---|\n"
+    let mut table = String::from(
+        "| run | params | steps | train s | eval s | final val PSNR | SSIM | samples/s | peak MiB |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
     for (label, s) in &summaries {
         table.push_str(&format!(

@@ -3,13 +3,16 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{EvalAppearance, ModelKind, load_config};
-use nerf_core::scene_source::load_scene_split;
-use nerf_core::{image_quality, render_image, score_frame};
-use nerf_data::Split;
+use nerf_core::config::{DataKind, EvalAppearance, ModelKind, load_config};
+use nerf_core::eval::{image_quality, render_image, score_frame};
+use nerf_data::{Split, load_split};
 use serde::{Deserialize, Serialize};
 
-use crate::{backend, load_checkpoint_model, load_scene_model};
+use crate::args::{AppearanceArg, SplitArg};
+use crate::backend;
+use crate::run::image_checkpoint::load_checkpoint_model;
+use crate::run::image_target::load_image;
+use crate::run::scene_checkpoint::load_scene_model;
 
 /// Arguments of `eval`.
 #[derive(Debug, clap::Args)]
@@ -18,8 +21,8 @@ pub struct EvalArgs {
     #[arg(long, value_name = "RUN_DIR")]
     pub run: PathBuf,
     /// Which split to score.
-    #[arg(long, default_value = "val", value_parser = ["train", "val", "test"])]
-    pub split: String,
+    #[arg(long, value_enum, default_value_t = SplitArg::Val)]
+    pub split: SplitArg,
     /// Point the model at another copy of its scene (same format); only that split's files are read.
     #[arg(long, value_name = "PATH")]
     pub data: Option<PathBuf>,
@@ -29,8 +32,8 @@ pub struct EvalArgs {
     /// NeRF-W models: score with the mean appearance latent (every pixel), or with a latent
     /// fitted on each image's left half, scoring the right half (default: the config's
     /// eval.appearance).
-    #[arg(long, value_parser = ["mean", "left-half"])]
-    pub appearance: Option<String>,
+    #[arg(long, value_enum)]
+    pub appearance: Option<AppearanceArg>,
 }
 
 /// One image's scores.
@@ -63,20 +66,32 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     let started = std::time::Instant::now();
     let mut config = load_config(&args.run.join("config.toml"), &[])?.config;
     if let Some(d) = &args.data {
+        if config.data.kind == DataKind::Procedural {
+            bail!(
+                "--data points a run at another copy of its scene, but {} fits the procedural scene, which has no \
+                 files",
+                args.run.display()
+            );
+        }
         config.data.path = d.display().to_string();
     }
-    if let Some(a) = &args.appearance {
-        config.eval.appearance = if a == "left-half" { EvalAppearance::LeftHalf } else { EvalAppearance::Mean };
+    if let Some(a) = args.appearance {
+        config.eval.appearance = a.into();
     }
-    let split = Split::parse(&args.split).with_context(|| format!("unknown split {}", args.split))?;
+    let split = Split::from(args.split);
     let device = backend::usable_device(config.backend)?;
-    let out_dir = args.run.join(format!("eval-{}", split.name()));
-    std::fs::create_dir_all(&out_dir).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    let out_dir = args.run.join(format!("eval-{split}"));
+    // The output folder is made only once the model and the data have loaded, so a failed eval
+    // leaves nothing behind.
+    let create = |dir: &std::path::Path| {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+    };
     let mut images = Vec::new();
     match config.model.kind {
         ModelKind::Mlp => {
             let (_, model, _) = load_checkpoint_model(&args.run, &device)?;
-            let target = crate::commands::fit::load_image(&config)?;
+            let target = load_image(&config)?;
+            create(&out_dir)?;
             let render = render_image(&model, target.width, target.height, &device);
             let (psnr, ssim) = image_quality(&render, &target);
             render.save_png(&out_dir.join("image.png"))?;
@@ -84,9 +99,14 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
         }
         ModelKind::Nerf | ModelKind::Ngp | ModelKind::Mpi => {
             // The left-half latent fit differentiates through the (frozen) model.
-            let model_device = if config.eval.appearance == EvalAppearance::LeftHalf { device.clone().autodiff() } else { device.clone() };
-            let (model, _) = load_scene_model(&args.run, &config, &model_device)?;
-            let scene = load_scene_split(&config.data, split)?;
+            let model_device = if config.eval.appearance == EvalAppearance::LeftHalf {
+                device.clone().autodiff()
+            } else {
+                device.clone()
+            };
+            let (model, _) = load_scene_model(&args.run, &model_device)?;
+            let scene = load_split(&config.data, split)?;
+            create(&out_dir)?;
             for (i, frame) in scene.frames.iter().enumerate() {
                 let score = score_frame(&model, &scene, i, &config.eval, &device);
                 score.render.rgb.save_png(&out_dir.join(format!("{}.png", file_name(&frame.name))))?;
@@ -95,19 +115,23 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
         }
     }
     if images.is_empty() {
-        bail!("the {} split has no images", split.name());
+        bail!("the {} split has no images", split);
     }
     let n = images.len() as f64;
     let psnr = images.iter().map(|i| i.psnr).sum::<f64>() / n;
     let ssims: Vec<f64> = images.iter().filter_map(|i| i.ssim).collect();
     let ssim = (!ssims.is_empty()).then(|| ssims.iter().sum::<f64>() / ssims.len() as f64);
-    let appearance = match config.eval.appearance {
-        EvalAppearance::Mean => "mean",
-        EvalAppearance::LeftHalf => "left-half",
+    let appearance = config.eval.appearance.to_string();
+    let report = EvalReport {
+        split: split.to_string(),
+        psnr,
+        ssim,
+        images,
+        seconds: started.elapsed().as_secs_f64(),
+        appearance,
     };
-    let report = EvalReport { split: split.name().into(), psnr, ssim, images, seconds: started.elapsed().as_secs_f64(), appearance: appearance.into() };
     let text = serde_json::to_string_pretty(&report)?;
-    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("eval-{}.json", split.name())));
+    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("eval-{split}.json")));
     nerf_data::atomic_write(&out, text.as_bytes())?;
     println!("{text}");
     Ok(())

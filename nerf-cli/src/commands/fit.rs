@@ -1,20 +1,28 @@
 //! `nerf-cli fit --config FILE [--out RUN_DIR] [--set KEY=VALUE]...` and
 //! `nerf-cli fit --resume RUN_DIR [--set train.steps=N] [--force]`.
 
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use nerf_core::config::{DataKind, LoadedConfig, ModelKind, RunConfig, load_config};
-use nerf_core::scene_source::{load_scene_split, load_val_split};
-use nerf_core::{FitEvent, ImageFit, SceneEvent, SceneModelConfig, StepReport, StopReason, TrainState, fit_image, fit_scene};
-use nerf_data::{ImageData, Split, procedural_image};
-use serde_json::json;
+use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
+use nerf_core::models::SceneModelConfig;
+use nerf_core::train::{
+    ImageEvent, ImageFit, MemoryEstimate, SceneEvent, TrainState, available_memory, data_memory, fit_image, fit_scene,
+    training_memory,
+};
+use nerf_data::{SceneSplit, Split, load_split, load_val_split};
 
+use crate::backend;
+use crate::cli::FitArgs;
 use crate::progress::Progress;
-use crate::scene_checkpoint::{load_scene_checkpoint, write_scene_checkpoint};
-use crate::summary::NgpSummary;
-use crate::{FitArgs, RunDir, Summary, backend, write_checkpoint};
+use crate::run::image_checkpoint::{check_stored_config, write_checkpoint};
+use crate::run::image_target::load_image;
+use crate::run::metrics_line::metrics_line;
+use crate::run::run_dir::RunDir;
+use crate::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
+use crate::run::summary::{NgpSummary, Summary};
 
 /// A finished fit: the run directory and its summary.
 #[derive(Debug)]
@@ -23,13 +31,43 @@ pub struct FitOutcome {
     pub summary: Summary,
 }
 
+/// The memory a fit may use: `--max-memory`, or what the machine has available.
+#[derive(Debug, Clone)]
+pub struct MemoryLimit {
+    pub bytes: Option<f64>,
+    pub source: String,
+}
+
+impl MemoryLimit {
+    /// `--max-memory` if given, else the machine's available memory (no limit where the OS
+    /// does not say).
+    pub fn new(max_memory: Option<crate::args::MemorySize>) -> Self {
+        match max_memory {
+            Some(m) => Self { bytes: Some(m.0), source: "--max-memory".into() },
+            None => Self { bytes: available_memory(), source: "this machine's available memory".into() },
+        }
+    }
+
+    /// Refuses `estimate` past the limit, naming its largest part and the keys that set it.
+    fn check(&self, estimate: &MemoryEstimate) -> Result<()> {
+        match self.bytes {
+            Some(limit) => estimate.check(limit, &self.source).map_err(anyhow::Error::msg),
+            None => Ok(()),
+        }
+    }
+}
+
 pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
+    let limit = MemoryLimit::new(args.max_memory);
     let outcome = match (&args.config, &args.resume) {
-        (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet)?,
+        (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet, &limit)?,
         (Some(config), None) => {
             let loaded = load_config(config, &args.sets)?;
+            for w in &loaded.warnings {
+                eprintln!("warning: {w}");
+            }
             let stem = config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
-            run_fit(&loaded, args.out.as_deref(), &stem, args.quiet)?
+            run_fit(&loaded, args.out.as_deref(), &stem, args.quiet, &limit)?
         }
         (None, None) => bail!("fit needs --config FILE or --resume RUN_DIR"),
     };
@@ -51,54 +89,22 @@ pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
     Ok(())
 }
 
-/// The target of an image fit: `data.path`, or the embedded procedural image.
-pub(crate) fn load_image(config: &RunConfig) -> Result<ImageData> {
-    if config.data.path.is_empty() {
-        return Ok(procedural_image(config.data.image_size));
-    }
-    Ok(ImageData::load(Path::new(&config.data.path))?)
-}
-
-pub(crate) fn metrics_line(r: &StepReport, rays: bool) -> serde_json::Value {
-    let mut line = json!({
-        "step": r.step, "elapsed_s": r.elapsed_s, "loss": r.loss, "psnr": r.psnr, "lr": r.lr,
-    });
-    line[if rays { "rays_per_s" } else { "samples_per_s" }] = json!(r.samples_per_s);
-    if let Some(v) = r.val_psnr {
-        line["val_psnr"] = json!(v);
-    }
-    if let Some(v) = r.val_ssim {
-        line["val_ssim"] = json!(v);
-    }
-    line
-}
-
-fn check_pairing(loaded: &LoadedConfig) -> Result<()> {
-    let c = &loaded.config;
-    match (c.data.kind, c.model.kind) {
-        (DataKind::Image, ModelKind::Mlp) => Ok(()),
-        (DataKind::Image, kind) => bail!(
-            "model.kind = \"{}\" ({}) needs a posed scene, but data.kind = \"image\"",
-            kind.name(),
-            loaded.origin("model.kind")
-        ),
-        (kind, ModelKind::Mlp) => bail!(
-            "data.kind = \"{}\" is a posed scene: set model.kind = \"nerf\" ({} sets \"mlp\")",
-            kind.name(),
-            loaded.origin("model.kind")
-        ),
-        (_, ModelKind::Nerf | ModelKind::Ngp | ModelKind::Mpi) => Ok(()),
-    }
-}
-
 /// Runs a fit for a loaded config, writing the run directory (`out`, or `runs/<stem>`).
-pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: bool) -> Result<FitOutcome> {
-    check_pairing(loaded)?;
-    if loaded.config.model.kind.is_scene() {
-        return run_scene_fit(&loaded.config, Target::New { out, stem }, None, quiet);
-    }
+pub fn run_fit(
+    loaded: &LoadedConfig,
+    out: Option<&Path>,
+    stem: &str,
+    quiet: bool,
+    limit: &MemoryLimit,
+) -> Result<FitOutcome> {
     let config = &loaded.config;
+    limit.check(&data_memory(config))?;
+    if config.model.kind.is_scene() {
+        let train = load_split(&config.data, Split::Train)?;
+        return run_scene_fit(config, train, Target::New { out, stem }, None, quiet, limit);
+    }
     let target = load_image(config)?;
+    limit.check(&training_memory(config, None, target.len()))?;
     let device = backend::usable_device(config.backend)?;
 
     let mut run = RunDir::create(out, stem)?;
@@ -107,27 +113,32 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
 
     let progress = Progress::new(config.train.steps, quiet, "pixels");
     let mut failure: Option<anyhow::Error> = None;
-    let fit: Result<ImageFit, _> = fit_image(config, &target, &device, &mut |event| match event {
-        FitEvent::Step(r) => {
-            progress.update(&r);
-            if let Err(e) = run.log_metrics(&metrics_line(&r, false)) {
-                failure.get_or_insert(e);
+    // A failed write stops training at once (the last checkpoint on disk stays intact).
+    let fit: Result<ImageFit, _> = fit_image(config, &target, &device, &mut |event| {
+        let written = match event {
+            ImageEvent::Step(r) => {
+                progress.update(&r);
+                run.log_metrics(&metrics_line(&r, false))
             }
-        }
-        FitEvent::Checkpoint { step, model } => {
-            if let Err(e) = write_checkpoint(&run, step, config, model) {
-                failure.get_or_insert(e);
+            ImageEvent::Checkpoint { step, model } => {
+                write_checkpoint(&run, step, config, model).with_context(|| format!("checkpoint at step {step}"))
             }
-        }
+        };
+        stop_on_error(written, &mut failure)
     });
     progress.finish();
-    let fit = fit.with_context(|| format!("run directory {} keeps the last checkpoint", run.path.display()))?;
     if let Some(e) = failure {
-        return Err(e);
+        return Err(e.context(format!("training stopped; {}", image_checkpoint_state(&run))));
     }
+    let fit = fit.with_context(|| {
+        if run.file("checkpoint.json").is_file() {
+            format!("run directory {} keeps its last checkpoint", run.path.display())
+        } else {
+            format!("run directory {} has no checkpoint: none was due before this", run.path.display())
+        }
+    })?;
     fit.render.save_png(&run.file("render.png"))?;
     let summary = Summary {
-        backend: config.backend.name().into(),
         steps: fit.steps,
         train_seconds: fit.train_seconds,
         eval_seconds: fit.eval_seconds,
@@ -138,25 +149,32 @@ pub fn run_fit(loaded: &LoadedConfig, out: Option<&Path>, stem: &str, quiet: boo
         final_ssim: fit.final_ssim,
         params: fit.params,
         samples_per_s: fit.samples_per_s,
-        rays_per_s: None,
-        stopped_by: stop_name(fit.stop),
-        data_kind: config.data.kind.name().into(),
-        data_path: if config.data.path.is_empty() { "(embedded procedural image)".into() } else { config.data.path.clone() },
+        stopped_by: fit.stop.to_string(),
         width: target.width,
         height: target.height,
-        peak_rss_mib: crate::peak_memory::peak_rss_mib(),
-        config_hash: config.hash_hex(),
-        nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
-        ngp: None,
+        ..Summary::for_run(config)
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(FitOutcome { run_dir: run.path.clone(), summary })
 }
 
-fn stop_name(s: StopReason) -> String {
-    match s {
-        StopReason::Steps => "steps".into(),
-        StopReason::MaxSeconds => "max_seconds".into(),
+/// Keeps the first error and stops the trainer on it.
+fn stop_on_error(result: Result<()>, failure: &mut Option<anyhow::Error>) -> ControlFlow<()> {
+    match result {
+        Ok(()) => ControlFlow::Continue(()),
+        Err(e) => {
+            failure.get_or_insert(e);
+            ControlFlow::Break(())
+        }
+    }
+}
+
+/// What an image run directory keeps, for error messages.
+fn image_checkpoint_state(run: &RunDir) -> String {
+    if run.file("checkpoint.json").is_file() {
+        format!("run directory {} keeps its last checkpoint", run.path.display())
+    } else {
+        format!("run directory {} has no checkpoint", run.path.display())
     }
 }
 
@@ -165,8 +183,15 @@ enum Target<'a> {
     Existing(&'a Path),
 }
 
-fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainState>, quiet: bool) -> Result<FitOutcome> {
-    let train = load_scene_split(&config.data, Split::Train)?;
+fn run_scene_fit(
+    config: &RunConfig,
+    train: SceneSplit,
+    target: Target<'_>,
+    resume: Option<TrainState>,
+    quiet: bool,
+    limit: &MemoryLimit,
+) -> Result<FitOutcome> {
+    limit.check(&training_memory(config, Some(&train), 0))?;
     let val = load_val_split(&config.data)?;
     for w in train.warnings.iter() {
         eprintln!("warning: {w}");
@@ -179,16 +204,6 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
     run.write("config.toml", config.to_toml().as_bytes())?;
     let shape = SceneModelConfig::from_run(config, &train);
     let params = shape.init(&device).num_params();
-    if let Some(m) = resume.as_ref().and_then(|s| s.model.ngp()) {
-        let images = m.config.field.wild.images;
-        if images > 0 && images != train.frames.len() {
-            bail!(
-                "the checkpoint has NeRF-W latents for {images} training images but {} has {}; resume with the same scene",
-                train.source.display(),
-                train.frames.len()
-            );
-        }
-    }
     if !quiet {
         eprintln!(
             "{} train frames ({} rays, {:.1} MiB), {} params ({:.1} MiB with Adam's moments)",
@@ -201,83 +216,67 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
         if config.data.wild.enabled {
             let w = &config.data.wild;
             eprintln!(
-                "data.wild: the {} training images are changed (seed {}, exposure ±{} stops, occluders in ~{:.0} %); val/test are not",
+                "data.wild: the {} training images are changed (seed {}, exposure ±{} stops, occluders in ~{:.0} %); \
+                 val/test are not",
                 train.frames.len(),
                 w.seed,
                 w.exposure_stops,
                 100.0 * w.occluded_fraction
             );
         }
-        if let SceneModelConfig::Mpi(c) = &shape {
-            let g = &c.geometry;
-            eprintln!(
-                "mpi: {} planes of {}×{} texels at depths {:.3}..{:.3}{}",
-                g.planes(),
-                g.width,
-                g.height,
-                g.depths.first().copied().unwrap_or(0.0),
-                g.depths.last().copied().unwrap_or(0.0),
-                if g.ndc.is_some() { " (rays in NDC)" } else { "" }
-            );
-        }
-        if let SceneModelConfig::Ngp(c, Some(s)) = &shape {
-            eprintln!(
-                "ngp: scene box spans {:.0} px; hash {} levels × {} features, 2^{} rows max, resolution {}..{}; \
-                 occupancy grid {}³; step {:.4}",
-                s.box_pixels, s.levels, c.field.hash.features, s.log2_table, c.field.hash.base_resolution,
-                s.finest_resolution, s.grid_resolution, s.step
-            );
+        if let Some(line) = shape.describe() {
+            eprintln!("{line}");
         }
     }
     let progress = Progress::new(config.train.steps, quiet, "rays");
     let mut failure: Option<anyhow::Error> = None;
-    let fit = fit_scene(config, &train, val.as_ref(), &device, resume, &mut |event| match event {
-        SceneEvent::Step(r) => {
-            progress.update(&r);
-            if let Err(e) = run.log_metrics(&metrics_line(&r, true)) {
-                failure.get_or_insert(e);
+    // A failed write stops training at once (the last checkpoint on disk stays intact).
+    let fit = fit_scene(config, &train, val.as_ref(), &device, resume, &mut |event| {
+        let written = match event {
+            SceneEvent::Step(r) => {
+                progress.update(&r);
+                run.log_metrics(&metrics_line(&r, true))
             }
-        }
-        SceneEvent::Checkpoint(state) => {
-            if let Err(e) = write_scene_checkpoint(&run, config, state) {
-                failure.get_or_insert(e);
+            SceneEvent::Checkpoint(state) => write_scene_checkpoint(&run, config, state)
+                .with_context(|| format!("checkpoint at step {}", state.step)),
+            SceneEvent::Rollback { at_step, to_step, lr_scale, reason } => {
+                progress.println(&format!(
+                    "warning: {reason} at step {at_step}; rolled back to step {to_step} with the learning rate \
+                     scaled by {lr_scale}"
+                ));
+                Ok(())
             }
-        }
-        SceneEvent::Rollback { at_step, to_step, lr_scale, reason } => {
-            progress.println(&format!(
-                "warning: {reason} at step {at_step}; rolled back to step {to_step} with the learning rate scaled by {lr_scale}"
-            ));
-        }
+        };
+        stop_on_error(written, &mut failure)
     });
     progress.finish();
-    let fit = fit.with_context(|| {
-        format!("run directory {} keeps its last good checkpoint (checkpoint.json)", run.path.display())
-    })?;
+    let state = || match read_info(&run.path) {
+        Ok(info) => format!("run directory {} keeps its last good checkpoint (step {})", run.path.display(), info.step),
+        Err(_) => format!(
+            "run directory {} has no checkpoint: none was due before this (train.checkpoint_every = {})",
+            run.path.display(),
+            config.train.checkpoint_every
+        ),
+    };
     if let Some(e) = failure {
-        return Err(e);
+        return Err(e.context(format!("training stopped; {}", state())));
     }
+    let fit = fit.with_context(state)?;
     let (w, h) = (train.frames[0].image.width, train.frames[0].image.height);
     let summary = Summary {
-        backend: config.backend.name().into(),
         steps: fit.state.step,
         train_seconds: fit.train_seconds,
         eval_seconds: fit.eval_seconds,
         final_psnr: fit.final_psnr,
-        train_psnr: None,
         train_pixels: train.num_rays(),
         val_pixels: val.as_ref().map(|v| v.num_rays()).unwrap_or(0),
         final_ssim: fit.final_ssim,
         params: fit.params,
         samples_per_s: fit.rays_per_s,
         rays_per_s: Some(fit.rays_per_s),
-        stopped_by: stop_name(fit.stop),
-        data_kind: config.data.kind.name().into(),
-        data_path: if config.data.path.is_empty() { "(procedural scene)".into() } else { config.data.path.clone() },
+        stopped_by: fit.stop.to_string(),
         width: w,
         height: h,
-        peak_rss_mib: crate::peak_memory::peak_rss_mib(),
-        config_hash: config.hash_hex(),
-        nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
         ngp: fit.state.model.ngp().map(|m| {
             let u = m.usage();
             NgpSummary {
@@ -288,11 +287,13 @@ fn run_scene_fit(config: &RunConfig, target: Target<'_>, resume: Option<TrainSta
                 used_rows: u.used_rows,
             }
         }),
+        ..Summary::for_run(config)
     };
     if let (Some(n), false) = (&summary.ngp, quiet) {
         let (rows, used) = (n.table_rows.iter().sum::<usize>(), n.used_rows.iter().sum::<usize>());
         eprintln!(
-            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %); {} of {} table rows used ({:.1} %; per level {:?} of {:?})",
+            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %); {} of {} table rows used \
+             ({:.1} %; per level {:?} of {:?})",
             n.samples_per_ray,
             n.occupied_cells,
             n.grid_cells,
@@ -333,17 +334,18 @@ pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
         .collect()
 }
 
-fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOutcome> {
+fn resume(run: &Path, sets: &[String], force: bool, quiet: bool, limit: &MemoryLimit) -> Result<FitOutcome> {
     // The checkpoint carries the config it was trained with; config.toml may already show a
     // later (possibly interrupted) resume's settings.
-    let info = crate::scene_checkpoint::read_info(run)
-        .with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
+    let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
     let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
-    let old = nerf_core::config::load_config_str(&info.config, &origin, &[])?.config;
-    if info.config_hash != old.hash_hex() {
-        bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
+    let old = load_config_str(&info.config, &origin, &[])?.config;
+    check_stored_config(run, &info.config, &info.config_hash, &old)?;
+    let loaded = load_config_str(&info.config, &origin, sets)?;
+    for w in &loaded.warnings {
+        eprintln!("warning: {w}");
     }
-    let new = nerf_core::config::load_config_str(&info.config, &origin, sets)?.config;
+    let new = loaded.config;
     if !new.model.kind.is_scene() {
         bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
@@ -355,8 +357,22 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
             diffs.join("; ")
         );
     }
+    // Keys that change the model's shape or kind cannot be forced: the checkpoint's weights
+    // belong to its own model, and training them under another config would be a lie.
+    limit.check(&data_memory(&new))?;
+    let train = load_split(&new.data, Split::Train)?;
+    let shape = |c: &SceneModelConfig| serde_json::to_value(c).unwrap_or_default();
+    let (was, now) = (shape(&info.model), shape(&SceneModelConfig::from_run(&new, &train)));
+    if was != now {
+        let changed = json_differences("", &was, &now);
+        bail!(
+            "the new config changes the model the checkpoint holds ({}), which no resume can do, even with --force; \
+             start a new run with --config instead",
+            changed.join("; ")
+        );
+    }
     let device = backend::usable_device(new.backend)?;
-    let (state, _) = load_scene_checkpoint(run, &old, &device)?;
+    let (mut state, _) = load_scene_checkpoint(run, &old, &device)?;
     if state.step >= new.train.steps {
         bail!(
             "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
@@ -366,5 +382,54 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool) -> Result<FitOu
             state.step
         );
     }
-    run_scene_fit(&new, Target::Existing(run), Some(state), quiet)
+    if new.train.lr_decay_steps > 0 {
+        state.lr_horizon = new.train.lr_decay_steps;
+    }
+    truncate_metrics(run, state.step)?;
+    run_scene_fit(&new, train, Target::Existing(run), Some(state), quiet, limit)
+}
+
+/// Drops the lines of `metrics.jsonl` past `step` (a crash after the last checkpoint logged
+/// steps that the resume runs again), so the file stays one line per step, in order.
+fn truncate_metrics(run: &Path, step: usize) -> Result<()> {
+    let path = run.join("metrics.jsonl");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
+    let keep = |line: &str| {
+        serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v["step"].as_u64())
+            .is_some_and(|s| s as usize <= step)
+    };
+    let kept: Vec<&str> = text.lines().filter(|l| keep(l)).collect();
+    if kept.len() == text.lines().count() {
+        return Ok(());
+    }
+    let dropped = text.lines().count() - kept.len();
+    eprintln!("{}: dropped {dropped} line(s) of metrics.jsonl past the checkpoint's step {step}", run.display());
+    let mut out = kept.join("\n");
+    if !out.is_empty() {
+        out.push('\n');
+    }
+    nerf_data::atomic_write(&path, out.as_bytes())?;
+    Ok(())
+}
+
+/// The leaves of two JSON values that differ, as `path: old -> new`.
+fn json_differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter()
+                .flat_map(|k| {
+                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    json_differences(&p, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null))
+                })
+                .collect()
+        }
+        _ if a == b => Vec::new(),
+        _ => vec![format!("{prefix}: {a} -> {b}")],
+    }
 }

@@ -5,12 +5,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use nerf_core::config::{DataKind, DataSection, ModelKind, RunConfig, load_config};
-use nerf_core::{NgpModelConfig, SceneModelConfig};
-use nerf_core::scene_source::load_scene_split;
-use nerf_data::{SceneFormat, SceneSplit, Split, detect_format};
+use nerf_core::config::{DataKind, DataSection, RunConfig, load_config};
+use nerf_core::models::SceneModelConfig;
+use nerf_data::{SceneSplit, Split, detect_kind, load_split};
 
-use crate::camera_plot::{SPLIT_COLOURS, plot_cameras};
+use crate::charts::camera_plot::{SPLIT_COLORS, plot_cameras};
 
 /// Arguments of `inspect`.
 #[derive(Debug, clap::Args)]
@@ -36,25 +35,16 @@ fn data_section(args: &InspectArgs) -> Result<(DataSection, Option<RunConfig>)> 
         return Ok((config.data.clone(), Some(config)));
     }
     let path = args.data.as_deref().context("--config or --data is required")?;
-    let kind = match detect_format(path)? {
-        SceneFormat::Blender => DataKind::Blender,
-        SceneFormat::InstantNgp => DataKind::InstantNgp,
-        SceneFormat::Llff => DataKind::Llff,
-    };
+    let kind = detect_kind(path)?;
     Ok((DataSection { kind, path: path.display().to_string(), ..DataSection::default() }, None))
 }
 
-/// The sizes an NGP config's `"auto"` values take on this scene.
-fn ngp_sizes(config: &RunConfig, train: &SceneSplit) -> String {
-    let (c, s) = NgpModelConfig::from_run(config, train);
-    let rows = c.field.hash.table_rows();
-    let params = SceneModelConfig::Ngp(c.clone(), None).init(&burn::prelude::Device::flex()).num_params();
-    format!(
-        "  ngp sizes for this scene: the box spans {:.0} px → {} levels × {} features, resolution {}..{}, \
-         table ≤ 2^{} rows per level ({rows} rows), {params} params; occupancy grid {}³, step {:.4}",
-        s.box_pixels, s.levels, c.field.hash.features, c.field.hash.base_resolution, s.finest_resolution, s.log2_table,
-        s.grid_resolution, s.step
-    )
+/// The shape a scene model config's `"auto"` values take on this scene, and its size.
+fn model_sizes(config: &RunConfig, train: &SceneSplit) -> Option<String> {
+    let shape = SceneModelConfig::from_run(config, train);
+    let line = shape.describe()?;
+    let params = shape.init(&burn::prelude::Device::flex()).num_params();
+    Some(format!("  {line}; {params} params"))
 }
 
 fn describe(s: &SceneSplit) -> String {
@@ -63,8 +53,9 @@ fn describe(s: &SceneSplit) -> String {
     let b = s.camera_bounds().unwrap_or(s.scene_box);
     let fmt = |v: [f32; 3]| format!("({:.3}, {:.3}, {:.3})", v[0], v[1], v[2]);
     format!(
-        "  {:<5} {:>4} frames  {}x{}  fx {:.2} fy {:.2} cx {:.1} cy {:.1}{}\n        near {:.3} far {:.3}{}  camera centres {} .. {}\n        memory {} ({} rays)",
-        s.split.name(),
+        "  {:<5} {:>4} frames  {}x{}  fx {:.2} fy {:.2} cx {:.1} cy {:.1}{}\n        \
+         near {:.3} far {:.3}{}  camera centres {} .. {}\n        memory {} ({} rays)",
+        s.split.to_string(),
         s.frames.len(),
         c.width,
         c.height,
@@ -98,16 +89,18 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
     let mut splits = Vec::new();
     let mut absent = Vec::new();
     for split in [Split::Train, Split::Val, Split::Test] {
-        match load_scene_split(&data, split) {
+        match load_split(&data, split) {
             Ok(s) => splits.push(s),
-            Err(nerf_data::DataError::NotFound { path }) if split != Split::Train && path.extension().is_some_and(|e| e == "json") => {
-                absent.push(format!("  {:<5} (no {})", split.name(), path.display()));
+            Err(nerf_data::DataError::NotFound { path })
+                if split != Split::Train && path.extension().is_some_and(|e| e == "json") =>
+            {
+                absent.push(format!("  {:<5} (no {})", split.to_string(), path.display()));
             }
             Err(e) => return Err(e.into()),
         }
     }
     let source = if data.path.is_empty() { "(procedural scene)".to_owned() } else { data.path.clone() };
-    println!("scene {source}: {}", data.kind.name());
+    println!("scene {source}: {}", data.kind);
     let mut warnings: Vec<&String> = Vec::new();
     for s in &splits {
         println!("{}", describe(s));
@@ -125,9 +118,12 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
     }
     if let Some(s) = splits.first() {
         let b = s.scene_box;
-        println!("  scene box ({:.3}, {:.3}, {:.3}) .. ({:.3}, {:.3}, {:.3})", b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]);
-        if let Some(c) = config.as_ref().filter(|c| c.model.kind == ModelKind::Ngp) {
-            println!("{}", ngp_sizes(c, s));
+        println!(
+            "  scene box ({:.3}, {:.3}, {:.3}) .. ({:.3}, {:.3}, {:.3})",
+            b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]
+        );
+        if let Some(line) = config.as_ref().filter(|c| c.model.kind.is_scene()).and_then(|c| model_sizes(c, s)) {
+            println!("{line}");
         }
     }
     // Where test is the same frames as val (LLFF, procedural, instant-ngp), draw it once.
@@ -140,16 +136,21 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
     }
     let legend: Vec<String> = splits
         .iter()
-        .zip(SPLIT_COLOURS)
-        .map(|(s, c)| format!("{} = rgb({}, {}, {})", s.split.name(), c[0], c[1], c[2]))
+        .zip(SPLIT_COLORS)
+        .map(|(s, c)| format!("{} = rgb({}, {}, {})", s.split, c[0], c[1], c[2]))
         .collect();
-    let with_colours: Vec<_> = splits.iter().zip(SPLIT_COLOURS).collect();
-    let (w, h, pixels) = plot_cameras(&with_colours);
-    let name = Path::new(&source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
+    let with_colors: Vec<_> = splits.iter().zip(SPLIT_COLORS).collect();
+    let (w, h, pixels) = plot_cameras(&with_colors);
+    let name =
+        Path::new(&source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
     let name = name.trim_matches(['(', ')']).replace(' ', "-");
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("inspect-{name}.png")));
     let pixels = pixels.iter().map(|&v| f32::from(v) / 255.0).collect();
     nerf_data::ImageData::new(w, h, pixels).save_png(&out)?;
-    println!("cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box)", out.display(), legend.join(", "));
+    println!(
+        "cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box)",
+        out.display(),
+        legend.join(", ")
+    );
     Ok(())
 }

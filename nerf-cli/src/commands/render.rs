@@ -15,11 +15,13 @@ use anyhow::{Context, Result, bail};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
 use nerf_core::config::load_config;
-use nerf_core::{Appearance, render_batch};
-use nerf_core::scene_source::load_scene_split;
-use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, look_at};
+use nerf_core::eval::render_batch;
+use nerf_core::models::nerfw::Appearance;
+use nerf_data::vector::{cross, dot, normalize};
+use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, load_split, look_at};
 
-use crate::{backend, load_scene_model};
+use crate::backend;
+use crate::run::scene_checkpoint::load_scene_model;
 
 /// Arguments of `render`.
 #[derive(Debug, clap::Args)]
@@ -33,8 +35,8 @@ pub struct RenderArgs {
     /// Output folder (default: RUN_DIR/render-<path>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Cameras on orbit and spiral paths.
-    #[arg(long, default_value_t = 24)]
+    /// Cameras on orbit and spiral paths (at least 1).
+    #[arg(long, default_value_t = 24, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     pub frames: usize,
 }
 
@@ -53,22 +55,22 @@ fn orbit(train: &SceneSplit, count: usize) -> Vec<Camera> {
     let b = train.scene_box;
     let centre = [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0);
     let up = mean(train.frames.iter().map(|f| [f.camera.c2w[0][1], f.camera.c2w[1][1], f.camera.c2w[2][1]]));
-    let n = (up[0] * up[0] + up[1] * up[1] + up[2] * up[2]).sqrt().max(1e-6);
+    let n = dot(up, up).sqrt().max(1e-6);
     let up = up.map(|v| v / n);
-    let offsets: Vec<[f32; 3]> = train.frames.iter().map(|f| {
-        let c = f.camera.centre();
-        [c[0] - centre[0], c[1] - centre[1], c[2] - centre[2]]
-    }).collect();
-    let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let offsets: Vec<[f32; 3]> = train
+        .frames
+        .iter()
+        .map(|f| {
+            let c = f.camera.centre();
+            [c[0] - centre[0], c[1] - centre[1], c[2] - centre[2]]
+        })
+        .collect();
     let radius = offsets.iter().map(|o| dot(*o, *o).sqrt()).sum::<f32>() / offsets.len().max(1) as f32;
     let height = offsets.iter().map(|o| dot(*o, up)).sum::<f32>() / offsets.len().max(1) as f32;
     let ring = (radius * radius - height * height).max(1e-6).sqrt();
     // A basis of the plane orthogonal to `up`.
     let a = if up[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
-    let cross = |a: [f32; 3], b: [f32; 3]| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
-    let e1 = cross(up, a);
-    let n1 = dot(e1, e1).sqrt();
-    let e1 = e1.map(|v| v / n1);
+    let e1 = normalize(cross(up, a));
     let e2 = cross(up, e1);
     let template = &train.frames[0].camera;
     (0..count)
@@ -118,16 +120,19 @@ fn grey(values: &[f32], lo: f32, hi: f32, w: usize, h: usize, invert: bool) -> I
 pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let config = load_config(&args.run.join("config.toml"), &[])?.config;
     if !config.model.kind.is_scene() {
-        bail!("render draws scene (NeRF, NGP) runs; {} is an image fit (its render.png is the result)", args.run.display());
+        bail!(
+            "render draws scene (NeRF, NGP) runs; {} is an image fit (its render.png is the result)",
+            args.run.display()
+        );
     }
     let device = backend::usable_device(config.backend)?;
-    let (model, _) = load_scene_model(&args.run, &config, &device)?;
-    let train = load_scene_split(&config.data, Split::Train)?;
-    let count = args.frames.max(1);
+    let (model, _) = load_scene_model(&args.run, &device)?;
+    let train = load_split(&config.data, Split::Train)?;
+    let count = args.frames;
     let other_split = match args.path.as_str() {
         "orbit" | "spiral" => None,
-        other => match other.strip_prefix("split:").and_then(Split::parse) {
-            Some(split) => Some(load_scene_split(&config.data, split)?),
+        other => match other.strip_prefix("split:").and_then(nerf_data::names::config_value::<Split>) {
+            Some(split) => Some(load_split(&config.data, split)?),
             None => bail!("unknown --path {other}: expected orbit, spiral or split:train|val|test"),
         },
     };
@@ -172,6 +177,11 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
         enc.encode_frames(gif_frames).context("cannot encode the GIF")?;
     }
     nerf_data::atomic_write(&out.join("video.gif"), &gif)?;
-    println!("render: {} cameras ({}) -> {} (rgb_*.png, depth_*.png, opacity_*.png, video.gif)", cameras.len(), args.path, out.display());
+    println!(
+        "render: {} cameras ({}) -> {} (rgb_*.png, depth_*.png, opacity_*.png, video.gif)",
+        cameras.len(),
+        args.path,
+        out.display()
+    );
     Ok(())
 }

@@ -10,14 +10,15 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{ModelKind, load_config};
-use nerf_core::scene_source::{load_scene_split, load_val_split};
-use nerf_core::{MpiNetConfig, fit_stereo};
-use nerf_data::Split;
+use nerf_core::models::mpi::MpiNetConfig;
+use nerf_core::train::fit_stereo;
+use nerf_data::{Split, load_split, load_val_split};
 use serde::{Deserialize, Serialize};
 
-use crate::commands::fit::metrics_line;
+use crate::backend;
 use crate::progress::Progress;
-use crate::{RunDir, backend};
+use crate::run::metrics_line::metrics_line;
+use crate::run::run_dir::RunDir;
 
 /// Arguments of `stereo`.
 #[derive(Debug, clap::Args)]
@@ -74,15 +75,20 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
     let loaded = load_config(&args.config, &args.sets)?;
     let config = &loaded.config;
     if config.model.kind != ModelKind::Mpi {
-        bail!("stereo trains an MPI network: set model.kind = \"mpi\" ({} sets \"{}\")", loaded.origin("model.kind"), config.model.kind.name());
+        bail!(
+            "stereo trains an MPI network: set model.kind = \"mpi\" ({} sets \"{}\")",
+            loaded.origin("model.kind"),
+            config.model.kind
+        );
     }
-    let train = load_scene_split(&config.data, Split::Train)?;
+    let train = load_split(&config.data, Split::Train)?;
     if train.frames.len() < 3 {
         bail!("{}: stereo needs at least 3 training images (it has {})", train.source.display(), train.frames.len());
     }
     let val = load_val_split(&config.data)?;
     let device = backend::usable_device(config.backend)?;
-    let stem = format!("{}-stereo", args.config.file_stem().map_or("stereo".into(), |s| s.to_string_lossy().into_owned()));
+    let stem =
+        format!("{}-stereo", args.config.file_stem().map_or("stereo".into(), |s| s.to_string_lossy().into_owned()));
     let mut run = RunDir::create(args.out.as_deref(), &stem)?;
     run.write("config.toml", config.to_toml().as_bytes())?;
     let progress = Progress::new(config.train.steps, args.quiet, "rays");
@@ -119,7 +125,7 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
     let (psnr, copy_psnr) = (mean(&|v| v.psnr), mean(&|v| v.copy_psnr));
     let ssims: Vec<f64> = views.iter().filter_map(|v| v.ssim).collect();
     let report = StereoReport {
-        backend: config.backend.name().into(),
+        backend: config.backend.to_string(),
         steps: fit.steps,
         train_seconds: fit.train_seconds,
         params: fit.params,
@@ -137,6 +143,12 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
         ),
         _ => "no held-out views to score".to_owned(),
     };
-    println!("stereo: {} steps in {:.0} s ({} params); {scores} -> {}", report.steps, report.train_seconds, report.params, run.path.display());
+    println!(
+        "stereo: {} steps in {:.0} s ({} params); {scores} -> {}",
+        report.steps,
+        report.train_seconds,
+        report.params,
+        run.path.display()
+    );
     Ok(())
 }

@@ -37,11 +37,13 @@ pub(crate) fn wild_command(args: &WildArgs) -> Result<()> {
     if !args.data.join("transforms_train.json").is_file() {
         bail!("{} is not a Blender scene folder (no transforms_train.json)", args.data.display());
     }
-    let options = config.data.wild.options();
-    let manifest = write_wild_blender(&args.data, &args.out, &options).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let options = config.data.wild.clone();
+    let manifest = write_wild_blender(&args.data, &args.out, &options)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
     let occluded = manifest.frames.iter().filter(|f| !f.occluders.is_empty()).count();
     println!(
-        "wild: {} training images changed ({occluded} with occluders, seed {}) -> {} (wild.json lists every change; val/test copied unchanged)",
+        "wild: {} training images changed ({occluded} with occluders, seed {}) -> {} \
+         (wild.json lists every change; val/test copied unchanged)",
         manifest.frames.len(),
         options.seed,
         args.out.display()

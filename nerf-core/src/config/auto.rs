@@ -39,9 +39,7 @@ impl<'de, T: Deserialize<'de>> Deserialize<'de> for Auto<T> {
             Text(String),
             Value(T),
         }
-        match Raw::<T>::deserialize(d)
-            .map_err(|_| de::Error::custom("expected \"auto\" or a number"))?
-        {
+        match Raw::<T>::deserialize(d).map_err(|_| de::Error::custom("expected \"auto\" or a number"))? {
             Raw::Text(s) if s == "auto" => Ok(Self::Auto),
             Raw::Text(s) => Err(de::Error::custom(format!("expected \"auto\" or a number, found \"{s}\""))),
             Raw::Value(v) => Ok(Self::Value(v)),

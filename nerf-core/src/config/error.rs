@@ -39,9 +39,7 @@ impl ConfigError {
     /// The dotted key at fault, where the error has one.
     pub fn key(&self) -> Option<&str> {
         match self {
-            Self::UnknownKey { key, .. } | Self::WrongType { key, .. } | Self::Invalid { key, .. } => {
-                Some(key)
-            }
+            Self::UnknownKey { key, .. } | Self::WrongType { key, .. } | Self::Invalid { key, .. } => Some(key),
             _ => None,
         }
     }

@@ -5,9 +5,10 @@ use std::ops::Range;
 
 use toml::de::{DeTable, DeValue};
 
-use super::ConfigError;
-use super::schema::RunConfig;
-use super::suggest::closest;
+use crate::config::error::ConfigError;
+use crate::config::loader::renamed;
+use crate::config::run::RunConfig;
+use crate::config::suggest::closest;
 
 /// One key found in a document.
 #[derive(Debug, Clone)]
@@ -54,12 +55,14 @@ pub(crate) fn suggest(name: &str, siblings: &toml::Table, prefix: &str) -> Optio
     all.into_iter().find(|p| p.rsplit('.').next() == Some(name))
 }
 
-/// Walks `text`, returning every key with its line, or the first unknown key.
-pub(crate) fn walk(text: &str, origin: &str) -> Result<Vec<KeyInfo>, ConfigError> {
-    let doc = DeTable::parse(text)
-        .map_err(|e| ConfigError::Syntax { origin: origin.to_owned(), message: e.to_string() })?;
+/// Walks `text`, returning every key (under its current name) with its line, or the first
+/// unknown key; a table under a renamed name ([`RENAMED_KEYS`](crate::config::RENAMED_KEYS))
+/// adds a warning.
+pub(crate) fn walk(text: &str, origin: &str, warnings: &mut Vec<String>) -> Result<Vec<KeyInfo>, ConfigError> {
+    let doc =
+        DeTable::parse(text).map_err(|e| ConfigError::Syntax { origin: origin.to_owned(), message: e.to_string() })?;
     let mut out = Vec::new();
-    walk_table(doc.get_ref(), &schema(), "", text, origin, &mut out)?;
+    walk_table(doc.get_ref(), &schema(), "", text, origin, &mut out, warnings)?;
     Ok(out)
 }
 
@@ -70,11 +73,21 @@ fn walk_table(
     text: &str,
     origin: &str,
     out: &mut Vec<KeyInfo>,
+    warnings: &mut Vec<String>,
 ) -> Result<(), ConfigError> {
     for (key, value) in table.iter() {
-        let name: &str = key.get_ref().as_ref();
-        let path = join(prefix, name);
+        let written: &str = key.get_ref().as_ref();
         let line = line_of(text, key.span().start);
+        let (name, path) = match renamed(&join(prefix, written)) {
+            Some(new) => {
+                warnings.push(format!(
+                    "{origin} line {line}: `{}` is now `{new}`; the old name is read for this release",
+                    join(prefix, written)
+                ));
+                (new.rsplit('.').next().unwrap_or(written), new.to_owned())
+            }
+            None => (written, join(prefix, written)),
+        };
         let leaf = KeyInfo { path: path.clone(), line, value_span: value.span() };
         if prefix.is_empty() && name == "extends" {
             out.push(leaf);
@@ -89,7 +102,7 @@ fn walk_table(
                 });
             }
             (Some(toml::Value::Table(sub)), DeValue::Table(t)) => {
-                walk_table(t, sub, &path, text, origin, out)?;
+                walk_table(t, sub, &path, text, origin, out, warnings)?;
             }
             _ => out.push(leaf),
         }

@@ -4,10 +4,40 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::ConfigError;
-use super::key_check::{self, schema, suggest};
-use super::schema::RunConfig;
-use super::validate::validate;
+use crate::config::error::ConfigError;
+use crate::config::key_check::{self, schema, suggest};
+use crate::config::run::RunConfig;
+use crate::config::validate::validate;
+
+/// Keys renamed in this release: a table written under the old dotted name is read as the new
+/// one, with a warning. The old names go in the next release.
+pub const RENAMED_KEYS: &[(&str, &str)] = &[("model.wild", "model.nerfw")];
+
+/// The current name of a renamed table `path`, if it is one.
+pub(crate) fn renamed(path: &str) -> Option<&'static str> {
+    RENAMED_KEYS.iter().find(|(old, _)| *old == path).map(|(_, new)| *new)
+}
+
+/// `key` with a renamed table prefix replaced by its current name.
+fn current_key(key: &str) -> Option<String> {
+    RENAMED_KEYS.iter().find_map(|(old, new)| {
+        key.strip_prefix(old).filter(|rest| rest.is_empty() || rest.starts_with('.')).map(|rest| format!("{new}{rest}"))
+    })
+}
+
+/// Moves tables written under renamed names to their current names.
+fn rename_tables(table: &mut toml::Table) {
+    for (old, new) in RENAMED_KEYS {
+        let (old_parts, new_parts): (Vec<&str>, Vec<&str>) = (old.split('.').collect(), new.split('.').collect());
+        let Some((old_last, old_parents)) = old_parts.split_last() else { continue };
+        let mut parent = Some(&mut *table);
+        for p in old_parents {
+            parent = parent.and_then(|t| t.get_mut(*p)).and_then(toml::Value::as_table_mut);
+        }
+        let Some(value) = parent.and_then(|t| t.remove(*old_last)) else { continue };
+        insert_path(table, &new_parts, value);
+    }
+}
 
 /// A resolved config and where each value came from.
 #[derive(Debug, Clone)]
@@ -15,6 +45,8 @@ pub struct LoadedConfig {
     pub config: RunConfig,
     /// The files read, leaf first, then its `extends` chain.
     pub files: Vec<PathBuf>,
+    /// Deprecated spellings that were read (each names the file and line, or the `--set`).
+    pub warnings: Vec<String>,
     origins: BTreeMap<String, String>,
 }
 
@@ -43,10 +75,14 @@ impl RunConfig {
 
     /// FNV-1a 64 hash of [`RunConfig::to_toml`]: identifies a resolved config in checkpoints.
     pub fn hash(&self) -> u64 {
-        self.to_toml().bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-        })
+        fnv1a(&self.to_toml())
     }
+}
+
+/// FNV-1a 64 of `text`'s bytes ([`RunConfig::hash`] is that of its TOML; a checkpoint checks
+/// the config text it stores against the hash it stores with it).
+pub fn fnv1a(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// Loads `path`, resolving `extends` and applying `sets` (`KEY=VALUE`, dotted keys, TOML values;
@@ -54,8 +90,9 @@ impl RunConfig {
 pub fn load_config(path: &Path, sets: &[String]) -> Result<LoadedConfig, ConfigError> {
     let mut files = Vec::new();
     let mut origins = BTreeMap::new();
-    let table = load_file(path, &mut files, &mut origins)?;
-    finish(table, files, origins, sets)
+    let mut warnings = Vec::new();
+    let table = load_file(path, &mut files, &mut origins, &mut warnings)?;
+    finish(table, files, origins, warnings, sets)
 }
 
 /// Loads a config from text (`name` labels errors; `extends` is relative to the working
@@ -63,41 +100,44 @@ pub fn load_config(path: &Path, sets: &[String]) -> Result<LoadedConfig, ConfigE
 pub fn load_config_str(text: &str, name: &str, sets: &[String]) -> Result<LoadedConfig, ConfigError> {
     let mut files = Vec::new();
     let mut origins = BTreeMap::new();
-    let table = load_text(text, name, Path::new("."), &mut files, &mut origins)?;
-    finish(table, files, origins, sets)
+    let mut warnings = Vec::new();
+    let table = load_text(text, name, Path::new("."), &mut files, &mut origins, &mut warnings)?;
+    finish(table, files, origins, warnings, sets)
 }
 
 fn finish(
     mut table: toml::Table,
     files: Vec<PathBuf>,
     mut origins: BTreeMap<String, String>,
+    mut warnings: Vec<String>,
     sets: &[String],
 ) -> Result<LoadedConfig, ConfigError> {
     for arg in sets {
-        apply_set(&mut table, arg, &mut origins)?;
+        apply_set(&mut table, arg, &mut origins, &mut warnings)?;
     }
-    let config: RunConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
-        ConfigError::Syntax { origin: "merged config".into(), message: e.message().to_owned() }
+    let config: RunConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| ConfigError::Syntax {
+        origin: "merged config".into(),
+        message: e.message().to_owned(),
     })?;
     validate(&config, &|key| origins.get(key).cloned().unwrap_or_else(|| "default".to_owned()))?;
-    Ok(LoadedConfig { config, files, origins })
+    Ok(LoadedConfig { config, files, warnings, origins })
 }
 
 fn load_file(
     path: &Path,
     files: &mut Vec<PathBuf>,
     origins: &mut BTreeMap<String, String>,
+    warnings: &mut Vec<String>,
 ) -> Result<toml::Table, ConfigError> {
     let canonical = path.canonicalize().unwrap_or_else(|_| path.to_path_buf());
     if files.iter().any(|f| f.canonicalize().map(|c| c == canonical).unwrap_or(false)) {
         let origin = files.last().map(|f| f.display().to_string()).unwrap_or_default();
         return Err(ConfigError::ExtendsCycle { origin, path: path.to_path_buf() });
     }
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io { path: path.to_path_buf(), source })?;
     files.push(path.to_path_buf());
     let base_dir = path.parent().unwrap_or(Path::new("."));
-    load_text(&text, &path.display().to_string(), base_dir, files, origins)
+    load_text(&text, &path.display().to_string(), base_dir, files, origins, warnings)
 }
 
 fn load_text(
@@ -106,17 +146,19 @@ fn load_text(
     base_dir: &Path,
     files: &mut Vec<PathBuf>,
     origins: &mut BTreeMap<String, String>,
+    warnings: &mut Vec<String>,
 ) -> Result<toml::Table, ConfigError> {
-    let keys = key_check::walk(text, name)?;
+    let keys = key_check::walk(text, name, warnings)?;
     key_check::type_check(text, name, &keys)?;
-    let mut table: toml::Table = toml::from_str(text)
-        .map_err(|e| ConfigError::Syntax { origin: name.to_owned(), message: e.to_string() })?;
+    let mut table: toml::Table =
+        toml::from_str(text).map_err(|e| ConfigError::Syntax { origin: name.to_owned(), message: e.to_string() })?;
     let mut merged = match table.remove("extends") {
         Some(toml::Value::String(base)) if !base.is_empty() => {
-            load_file(&base_dir.join(base), files, origins)?
+            load_file(&base_dir.join(base), files, origins, warnings)?
         }
         _ => toml::Table::new(),
     };
+    rename_tables(&mut table);
     for k in keys.iter().filter(|k| k.path != "extends") {
         origins.insert(k.path.clone(), format!("{name} line {}", k.line));
     }
@@ -149,12 +191,17 @@ fn apply_set(
     table: &mut toml::Table,
     arg: &str,
     origins: &mut BTreeMap<String, String>,
+    warnings: &mut Vec<String>,
 ) -> Result<(), ConfigError> {
     let bad = |message: &str| ConfigError::BadSet { arg: arg.to_owned(), message: message.to_owned() };
     let Some((key, raw)) = arg.split_once('=') else {
         return Err(bad("expected KEY=VALUE, for example train.steps=500"));
     };
-    let key = key.trim();
+    let current = current_key(key.trim());
+    if let Some(new) = &current {
+        warnings.push(format!("--set {arg}: `{}` is now `{new}`; the old name is read for this release", key.trim()));
+    }
+    let key = current.as_deref().unwrap_or(key.trim());
     if key.is_empty() || key.split('.').any(str::is_empty) {
         return Err(bad("the key is empty; expected KEY=VALUE, for example train.steps=500"));
     }

@@ -1,8 +1,8 @@
 use burn::prelude::*;
 
 use super::{
-    FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding, GaussianEncodingConfig,
-    IdentityEncoding, IdentityEncodingConfig,
+    FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding, GaussianEncodingConfig, IdentityEncoding,
+    IdentityEncodingConfig,
 };
 
 /// Any of the encodings, chosen by the config at runtime.
@@ -20,6 +20,16 @@ impl EncodingConfig {
             Self::Identity(c) => Encoding::Identity(c.init(device)),
             Self::Frequency(c) => Encoding::Frequency(c.init(device)),
             Self::Gaussian(c) => Encoding::Gaussian(c.init(device)),
+        }
+    }
+
+    /// The output dimension of the encoding it builds (without building it).
+    pub fn output_dim(&self) -> usize {
+        let raw = |include: bool, d: usize| if include { d } else { 0 };
+        match self {
+            Self::Identity(c) => c.input_dim,
+            Self::Frequency(c) => raw(c.include_input, c.input_dim) + 2 * c.num_frequencies * c.input_dim,
+            Self::Gaussian(c) => raw(c.include_input, c.input_dim) + 2 * c.num_features,
         }
     }
 }
@@ -49,6 +59,26 @@ impl Encoding {
             Self::Identity(e) => e.forward(x),
             Self::Frequency(e) => e.forward(x),
             Self::Gaussian(e) => e.forward(x),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_config_knows_the_output_dimension_of_what_it_builds() {
+        let device = Device::flex();
+        for include in [true, false] {
+            let configs = [
+                EncodingConfig::Identity(IdentityEncodingConfig::new(2)),
+                EncodingConfig::Frequency(FrequencyEncodingConfig::new(3, 5).with_include_input(include)),
+                EncodingConfig::Gaussian(GaussianEncodingConfig::new(2, 7, 3.0).with_include_input(include)),
+            ];
+            for c in configs {
+                assert_eq!(c.output_dim(), c.init(&device).output_dim(), "{c:?}");
+            }
         }
     }
 }

@@ -56,8 +56,7 @@ impl FrequencyEncoding {
         if l == 0 {
             return x;
         }
-        let freqs: Vec<f32> =
-            (0..l).map(|k| std::f32::consts::PI * 2f32.powi(k as i32)).collect();
+        let freqs: Vec<f32> = (0..l).map(|k| std::f32::consts::PI * 2f32.powi(k as i32)).collect();
         let freqs = Tensor::<3>::from_data(TensorData::new(freqs, [1, l, 1]), &x.device());
         let scaled = x.clone().unsqueeze_dim::<3>(1) * freqs; // [n, l, d]
         let encoded = Tensor::stack::<4>(vec![scaled.clone().sin(), scaled.cos()], 2) // [n, l, 2, d]

@@ -1,7 +1,7 @@
 use burn::module::Param;
 use burn::prelude::*;
 
-use crate::Rng;
+use nerf_data::Rng;
 
 /// Configuration of [`GaussianEncoding`].
 #[derive(Config, Debug)]
@@ -24,9 +24,7 @@ impl GaussianEncodingConfig {
     /// Draws `B ~ N(0, σ²)^{d×m}` on the CPU from `seed` and builds the encoding.
     pub fn init(&self, device: &Device) -> GaussianEncoding {
         let mut rng = Rng::new(self.seed, 0x6761_7573_7369_616e); // stream "gaussian"
-        let b: Vec<f32> = (0..self.input_dim * self.num_features)
-            .map(|_| (rng.normal() * self.scale) as f32)
-            .collect();
+        let b: Vec<f32> = (0..self.input_dim * self.num_features).map(|_| (rng.normal() * self.scale) as f32).collect();
         let b = Tensor::<2>::from_data(TensorData::new(b, [self.input_dim, self.num_features]), device);
         GaussianEncoding {
             b: Param::from_tensor(b).set_require_grad(false),

@@ -17,10 +17,10 @@
 //! backend) and the table is read with `select` (in chunks, see `chunked_select`); its backward
 //! (a scatter-add into the table) is the backend's autodiff.
 
+use crate::ops::chunked_select::select_rows;
 use burn::module::Param;
 use burn::prelude::*;
-use crate::Rng;
-use crate::chunked_select::select_rows;
+use nerf_data::Rng;
 
 /// The paper's hashing primes (the first is 1, keeping x-coherence).
 const PRIMES: [u32; 3] = [1, 2_654_435_761, 805_459_861];
@@ -81,9 +81,10 @@ impl HashEncodingConfig {
             .map(|i| {
                 // The small epsilon keeps exact powers (16·2 = 32) from flooring to 31.
                 let resolution = ((n_min * growth.powi(i as i32)) + 1e-6).floor().max(1.0) as usize;
-                let vertices = (resolution + 1).pow(3);
-                let dense = vertices <= cap;
-                let rows = if dense { vertices } else { cap };
+                // Checked: a resolution of millions has more vertices than a usize holds.
+                let vertices = (resolution + 1).checked_pow(3).filter(|v| *v <= cap);
+                let dense = vertices.is_some();
+                let rows = vertices.unwrap_or(cap);
                 let level = HashLevel { resolution, rows, offset, dense };
                 offset += rows;
                 level
@@ -157,7 +158,12 @@ impl HashEncoding {
     /// The levels' geometry.
     pub fn level_layout(&self) -> Vec<HashLevel> {
         (0..self.levels())
-            .map(|i| HashLevel { resolution: self.resolutions[i], rows: self.rows[i], offset: self.offsets[i], dense: self.dense[i] })
+            .map(|i| HashLevel {
+                resolution: self.resolutions[i],
+                rows: self.rows[i],
+                offset: self.offsets[i],
+                dense: self.dense[i],
+            })
             .collect()
     }
 
@@ -253,7 +259,11 @@ mod tests {
 
     #[test]
     fn layout_follows_the_growth_factor_and_caps_rows() {
-        let c = HashEncodingConfig::new().with_levels(5).with_base_resolution(16).with_finest_resolution(256).with_log2_table(14);
+        let c = HashEncodingConfig::new()
+            .with_levels(5)
+            .with_base_resolution(16)
+            .with_finest_resolution(256)
+            .with_log2_table(14);
         let lv = c.level_layout();
         assert_eq!(lv.iter().map(|l| l.resolution).collect::<Vec<_>>(), vec![16, 32, 64, 128, 256]);
         // 17³ = 4913 ≤ 2^14 is dense; 33³ = 35937 > 16384 is hashed.
@@ -266,7 +276,11 @@ mod tests {
 
     #[test]
     fn weights_are_a_partition_of_unity_and_rows_stay_in_their_level() {
-        let enc = HashEncodingConfig::new().with_levels(4).with_finest_resolution(100).with_log2_table(12).init(&Device::flex());
+        let enc = HashEncodingConfig::new()
+            .with_levels(4)
+            .with_finest_resolution(100)
+            .with_log2_table(12)
+            .init(&Device::flex());
         let mut rng = Rng::new(3, 4);
         let pts: Vec<f32> = (0..300).map(|_| rng.uniform_in(-1.2, 1.2) as f32).collect();
         let lk = enc.lookup(&pts);

@@ -1,0 +1,12 @@
+//! What a run directory holds and the helpers every command shares to write and read it:
+//! the directory itself, `metrics.jsonl` lines, `summary.json`, the image target, and the
+//! image and scene checkpoints.
+
+pub mod checksum;
+pub mod image_checkpoint;
+pub mod image_target;
+pub mod legacy_checkpoint;
+pub mod metrics_line;
+pub mod run_dir;
+pub mod scene_checkpoint;
+pub mod summary;

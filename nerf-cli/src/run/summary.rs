@@ -1,0 +1,90 @@
+//! `summary.json`: the typed record of a finished run (fields of the CLI contract and more).
+
+use nerf_core::config::RunConfig;
+use serde::{Deserialize, Serialize};
+
+/// The contents of `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    pub backend: String,
+    pub steps: usize,
+    pub train_seconds: f64,
+    /// Seconds spent on validation renders (not in `train_seconds`).
+    pub eval_seconds: f64,
+    /// The last validation PSNR (dB, 8-bit round trip, on the validation pixels).
+    pub final_psnr: f64,
+    /// Image fits: PSNR on the training pixels (equal to `final_psnr` without a holdout).
+    pub train_psnr: Option<f64>,
+    pub train_pixels: usize,
+    pub val_pixels: usize,
+    pub final_ssim: Option<f64>,
+    pub params: usize,
+    /// Training samples per second (pixels for an image fit).
+    pub samples_per_s: f64,
+    /// Rays per second, for ray-based models.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rays_per_s: Option<f64>,
+    /// `"steps"` or `"max_seconds"`.
+    pub stopped_by: String,
+    pub data_kind: String,
+    pub data_path: String,
+    pub width: usize,
+    pub height: usize,
+    /// Peak resident memory of the process (MiB), where the OS reports it.
+    pub peak_rss_mib: Option<f64>,
+    /// FNV-1a hash of the resolved config (hex).
+    pub config_hash: String,
+    pub nerf_cli_version: String,
+    /// NGP runs: what the scene used of the model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ngp: Option<NgpSummary>,
+}
+
+/// The NGP part of a summary: the chosen sizes and what the scene used of them.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct NgpSummary {
+    /// Field evaluations (with gradients) per training ray, over this process's steps (since
+    /// the resume, for a resumed run).
+    pub samples_per_ray: f64,
+    pub grid_cells: usize,
+    pub occupied_cells: usize,
+    /// Hash table rows per level, and those touched by points in occupied cells.
+    pub table_rows: Vec<usize>,
+    pub used_rows: Vec<usize>,
+}
+
+impl Summary {
+    /// A summary of a run of `config` with the fields every run shares filled in (backend,
+    /// data, config hash, version, peak memory so far) and the trainer's figures left at zero
+    /// for the caller to set: `Summary { steps, .., ..Summary::for_run(config) }`.
+    pub fn for_run(config: &RunConfig) -> Self {
+        let data_path = match (config.data.path.is_empty(), config.model.kind.is_scene()) {
+            (false, _) => config.data.path.clone(),
+            (true, true) => "(procedural scene)".into(),
+            (true, false) => "(embedded procedural image)".into(),
+        };
+        Self {
+            backend: config.backend.to_string(),
+            steps: 0,
+            train_seconds: 0.0,
+            eval_seconds: 0.0,
+            final_psnr: f64::NAN,
+            train_psnr: None,
+            train_pixels: 0,
+            val_pixels: 0,
+            final_ssim: None,
+            params: 0,
+            samples_per_s: 0.0,
+            rays_per_s: None,
+            stopped_by: String::new(),
+            data_kind: config.data.kind.to_string(),
+            data_path,
+            width: 0,
+            height: 0,
+            peak_rss_mib: crate::peak_memory::peak_rss_mib(),
+            config_hash: config.hash_hex(),
+            nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
+            ngp: None,
+        }
+    }
+}

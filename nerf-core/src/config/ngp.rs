@@ -1,0 +1,84 @@
+//! `[model.ngp]`: the instant-ngp model.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::auto::Auto;
+use crate::field::activation::DensityActivation;
+
+/// `[model.ngp]`: the instant-ngp model (used with `model.kind = "ngp"`). `"auto"` values follow
+/// from the scene box and the training images' resolution (see `NgpModelConfig::from_run`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NgpSection {
+    /// Hash levels L.
+    pub levels: Auto<usize>,
+    /// Features per level F.
+    pub features_per_level: usize,
+    /// log2 of the largest per-level table; auto = enough for the finest level, at most
+    /// `max_log2_table`.
+    pub log2_table: Auto<u32>,
+    pub max_log2_table: u32,
+    /// Coarsest grid resolution N_min.
+    pub base_resolution: usize,
+    /// Finest grid resolution N_max.
+    pub finest_resolution: Auto<usize>,
+    pub geo_features: usize,
+    pub density_width: usize,
+    pub density_depth: usize,
+    pub color_width: usize,
+    pub color_depth: usize,
+    pub density_activation: DensityActivation,
+    /// The box the encoding and the occupancy grid cover: `[]` = the scene's box, or
+    /// `[xmin, ymin, zmin, xmax, ymax, zmax]`.
+    pub aabb: Vec<f32>,
+    /// Occupancy grid cells per axis.
+    pub grid_resolution: Auto<usize>,
+    /// Optical thickness per marching step above which a cell is occupied (instant-ngp: 0.01).
+    pub grid_threshold: f32,
+    pub grid_decay: f32,
+    /// Steps between occupancy grid updates.
+    pub grid_update_every: usize,
+    /// Updates that evaluate every cell before switching to occupied + random cells.
+    pub grid_warmup: usize,
+    /// Fraction of the other cells evaluated per update after the warm-up.
+    pub grid_fraction: f64,
+    /// Marching step in world units; auto = half an occupancy cell.
+    pub step: Auto<f32>,
+    pub max_samples: usize,
+    /// Early ray termination: samples after the transmittance falls below this are dropped
+    /// (0 = off).
+    pub early_stop: f32,
+    /// Samples per training batch: rays are added (up to `train.batch_size`) until it is
+    /// reached. 0 = always `train.batch_size` rays.
+    pub sample_budget: usize,
+}
+
+impl Default for NgpSection {
+    fn default() -> Self {
+        Self {
+            levels: Auto::Auto,
+            features_per_level: 2,
+            log2_table: Auto::Auto,
+            max_log2_table: 19,
+            base_resolution: 16,
+            finest_resolution: Auto::Auto,
+            geo_features: 15,
+            density_width: 64,
+            density_depth: 1,
+            color_width: 64,
+            color_depth: 2,
+            density_activation: DensityActivation::TruncExp,
+            aabb: Vec::new(),
+            grid_resolution: Auto::Auto,
+            grid_threshold: 0.01,
+            grid_decay: 0.6,
+            grid_update_every: 8,
+            grid_warmup: 4,
+            grid_fraction: 0.25,
+            step: Auto::Auto,
+            max_samples: 1024,
+            early_stop: 1e-4,
+            sample_budget: 65536,
+        }
+    }
+}

@@ -1,0 +1,64 @@
+//! `[train]`: the optimiser, its schedule, batches, checkpoints and the divergence guard.
+
+use serde::{Deserialize, Serialize};
+
+/// `[train]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainSection {
+    /// Optimizer steps.
+    pub steps: usize,
+    /// Adam learning rate at step 0.
+    pub lr: f64,
+    /// Learning rate after `lr_decay_steps` steps divided by `lr`: `lr·ratio^(step/decay_steps)`
+    /// (exponential decay as in NeRF; 1 = constant).
+    pub lr_final_ratio: f64,
+    /// Steps over which the learning rate falls by `lr_final_ratio`; 0 = `steps`. Set it to
+    /// keep the schedule when a resumed run extends `steps`.
+    pub lr_decay_steps: usize,
+    /// Samples (pixels or rays) per step; 0 = all pixels of the image.
+    pub batch_size: usize,
+    /// Wall-clock budget in seconds; 0 = none. Training stops when it is reached and still
+    /// writes its final checkpoint and summary.
+    pub max_seconds: f64,
+    /// Log a metrics line every this many steps.
+    pub log_every: usize,
+    /// Write a checkpoint every this many steps (0 = only at the end).
+    pub checkpoint_every: usize,
+    /// Scenes: draw rays from the central `precrop_fraction` of each image for the first
+    /// `precrop_steps` steps (the known fix for NeRF collapsing to the background on lego).
+    pub precrop_steps: usize,
+    pub precrop_fraction: f32,
+    /// Non-finite loss or gradients: `"stop"` or `"rollback"`.
+    pub divergence: DivergencePolicy,
+}
+
+impl Default for TrainSection {
+    fn default() -> Self {
+        Self {
+            steps: 1000,
+            lr: 5e-3,
+            lr_final_ratio: 1.0,
+            batch_size: 0,
+            max_seconds: 0.0,
+            log_every: 25,
+            checkpoint_every: 0,
+            lr_decay_steps: 0,
+            precrop_steps: 0,
+            precrop_fraction: 0.5,
+            divergence: DivergencePolicy::Stop,
+        }
+    }
+}
+
+/// What the trainer does when the loss or a gradient is not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DivergencePolicy {
+    /// Stop with an error naming the step; the last good checkpoint is kept.
+    #[default]
+    Stop,
+    /// Return to the last good state (the last checkpoint, or the start), halve the learning
+    /// rate and go on; stop after 3 rollbacks.
+    Rollback,
+}

@@ -1,0 +1,16 @@
+//! instant-ngp (Müller et al. 2022): the hash-grid field, the occupancy grid, the ray marcher,
+//! the model with its `"auto"` sizing and its usage report.
+
+pub mod field;
+pub mod model;
+pub mod occupancy_grid;
+pub mod ray_marcher;
+pub mod sizing;
+pub mod usage;
+
+pub use field::{NgpField, NgpFieldConfig};
+pub use model::{NgpModel, NgpModelConfig, NgpOutput};
+pub use occupancy_grid::{GridQuery, OccupancyGrid};
+pub use ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
+pub use sizing::{NgpSizing, box_pixels};
+pub use usage::NgpUsage;

@@ -1,0 +1,252 @@
+//! The instant-ngp model (Müller et al. 2022): march each ray through the occupancy grid,
+//! drop samples behind opaque surfaces (early termination, from a gradient-free density
+//! pass), evaluate the hash-grid field on the samples that are left, composite them. Its
+//! sizes follow the scene (`sizing.rs`); it owns its training hooks (the occupancy grid
+//! updates) and the state checkpoints keep beside its weights.
+
+use burn::prelude::*;
+use nerf_data::{Aabb, RayBatchCpu, Rng};
+use serde::{Deserialize, Serialize};
+
+use crate::config::RunConfig;
+use crate::encoding::spherical_harmonics_rows;
+use crate::models::forward_options::ForwardOptions;
+use crate::models::model_state::{ModelState, StateError};
+use crate::models::nerfw::appearance::Appearance;
+use crate::models::nerfw::composite::render_packed_nerfw;
+use crate::models::nerfw::transient_render::TransientRender;
+use crate::models::ngp::field::{NgpField, NgpFieldConfig};
+use crate::models::ngp::occupancy_grid::OccupancyGrid;
+use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
+use crate::models::ngp::sizing::NgpSizing;
+use crate::render::packed::render_packed;
+use crate::render::volume::RenderOutput;
+
+/// [`ModelState`] names: the occupancy grid's densities (a blob), its update count and
+/// [`NgpModel::culled`] (values).
+pub const OCCUPANCY: &str = "occupancy";
+pub const OCCUPANCY_UPDATES: &str = "occupancy_updates";
+pub const CULLED: &str = "culled";
+
+/// Configuration of [`NgpModel`], every `"auto"` resolved (checkpoints store it as JSON).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct NgpModelConfig {
+    pub field: NgpFieldConfig,
+    pub aabb_min: [f32; 3],
+    pub aabb_max: [f32; 3],
+    pub grid_resolution: usize,
+    /// Occupancy threshold as a density (`grid_threshold / step`).
+    pub grid_density_threshold: f32,
+    pub grid_decay: f32,
+    pub step: f32,
+    pub max_samples: usize,
+    pub early_stop: f32,
+    /// What the `"auto"` sizing saw and chose (`from_run` fills it; checkpoints written
+    /// before it was stored lack it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sizing: Option<NgpSizing>,
+}
+
+impl NgpModelConfig {
+    /// Builds the model with every grid cell occupied.
+    pub fn init(&self, device: &Device) -> NgpModel {
+        let aabb = Aabb { min: self.aabb_min, max: self.aabb_max };
+        NgpModel {
+            field: self.field.init(device),
+            grid: OccupancyGrid::new(self.grid_resolution, aabb, self.grid_density_threshold, self.grid_decay),
+            culled: 1.0,
+            config: self.clone(),
+        }
+    }
+}
+
+/// Typed output of [`NgpModel::forward`].
+#[derive(Debug, Clone)]
+pub struct NgpOutput {
+    pub render: RenderOutput,
+    /// Rays rendered (the first `rays` of the batch: the sample budget may stop early).
+    pub rays: usize,
+    /// Samples the marcher kept (after empty-space skipping).
+    pub marched: usize,
+    /// Samples the field was evaluated on with gradients (after early termination).
+    pub samples: usize,
+    /// NeRF-W's transient parts, when the field has a transient head and the render is
+    /// [`Appearance::PerImage`] (then `render` is the static + transient composite).
+    pub transient: Option<TransientRender>,
+}
+
+/// The instant-ngp model: the hash-grid field and its occupancy grid.
+#[derive(Module, Debug)]
+pub struct NgpModel {
+    pub field: NgpField,
+    /// Updated before training steps ([`before_step`](Self::before_step)), saved with
+    /// checkpoints; not a parameter.
+    #[module(skip)]
+    pub grid: OccupancyGrid,
+    /// The fraction of samples early termination culled when it last ran (training runs it
+    /// while this is ≥ 0.2, and every 8 steps otherwise); saved with checkpoints.
+    #[module(skip)]
+    pub culled: f64,
+    /// The (resolved) configuration it was built from; checkpoints store it.
+    #[module(skip)]
+    pub config: NgpModelConfig,
+}
+
+/// Points per density pass (bounds memory).
+pub(crate) const DENSITY_CHUNK: usize = 1 << 16;
+
+impl NgpModel {
+    /// Densities at `points` `[n · 3]`, without gradients, in chunks.
+    pub fn density_at(&self, points: &[f32]) -> Vec<f32> {
+        let field = self.field.valid();
+        let mut out = Vec::with_capacity(points.len() / 3);
+        for chunk in points.chunks(DENSITY_CHUNK * 3) {
+            let lookup = field.position_encoding.lookup(chunk);
+            let (sigma, _) = field.density(&lookup);
+            out.extend(sigma.into_data().convert::<f32>().iter::<f32>());
+        }
+        out
+    }
+
+    /// One occupancy grid update (see `OccupancyGrid::query`).
+    pub fn update_occupancy(&mut self, rng: &mut Rng, warmup: usize, fraction: f64) {
+        let query = self.grid.query(rng, warmup, fraction);
+        let sigma = self.density_at(&query.points);
+        self.grid.apply(&query, &sigma);
+    }
+
+    /// Marches the rays; `rng = Some` jitters the first step (training).
+    pub fn march(&self, rays: &RayBatchCpu, sample_budget: usize, rng: Option<&mut Rng>) -> PackedSamples {
+        let options = MarchOptions { step: self.config.step, max_samples: self.config.max_samples, sample_budget };
+        march(rays, &self.grid.aabb, Some(&self.grid), options, rng)
+    }
+
+    /// The training hook before step `step`: an occupancy grid update every
+    /// `grid_update_every` steps (drawing from `rng`), and the step's forward options. Early
+    /// termination costs a gradient-free density pass: it runs while it pays (it culled ≥ 20 %
+    /// of the samples the last time) and probes every 8 steps otherwise. With NeRF-W, the first
+    /// `transient_warmup` steps train the static field alone.
+    pub fn before_step(&mut self, step: usize, config: &RunConfig, rng: &mut Rng) -> ForwardOptions {
+        let n = &config.model.ngp;
+        if step.is_multiple_of(n.grid_update_every.max(1)) {
+            self.update_occupancy(rng, n.grid_warmup, n.grid_fraction);
+        }
+        let static_only = step < config.model.nerfw.transient_warmup;
+        ForwardOptions {
+            sample_budget: n.sample_budget,
+            early_stop: self.culled >= 0.2 || step.is_multiple_of(8),
+            appearance: if static_only { Appearance::PerImageStatic } else { Appearance::PerImage },
+        }
+    }
+
+    /// The training hook after the forward pass: what early termination culled of the
+    /// `marched` samples, leaving `samples`, if it ran.
+    pub fn after_forward(&mut self, options: &ForwardOptions, samples: usize, marched: usize) {
+        if options.early_stop {
+            self.culled = 1.0 - samples as f64 / marched.max(1) as f64;
+        }
+    }
+
+    /// The occupancy grid (densities as a blob, its update count) and `culled`.
+    pub fn state(&self) -> ModelState {
+        let mut s = ModelState::default();
+        s.values.insert(OCCUPANCY_UPDATES.into(), self.grid.updates as f64);
+        s.values.insert(CULLED.into(), self.culled);
+        s.blobs.insert(OCCUPANCY.into(), self.grid.density_bytes());
+        s
+    }
+
+    /// Restores what [`state`](Self::state) saved.
+    pub fn restore_state(&mut self, state: &ModelState) -> Result<(), StateError> {
+        let updates = state.value(OCCUPANCY_UPDATES)?;
+        self.grid.restore(state.blob(OCCUPANCY)?, updates as usize).ok_or_else(|| StateError::Mismatch {
+            name: OCCUPANCY.into(),
+            reason: format!("it does not hold a {}³ occupancy grid", self.grid.resolution),
+        })?;
+        self.culled = state.value(CULLED)?;
+        Ok(())
+    }
+
+    /// Renders a batch (see the module doc). `options.sample_budget` caps the samples per
+    /// batch by rendering only the first rays (0 = all rays); `options.early_stop` runs the
+    /// gradient-free density pass for early ray termination (when the config's
+    /// `early_stop > 0`; it sees the static density only). `options.appearance` picks the
+    /// NeRF-W latents ([`Appearance::PerImage`] reads `rays.image`, which must index training
+    /// images). Without `rng` (a render, not a training step) a NeRF-W render also composites
+    /// each field alone.
+    pub fn forward(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
+        let device = self.field.position_encoding.table.device();
+        let rendering = rng.is_none();
+        let (early_stop, appearance) = (options.early_stop, &options.appearance);
+        let marched = self.march(rays, options.sample_budget, rng);
+        let n_rays = marched.rays();
+        let marched_count = marched.len();
+        let packed = if early_stop && self.config.early_stop > 0.0 && !marched.is_empty() {
+            // Gradient-free and chunked, so memory stays bounded however many samples survive
+            // the grid (early in training almost all of them).
+            let sigma = self.density_at(&marched.positions);
+            let keep = transmittance_mask(&marched, &sigma, self.config.early_stop);
+            marched.filter(&keep)
+        } else {
+            marched
+        };
+        let lookup = self.field.position_encoding.lookup(&packed.positions);
+        let background =
+            Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
+        if packed.is_empty() {
+            let render = render_packed(
+                Tensor::zeros([1], &device),
+                Tensor::zeros([1, 3], &device),
+                &packed.ray_start,
+                &packed.t,
+                &packed.delta,
+                background,
+            );
+            return NgpOutput { render, rays: n_rays, marched: marched_count, samples: 0, transient: None };
+        }
+        let dirs: Vec<f32> =
+            packed.ray.iter().flat_map(|r| rays.directions[r * 3..r * 3 + 3].iter().copied()).collect();
+        let sh = Tensor::<2>::from_data(TensorData::new(spherical_harmonics_rows(&dirs), [packed.len(), 16]), &device);
+        let images: Vec<i32> = match appearance {
+            Appearance::PerImage | Appearance::PerImageStatic => {
+                packed.ray.iter().map(|r| rays.image[*r] as i32).collect()
+            }
+            _ => Vec::new(),
+        };
+        let (out, transient) = self.field.forward_nerfw(&lookup, sh, appearance, &images);
+        match transient {
+            None => {
+                let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }
+            }
+            Some(tr) => {
+                let w = &self.config.field.nerfw;
+                let r = render_packed_nerfw(
+                    out.sigma,
+                    out.rgb,
+                    &tr,
+                    w.beta_min,
+                    rendering,
+                    &packed.ray_start,
+                    &packed.t,
+                    &packed.delta,
+                    background,
+                );
+                let transient = TransientRender {
+                    beta: r.beta,
+                    sigma: tr.sigma,
+                    static_only: r.static_only,
+                    transient_only: r.transient_only,
+                    density_weight: w.transient_density_weight,
+                };
+                NgpOutput {
+                    render: r.full,
+                    rays: n_rays,
+                    marched: marched_count,
+                    samples: packed.len(),
+                    transient: Some(transient),
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,230 @@
+//! The occupancy grid (instant-ngp §4; nerfacc): a coarse `G³` grid over the scene box that
+//! remembers where the field has density, so the ray marcher skips empty space.
+//!
+//! Each cell keeps a running density `ρ_c`. An update evaluates the field at one jittered point
+//! in each chosen cell, then sets `ρ_c ← max(decay · ρ_c, σ(point))` for those cells and
+//! `ρ_c ← decay · ρ_c` for the rest. A cell is **occupied** when `ρ_c > min(threshold, mean ρ)`;
+//! `threshold` is a density (instant-ngp: optical thickness 0.01 per marching step, i.e.
+//! `0.01 / step`), and the mean rule keeps a young, low-density field from being emptied. Before
+//! the first update every cell is occupied. The grid lives on the CPU (the marcher reads it per
+//! sample) and is saved with each checkpoint.
+
+use nerf_data::Aabb;
+
+use nerf_data::Rng;
+
+/// A `resolution³` occupancy grid over `aabb`. Cell `(i, j, k)` is at `i + G(j + G k)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OccupancyGrid {
+    pub resolution: usize,
+    pub aabb: Aabb,
+    /// Running density per cell.
+    pub density: Vec<f32>,
+    /// Whether each cell is occupied (derived from `density`, see the module doc).
+    pub occupied: Vec<bool>,
+    /// Density above which a cell is occupied (lowered to the mean density while that is smaller).
+    pub threshold: f32,
+    /// Decay of the running density per update.
+    pub decay: f32,
+    /// Updates done so far.
+    pub updates: usize,
+}
+
+/// The cells an update evaluates and one point in each.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridQuery {
+    pub cells: Vec<usize>,
+    /// `[cells · 3]` a uniform random point inside each cell.
+    pub points: Vec<f32>,
+}
+
+impl OccupancyGrid {
+    /// A grid with every cell occupied.
+    pub fn new(resolution: usize, aabb: Aabb, threshold: f32, decay: f32) -> Self {
+        let n = resolution.max(1).pow(3);
+        Self {
+            resolution: resolution.max(1),
+            aabb,
+            density: vec![0.0; n],
+            occupied: vec![true; n],
+            threshold,
+            decay,
+            updates: 0,
+        }
+    }
+
+    /// Number of cells.
+    pub fn cells(&self) -> usize {
+        self.density.len()
+    }
+
+    /// Edge lengths of one cell.
+    pub fn cell_size(&self) -> [f32; 3] {
+        std::array::from_fn(|a| (self.aabb.max[a] - self.aabb.min[a]) / self.resolution as f32)
+    }
+
+    /// The cell holding `p`, or `None` outside the box.
+    pub fn cell_of(&self, p: [f32; 3]) -> Option<usize> {
+        let g = self.resolution;
+        let mut idx = [0usize; 3];
+        for a in 0..3 {
+            let u = (p[a] - self.aabb.min[a]) / (self.aabb.max[a] - self.aabb.min[a]);
+            if !(0.0..=1.0).contains(&u) {
+                return None;
+            }
+            idx[a] = ((u * g as f32) as usize).min(g - 1);
+        }
+        Some(idx[0] + g * (idx[1] + g * idx[2]))
+    }
+
+    /// Whether `p` lies in an occupied cell (false outside the box).
+    pub fn is_occupied(&self, p: [f32; 3]) -> bool {
+        self.cell_of(p).is_some_and(|c| self.occupied[c])
+    }
+
+    /// The lower corner of cell `c`.
+    pub fn cell_corner(&self, c: usize) -> [f32; 3] {
+        let g = self.resolution;
+        let idx = [c % g, (c / g) % g, c / (g * g)];
+        let size = self.cell_size();
+        std::array::from_fn(|a| self.aabb.min[a] + idx[a] as f32 * size[a])
+    }
+
+    /// The cells to evaluate next: all of them for the first `warmup` updates, then every
+    /// occupied cell plus each other cell with probability `fraction`; one jittered point each.
+    pub fn query(&self, rng: &mut Rng, warmup: usize, fraction: f64) -> GridQuery {
+        let all = self.updates < warmup;
+        let size = self.cell_size();
+        let mut cells = Vec::new();
+        let mut points = Vec::new();
+        for c in 0..self.cells() {
+            if all || self.occupied[c] || rng.uniform() < fraction {
+                let corner = self.cell_corner(c);
+                cells.push(c);
+                for a in 0..3 {
+                    points.push(corner[a] + rng.uniform() as f32 * size[a]);
+                }
+            }
+        }
+        GridQuery { cells, points }
+    }
+
+    /// Folds the densities `sigma` measured at `query`'s points into the grid.
+    pub fn apply(&mut self, query: &GridQuery, sigma: &[f32]) {
+        for d in &mut self.density {
+            *d *= self.decay;
+        }
+        for (c, s) in query.cells.iter().zip(sigma) {
+            let s = if s.is_finite() { *s } else { f32::MAX };
+            self.density[*c] = self.density[*c].max(s);
+        }
+        self.updates += 1;
+        self.refresh();
+    }
+
+    /// The effective threshold: `min(threshold, mean density)`.
+    pub fn effective_threshold(&self) -> f32 {
+        let mean = self.density.iter().map(|d| f64::from(*d)).sum::<f64>() / self.cells().max(1) as f64;
+        self.threshold.min(mean as f32)
+    }
+
+    /// Recomputes `occupied` from `density` (all occupied before the first update).
+    pub fn refresh(&mut self) {
+        if self.updates == 0 {
+            self.occupied.iter_mut().for_each(|o| *o = true);
+            return;
+        }
+        let thr = self.effective_threshold();
+        for (o, d) in self.occupied.iter_mut().zip(&self.density) {
+            *o = *d > thr;
+        }
+    }
+
+    /// Occupied cells.
+    pub fn occupied_cells(&self) -> usize {
+        self.occupied.iter().filter(|o| **o).count()
+    }
+
+    /// The densities as little-endian bytes (the checkpoint format).
+    pub fn density_bytes(&self) -> Vec<u8> {
+        self.density.iter().flat_map(|d| d.to_le_bytes()).collect()
+    }
+
+    /// Restores densities from [`density_bytes`](Self::density_bytes) and the update count;
+    /// `None` when the byte count does not match the grid.
+    pub fn restore(&mut self, bytes: &[u8], updates: usize) -> Option<()> {
+        if bytes.len() != self.cells() * 4 {
+            return None;
+        }
+        for (d, b) in self.density.iter_mut().zip(bytes.chunks_exact(4)) {
+            *d = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        self.updates = updates;
+        self.refresh();
+        Some(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A known field, constant on each cell of an 8³ grid over [-1, 1]³: a ball of cells.
+    fn field(grid: &OccupancyGrid, p: [f32; 3], scale: f32) -> f32 {
+        let c = grid.cell_of(p).expect("inside");
+        let q = grid.cell_corner(c);
+        let r2: f32 = q.iter().map(|v| (v + 0.125) * (v + 0.125)).sum();
+        if r2 < 0.5 { scale * (1.0 + r2) } else { scale * 1e-3 }
+    }
+
+    #[test]
+    fn never_skips_a_cell_above_the_threshold() {
+        let mut grid = OccupancyGrid::new(8, Aabb::cube(1.0), 0.5, 0.9);
+        assert_eq!(grid.occupied_cells(), 512, "all occupied before the first update");
+        let mut rng = Rng::new(5, 6);
+        for round in 0..30 {
+            // The field's density falls over time; the grid must follow it down slowly and
+            // never mark empty a cell whose current density is above the threshold.
+            let scale = if round < 10 { 4.0 } else { 0.4 };
+            let q = grid.query(&mut rng, 2, 0.25);
+            let sigma: Vec<f32> = q.points.chunks_exact(3).map(|p| field(&grid, [p[0], p[1], p[2]], scale)).collect();
+            grid.apply(&q, &sigma);
+            for c in 0..grid.cells() {
+                let corner = grid.cell_corner(c);
+                let centre = corner.map(|v| v + 0.125);
+                let s = field(&grid, centre, scale);
+                if s > grid.threshold {
+                    assert!(grid.occupied[c], "round {round}: cell {c} with σ {s} was skipped");
+                }
+            }
+        }
+        // The ball stays occupied (mean rule) and empty space is skipped.
+        let occ = grid.occupied_cells();
+        assert!(occ > 0 && occ < 200, "{occ}");
+    }
+
+    #[test]
+    fn density_bytes_round_trip() {
+        let mut grid = OccupancyGrid::new(4, Aabb::cube(2.0), 0.1, 0.95);
+        let mut rng = Rng::new(1, 1);
+        let q = grid.query(&mut rng, 1, 0.0);
+        let sigma: Vec<f32> = (0..q.cells.len()).map(|i| (i % 7) as f32 * 0.05).collect();
+        grid.apply(&q, &sigma);
+        let mut back = OccupancyGrid::new(4, Aabb::cube(2.0), 0.1, 0.95);
+        back.restore(&grid.density_bytes(), grid.updates).expect("sizes match");
+        assert_eq!(back, grid);
+        assert!(back.restore(&[0u8; 12], 1).is_none());
+    }
+
+    #[test]
+    fn cells_are_addressed_x_fastest() {
+        let grid = OccupancyGrid::new(4, Aabb::cube(1.0), 0.1, 0.9);
+        assert_eq!(grid.cell_of([-0.9, -0.9, -0.9]), Some(0));
+        assert_eq!(grid.cell_of([-0.4, -0.9, -0.9]), Some(1));
+        assert_eq!(grid.cell_of([-0.9, -0.4, -0.9]), Some(4));
+        assert_eq!(grid.cell_of([-0.9, -0.9, -0.4]), Some(16));
+        assert_eq!(grid.cell_of([1.0, 1.0, 1.0]), Some(63));
+        assert_eq!(grid.cell_of([1.01, 0.0, 0.0]), None);
+        assert_eq!(grid.cell_corner(21), [-0.5, -0.5, -0.5]);
+    }
+}

@@ -1,0 +1,277 @@
+//! Ray marching with empty-space skipping (instant-ngp §4; nerfacc's `ray_marching`), on the CPU.
+//!
+//! Each ray `o + t·d` is clipped to `[near, far]` and to the scene box, then walked in steps of
+//! fixed world length `step` (the same along every ray, so `δᵢ = step` and the samples per ray
+//! follow the geometry). A ray's first step starts at a random fraction of `step` in training
+//! (stratified jitter) and at 0 at evaluation. The sample is the step's midpoint; it is kept
+//! only where the occupancy grid (if any) says the cell is occupied, and at most `max_samples`
+//! are kept per ray.
+//!
+//! The result is **packed** ("compacted"): the kept samples of all rays one after another,
+//! with `ray_start[r]..ray_start[r + 1]` the samples of ray `r`. Rays with no samples are
+//! allowed (they render as background).
+
+use nerf_data::{Aabb, RayBatchCpu};
+
+use crate::models::ngp::occupancy_grid::OccupancyGrid;
+use nerf_data::Rng;
+
+/// Options of [`march`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarchOptions {
+    /// World length of one step.
+    pub step: f32,
+    /// Samples kept per ray at most.
+    pub max_samples: usize,
+    /// Stop adding rays once this many samples are packed (the ray that crosses it is kept);
+    /// `0` = no budget. The training batch's sample budget (instant-ngp keeps samples per
+    /// batch fixed, not rays).
+    pub sample_budget: usize,
+}
+
+/// Packed samples of a ray batch.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PackedSamples {
+    /// `[rays + 1]`: ray `r` owns samples `ray_start[r]..ray_start[r + 1]`.
+    pub ray_start: Vec<usize>,
+    /// `[samples · 3]` world positions.
+    pub positions: Vec<f32>,
+    /// `[samples]` the ray parameter `t` of each sample (`o + t·d`, `d` unnormalised).
+    pub t: Vec<f32>,
+    /// `[samples]` world length of each sample's interval.
+    pub delta: Vec<f32>,
+    /// `[samples]` the ray each sample belongs to.
+    pub ray: Vec<usize>,
+}
+
+impl PackedSamples {
+    /// Rays marched.
+    pub fn rays(&self) -> usize {
+        self.ray_start.len().saturating_sub(1)
+    }
+
+    /// Samples kept.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// True without samples.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Most samples on one ray.
+    pub fn max_per_ray(&self) -> usize {
+        self.ray_start.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0)
+    }
+
+    /// The samples for which `keep` is true, still packed by ray (same rays).
+    pub fn filter(&self, keep: &[bool]) -> PackedSamples {
+        let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
+        for r in 0..self.rays() {
+            for i in self.ray_start[r]..self.ray_start[r + 1] {
+                if keep[i] {
+                    out.positions.extend_from_slice(&self.positions[i * 3..i * 3 + 3]);
+                    out.t.push(self.t[i]);
+                    out.delta.push(self.delta[i]);
+                    out.ray.push(r);
+                }
+            }
+            out.ray_start.push(out.t.len());
+        }
+        out
+    }
+}
+
+/// The world-distance interval where a ray (unit direction `u`) is inside `aabb`, if any.
+pub fn box_interval(o: [f32; 3], u: [f32; 3], aabb: &Aabb) -> Option<(f32, f32)> {
+    let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+    for a in 0..3 {
+        if u[a].abs() < 1e-12 {
+            if o[a] < aabb.min[a] || o[a] > aabb.max[a] {
+                return None;
+            }
+            continue;
+        }
+        let (t0, t1) = ((aabb.min[a] - o[a]) / u[a], (aabb.max[a] - o[a]) / u[a]);
+        lo = lo.max(t0.min(t1));
+        hi = hi.min(t0.max(t1));
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Marches `rays` through `aabb`, skipping cells `grid` marks empty (see the module doc).
+pub fn march(
+    rays: &RayBatchCpu,
+    aabb: &Aabb,
+    grid: Option<&OccupancyGrid>,
+    options: MarchOptions,
+    mut rng: Option<&mut Rng>,
+) -> PackedSamples {
+    let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
+    let step = options.step.max(1e-6);
+    for r in 0..rays.len() {
+        if options.sample_budget > 0 && out.len() >= options.sample_budget {
+            break;
+        }
+        let o = [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]];
+        let d = [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]];
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
+        let u = d.map(|v| v / norm);
+        let jitter = rng.as_deref_mut().map_or(0.0, |g| g.uniform() as f32);
+        if let Some((b0, b1)) = box_interval(o, u, aabb) {
+            let s0 = b0.max(rays.near[r] * norm);
+            let s1 = b1.min(rays.far[r] * norm);
+            let mut kept = 0;
+            let mut s = s0 + jitter * step;
+            while s < s1 && kept < options.max_samples {
+                let mid = (s + 0.5 * step).min(s1);
+                let p = [o[0] + mid * u[0], o[1] + mid * u[1], o[2] + mid * u[2]];
+                if grid.is_none_or(|g| g.is_occupied(p)) {
+                    out.positions.extend_from_slice(&p);
+                    out.t.push(mid / norm);
+                    out.delta.push(step.min(s1 - s));
+                    out.ray.push(r);
+                    kept += 1;
+                }
+                s += step;
+            }
+        }
+        out.ray_start.push(out.len());
+    }
+    out
+}
+
+/// Keeps each ray's samples up to (and including) the first whose transmittance *before* it
+/// drops below `epsilon` is reached: early ray termination from densities `sigma` `[samples]`.
+/// `epsilon = 0` keeps everything.
+pub fn transmittance_mask(samples: &PackedSamples, sigma: &[f32], epsilon: f32) -> Vec<bool> {
+    let mut keep = vec![true; samples.len()];
+    if epsilon <= 0.0 {
+        return keep;
+    }
+    for r in 0..samples.rays() {
+        let mut optical = 0.0f32;
+        for i in samples.ray_start[r]..samples.ray_start[r + 1] {
+            if (-optical).exp() < epsilon {
+                keep[i] = false;
+                continue;
+            }
+            optical += sigma[i].max(0.0) * samples.delta[i];
+        }
+    }
+    keep
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn one_ray(o: [f32; 3], d: [f32; 3], near: f32, far: f32) -> RayBatchCpu {
+        RayBatchCpu {
+            origins: o.to_vec(),
+            directions: d.to_vec(),
+            near: vec![near],
+            far: vec![far],
+            colors: vec![0.0; 3],
+            background: vec![1.0; 3],
+            image: vec![0],
+        }
+    }
+
+    #[test]
+    fn steps_cover_the_box_interval_only() {
+        // A ray along +x from x = −3 with |d| = 2 crosses [−1, 1]³ for world s ∈ [2, 4].
+        let rays = one_ray([-3.0, 0.1, 0.2], [2.0, 0.0, 0.0], 0.0, 10.0);
+        let p =
+            march(&rays, &Aabb::cube(1.0), None, MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 }, None);
+        assert_eq!(p.len(), 8);
+        assert_eq!(p.ray_start, vec![0, 8]);
+        for (i, t) in p.t.iter().enumerate() {
+            let s = 2.0 + 0.25 * (i as f32 + 0.5);
+            assert!((t * 2.0 - s).abs() < 1e-5, "{t}");
+            assert!((p.positions[i * 3] - (-3.0 + s)).abs() < 1e-5);
+            assert!((p.delta[i] - 0.25).abs() < 1e-6);
+        }
+        // near/far clip too: t ∈ [1.25, 1.5] is s ∈ [2.5, 3].
+        let clipped = march(
+            &one_ray([-3.0, 0.1, 0.2], [2.0, 0.0, 0.0], 1.25, 1.5),
+            &Aabb::cube(1.0),
+            None,
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 },
+            None,
+        );
+        assert_eq!(clipped.len(), 2);
+        // A ray missing the box has no samples.
+        let miss = march(
+            &one_ray([-3.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 10.0),
+            &Aabb::cube(1.0),
+            None,
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 },
+            None,
+        );
+        assert_eq!(miss.ray_start, vec![0, 0]);
+    }
+
+    #[test]
+    fn skipping_keeps_exactly_the_samples_in_occupied_cells() {
+        let aabb = Aabb::cube(1.0);
+        let mut grid = OccupancyGrid::new(8, aabb, 0.5, 0.9);
+        let mut rng = Rng::new(2, 3);
+        let q = grid.query(&mut rng, 1, 0.0);
+        let sigma: Vec<f32> = q
+            .points
+            .chunks_exact(3)
+            .map(|p| if p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.4 { 5.0 } else { 0.0 })
+            .collect();
+        grid.apply(&q, &sigma);
+        let mut rays = RayBatchCpu::default();
+        for _ in 0..50 {
+            let o = [rng.uniform_in(-0.5, 0.5) as f32, rng.uniform_in(-0.5, 0.5) as f32, 3.0];
+            rays.origins.extend_from_slice(&o);
+            rays.directions.extend_from_slice(&[
+                rng.uniform_in(-0.2, 0.2) as f32,
+                rng.uniform_in(-0.2, 0.2) as f32,
+                -1.0,
+            ]);
+            rays.near.push(0.5);
+            rays.far.push(6.0);
+        }
+        let opts = MarchOptions { step: 0.05, max_samples: 1000, sample_budget: 0 };
+        let dense = march(&rays, &aabb, None, opts, None);
+        let sparse = march(&rays, &aabb, Some(&grid), opts, None);
+        let want: Vec<bool> = dense.positions.chunks_exact(3).map(|p| grid.is_occupied([p[0], p[1], p[2]])).collect();
+        assert_eq!(sparse, dense.filter(&want));
+        assert!(sparse.len() < dense.len() && !sparse.is_empty());
+    }
+
+    #[test]
+    fn budget_and_max_samples_cap_the_batch() {
+        let mut rays = RayBatchCpu::default();
+        for _ in 0..10 {
+            rays.origins.extend_from_slice(&[0.0, 0.0, 3.0]);
+            rays.directions.extend_from_slice(&[0.0, 0.0, -1.0]);
+            rays.near.push(0.0);
+            rays.far.push(10.0);
+        }
+        let p =
+            march(&rays, &Aabb::cube(1.0), None, MarchOptions { step: 0.1, max_samples: 7, sample_budget: 20 }, None);
+        assert_eq!(p.rays(), 3, "rays stop once 20 samples are packed");
+        assert_eq!(p.max_per_ray(), 7);
+    }
+
+    #[test]
+    fn early_termination_stops_after_transmittance_falls() {
+        let p = PackedSamples {
+            ray_start: vec![0, 4, 6],
+            positions: vec![0.0; 18],
+            t: vec![0.0; 6],
+            delta: vec![1.0; 6],
+            ray: vec![0, 0, 0, 0, 1, 1],
+        };
+        // Ray 0: T before samples = 1, e^-1, e^-11 (< 1e-4), … ; ray 1 stays transparent.
+        let keep = transmittance_mask(&p, &[1.0, 10.0, 1.0, 1.0, 0.0, 0.0], 1e-4);
+        assert_eq!(keep, vec![true, true, false, false, true, true]);
+        assert!(transmittance_mask(&p, &[1.0, 10.0, 1.0, 1.0, 0.0, 0.0], 0.0).iter().all(|k| *k));
+    }
+}

@@ -1,0 +1,201 @@
+//! The embedded default scene: coloured spheres of constant density, rendered *exactly*.
+//!
+//! Along a ray the density is piecewise constant between sphere boundaries, so the volume
+//! rendering integral has a closed form: on a piece of length ℓ with total density
+//! `σ = Σ σ_k` and colour `c = Σ σ_k c_k / σ` (emission–absorption mixture), the piece adds
+//! `T·(1 − e^{−σℓ})·c` and multiplies `T` by `e^{−σℓ}`. Cameras sit on a sphere of radius
+//! [`CAMERA_RADIUS`] looking at the origin (train: a Fibonacci spiral over the upper
+//! hemisphere; val/test: a ring at 30° elevation, between the training views).
+
+use std::path::PathBuf;
+
+use crate::byte_image::ByteImage;
+use crate::camera::{Camera, look_at};
+use crate::scene::{Aabb, Frame, SceneSplit, Split};
+
+/// A ball of constant density and colour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sphere {
+    pub centre: [f32; 3],
+    pub radius: f32,
+    pub density: f32,
+    pub color: [f32; 3],
+}
+
+/// Distance of the cameras from the origin.
+pub const CAMERA_RADIUS: f32 = 3.0;
+/// Horizontal field of view of the cameras (radians).
+pub const FOV_X: f32 = 0.75;
+
+/// The analytic scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProceduralScene {
+    pub spheres: Vec<Sphere>,
+}
+
+impl Default for ProceduralScene {
+    /// Three overlapping spheres (red, green, blue) of different densities in `[−1, 1]³`.
+    fn default() -> Self {
+        Self {
+            spheres: vec![
+                Sphere { centre: [0.35, 0.0, 0.0], radius: 0.45, density: 20.0, color: [0.9, 0.15, 0.1] },
+                Sphere { centre: [-0.35, 0.25, 0.1], radius: 0.35, density: 8.0, color: [0.1, 0.8, 0.2] },
+                Sphere { centre: [0.0, -0.3, -0.4], radius: 0.3, density: 40.0, color: [0.15, 0.25, 0.9] },
+            ],
+        }
+    }
+}
+
+impl ProceduralScene {
+    /// Density at a point.
+    pub fn density(&self, p: [f32; 3]) -> f32 {
+        self.spheres
+            .iter()
+            .filter(|s| (0..3).map(|k| (p[k] - s.centre[k]).powi(2)).sum::<f32>() <= s.radius * s.radius)
+            .map(|s| s.density)
+            .sum()
+    }
+
+    /// The exact colour and opacity of the ray `o + t·d`, `t ∈ [near, far]`, composited on
+    /// `background`.
+    pub fn render_ray(&self, o: [f32; 3], d: [f32; 3], near: f32, far: f32, background: [f32; 3]) -> ([f32; 3], f32) {
+        let (o, d) = (o.map(f64::from), d.map(f64::from));
+        let mut cuts = vec![f64::from(near), f64::from(far)];
+        for s in &self.spheres {
+            let c = s.centre.map(f64::from);
+            let oc = [o[0] - c[0], o[1] - c[1], o[2] - c[2]];
+            let a = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+            let b = 2.0 * (oc[0] * d[0] + oc[1] * d[1] + oc[2] * d[2]);
+            let cc = oc[0] * oc[0] + oc[1] * oc[1] + oc[2] * oc[2] - f64::from(s.radius).powi(2);
+            let disc = b * b - 4.0 * a * cc;
+            if disc > 0.0 {
+                let r = disc.sqrt();
+                for t in [(-b - r) / (2.0 * a), (-b + r) / (2.0 * a)] {
+                    if t > f64::from(near) && t < f64::from(far) {
+                        cuts.push(t);
+                    }
+                }
+            }
+        }
+        cuts.sort_by(f64::total_cmp);
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let (mut transmittance, mut rgb) = (1.0f64, [0.0f64; 3]);
+        for w in cuts.windows(2) {
+            let mid = (w[0] + w[1]) / 2.0;
+            let p = [o[0] + mid * d[0], o[1] + mid * d[1], o[2] + mid * d[2]].map(|v| v as f32);
+            let (mut sigma, mut weighted) = (0.0f64, [0.0f64; 3]);
+            for s in &self.spheres {
+                if (0..3).map(|k| (p[k] - s.centre[k]).powi(2)).sum::<f32>() <= s.radius * s.radius {
+                    sigma += f64::from(s.density);
+                    for k in 0..3 {
+                        weighted[k] += f64::from(s.density) * f64::from(s.color[k]);
+                    }
+                }
+            }
+            if sigma > 0.0 {
+                let absorbed = 1.0 - (-sigma * (w[1] - w[0]) * norm).exp();
+                for k in 0..3 {
+                    rgb[k] += transmittance * absorbed * weighted[k] / sigma;
+                }
+                transmittance *= 1.0 - absorbed;
+            }
+        }
+        let opacity = 1.0 - transmittance;
+        ([0, 1, 2].map(|k| (rgb[k] + transmittance * f64::from(background[k])) as f32), opacity as f32)
+    }
+
+    /// Camera poses of a split.
+    pub fn poses(split: Split, count: usize) -> Vec<[[f32; 4]; 3]> {
+        (0..count)
+            .map(|i| {
+                let (elevation, azimuth) = match split {
+                    Split::Train => {
+                        // Fibonacci spiral over the upper hemisphere (z ≥ 0.1).
+                        let z = 0.1 + 0.85 * (i as f32 + 0.5) / count as f32;
+                        (z.asin(), i as f32 * 2.399_963)
+                    }
+                    // 30° of elevation, written as the literal the scene has always used.
+                    #[allow(clippy::approx_constant)]
+                    Split::Val | Split::Test => (0.5236, (i as f32 + 0.5) * std::f32::consts::TAU / count as f32),
+                };
+                let eye = [
+                    CAMERA_RADIUS * elevation.cos() * azimuth.cos(),
+                    CAMERA_RADIUS * elevation.cos() * azimuth.sin(),
+                    CAMERA_RADIUS * elevation.sin(),
+                ];
+                look_at(eye, [0.0; 3], [0.0, 0.0, 1.0])
+            })
+            .collect()
+    }
+
+    /// Renders a split: `count` views of `size × size` pixels, straight-alpha RGBA (so any
+    /// background can be composited later), `near = 1`, `far = 5`, scene box `[−1, 1]³`.
+    pub fn split(&self, split: Split, count: usize, size: usize, background: [f32; 3]) -> SceneSplit {
+        let (near, far) = (CAMERA_RADIUS - 2.0, CAMERA_RADIUS + 2.0);
+        let frames = Self::poses(split, count)
+            .into_iter()
+            .enumerate()
+            .map(|(i, c2w)| {
+                let camera = Camera::from_fov(size, size, FOV_X, c2w);
+                let mut data = Vec::with_capacity(size * size * 4);
+                for row in 0..size {
+                    for col in 0..size {
+                        let (o, d) = camera.pixel_ray(row, col);
+                        // Render on black: the result is colour premultiplied by alpha.
+                        let (rgb, a) = self.render_ray(o, d, near, far, [0.0; 3]);
+                        let straight = |v: f32| if a > 0.0 { (v / a).clamp(0.0, 1.0) } else { 0.0 };
+                        data.extend(rgb.map(|v| (straight(v) * 255.0).round() as u8));
+                        data.push((a.clamp(0.0, 1.0) * 255.0).round() as u8);
+                    }
+                }
+                Frame {
+                    name: format!("{split}_{i:03}"),
+                    camera,
+                    image: ByteImage { width: size, height: size, channels: 4, data },
+                }
+            })
+            .collect();
+        SceneSplit {
+            source: PathBuf::from("(procedural scene)"),
+            split,
+            frames,
+            near,
+            far,
+            scene_box: Aabb::cube(1.0),
+            background,
+            ndc: None,
+            warnings: Vec::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_single_sphere_through_its_centre_matches_beer_lambert() {
+        let s = Sphere { centre: [0.0; 3], radius: 0.5, density: 2.0, color: [0.2, 0.4, 0.6] };
+        let scene = ProceduralScene { spheres: vec![s] };
+        let (rgb, a) = scene.render_ray([0.0, 0.0, 3.0], [0.0, 0.0, -1.0], 1.0, 5.0, [1.0; 3]);
+        let want = 1.0 - (-2.0f32 * 1.0).exp(); // chord length 1
+        assert!((a - want).abs() < 1e-6);
+        assert!((rgb[0] - (0.2 * want + (1.0 - want))).abs() < 1e-6);
+        // A ray that misses shows the background.
+        let (rgb, a) = scene.render_ray([0.0, 2.0, 3.0], [0.0, 0.0, -1.0], 1.0, 5.0, [0.3, 0.3, 0.3]);
+        assert_eq!((rgb, a), ([0.3; 3], 0.0));
+    }
+
+    #[test]
+    fn views_look_at_the_origin_and_are_deterministic() {
+        let scene = ProceduralScene::default();
+        let a = scene.split(Split::Train, 6, 16, [1.0; 3]);
+        assert_eq!(a, scene.split(Split::Train, 6, 16, [1.0; 3]));
+        for f in &a.frames {
+            let (u, v, depth) = f.camera.project([0.0; 3]).expect("origin in front");
+            assert!((u - 8.0).abs() < 1e-3 && (v - 8.0).abs() < 1e-3 && (depth - CAMERA_RADIUS).abs() < 1e-4);
+        }
+        // The centre pixels see the spheres: opaque.
+        assert!(a.frames.iter().all(|f| f.image.alpha(8 * 16 + 8) > 0.5));
+    }
+}

@@ -1,0 +1,52 @@
+// Shared by `tests/build.rs` and `nerf-cli/build.rs` (`include!`d): decides, when the test
+// crates are built, which environment-dependent tests this machine cannot run, and tells the
+// compiler by cfg flags, so those tests are `#[ignore]`d with a reason. `cargo test` then
+// lists every skip by name and counts them in its summary ("N ignored"), instead of a message
+// on stderr that a passing run hides.
+//
+// - `nerf_no_wgpu`: no Vulkan driver manifest (`*.json` in the Vulkan ICD folders, or
+//   `VK_ICD_FILENAMES`) on Linux; macOS (Metal) and Windows (DX12) are assumed to have one.
+// - `nerf_no_data`: `../shared/data` is absent beside the checkout.
+// - `nerf_no_fonts`: DejaVu Sans (the bench charts' font) is absent.
+//
+// `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1` and `NERF_REQUIRE_FONTS=1` (set by `.ci/run`)
+// never skip: the tests run and fail where the machine lacks what they need. The decision is
+// made when the crate builds; after installing a driver or fetching the data, rebuild with
+// `touch tests/build.rs nerf-cli/build.rs`.
+
+use std::path::Path;
+
+fn required(var: &str) -> bool {
+    std::env::var(var).as_deref() == Ok("1")
+}
+
+fn has_json(dir: &str) -> bool {
+    std::fs::read_dir(dir)
+        .map(|entries| entries.filter_map(Result::ok).any(|e| e.path().extension().is_some_and(|x| x == "json")))
+        .unwrap_or(false)
+}
+
+fn detect_skips(repo_root: &Path) {
+    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts"] {
+        println!("cargo::rustc-check-cfg=cfg({flag})");
+    }
+    for var in ["NERF_REQUIRE_WGPU", "NERF_REQUIRE_DATA", "NERF_REQUIRE_FONTS", "VK_ICD_FILENAMES", "VK_DRIVER_FILES"] {
+        println!("cargo::rerun-if-env-changed={var}");
+    }
+    let vulkan = std::env::var_os("VK_ICD_FILENAMES").is_some()
+        || std::env::var_os("VK_DRIVER_FILES").is_some()
+        || ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
+            .iter()
+            .any(|d| has_json(d));
+    let native = matches!(std::env::var("CARGO_CFG_TARGET_OS").as_deref(), Ok("macos" | "windows"));
+    if !(vulkan || native || required("NERF_REQUIRE_WGPU")) {
+        println!("cargo::rustc-cfg=nerf_no_wgpu");
+    }
+    if !(repo_root.join("../shared/data").is_dir() || required("NERF_REQUIRE_DATA")) {
+        println!("cargo::rustc-cfg=nerf_no_data");
+    }
+    let fonts = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/dejavu/DejaVuSans.ttf"];
+    if !(fonts.iter().any(|f| Path::new(f).is_file()) || required("NERF_REQUIRE_FONTS")) {
+        println!("cargo::rustc-cfg=nerf_no_fonts");
+    }
+}

@@ -1,0 +1,343 @@
+//! The instant-ngp path: the hash encoding against closed forms and finite differences, the
+//! packed (compacted) renderer against a direct CPU composite on every backend, and the whole
+//! ngp model on the procedural scene against a measured PSNR bar.
+
+use burn::module::Param;
+use burn::prelude::*;
+use nerf_core::config::{Backend, load_config};
+use nerf_core::encoding::{HashEncoding, HashEncodingConfig};
+use nerf_core::render::render_packed;
+use nerf_core::train::{SceneEvent, fit_scene};
+use nerf_data::Rng;
+use nerf_tests::{repo_root, require_wgpu, tensor_values};
+
+fn set_table(enc: &mut HashEncoding, values: Vec<f32>, features: usize, device: &Device) {
+    let rows = values.len() / features;
+    enc.table = Param::from_tensor(Tensor::from_data(TensorData::new(values, [rows, features]), device));
+}
+
+/// A trilinear polynomial of the unit-cube coordinate, which trilinear interpolation reproduces
+/// exactly.
+fn trilinear(u: [f32; 3], f: usize) -> f32 {
+    let k = f as f32 + 1.0;
+    0.3 * k + 1.1 * u[0] - 0.7 * k * u[1] + 0.4 * u[2] + 0.9 * u[0] * u[1] - 0.5 * k * u[1] * u[2]
+        + 0.25 * u[0] * u[1] * u[2]
+}
+
+#[test]
+fn a_dense_level_is_exact_trilinear_interpolation() {
+    let device = Device::flex();
+    // 6 cells per axis, 7³ = 343 vertices ≤ 2^10 rows: one dense level over [-2, 1]³.
+    let config = HashEncodingConfig::new()
+        .with_levels(1)
+        .with_features(2)
+        .with_base_resolution(6)
+        .with_finest_resolution(6)
+        .with_log2_table(10)
+        .with_aabb_min([-2.0; 3])
+        .with_aabb_max([1.0; 3]);
+    let mut enc = config.init(&device);
+    let level = enc.level_layout()[0];
+    assert!(level.dense && level.rows == 343);
+    let n = 7;
+    let mut table = vec![0f32; 343 * 2];
+    for k in 0..n {
+        for j in 0..n {
+            for i in 0..n {
+                let row = i + n * (j + n * k);
+                assert_eq!(enc.vertex_row(0, [i as u32, j as u32, k as u32]), row, "dense index");
+                for f in 0..2 {
+                    table[row * 2 + f] = trilinear([i as f32 / 6.0, j as f32 / 6.0, k as f32 / 6.0], f);
+                }
+            }
+        }
+    }
+    set_table(&mut enc, table, 2, &device);
+    let mut rng = Rng::new(9, 9);
+    let mut points: Vec<f32> = (0..3 * 200).map(|_| rng.uniform_in(-2.0, 1.0) as f32).collect();
+    points.extend_from_slice(&[-2.0, -2.0, -2.0, 1.0, 1.0, 1.0, -0.5, 0.0, 1.0]); // corners and a face
+    let got = tensor_values(enc.forward(&points));
+    for (p, v) in points.chunks_exact(3).zip(got.chunks_exact(2)) {
+        let u = [0, 1, 2].map(|a| (p[a] + 2.0) / 3.0);
+        for f in 0..2 {
+            assert!((v[f] - trilinear(u, f)).abs() < 1e-5, "at {p:?} feature {f}: {} vs {}", v[f], trilinear(u, f));
+        }
+    }
+}
+
+#[test]
+fn encoding_gradients_match_finite_differences() {
+    // Three levels, the finest two hashed into 2^9 rows (collisions included), and a nonlinear
+    // loss L = Σ_p Σ_c sin(3·h_c(p) + c) over the encodings h of a fixed set of points.
+    let device = Device::flex().autodiff();
+    let config = HashEncodingConfig::new()
+        .with_levels(3)
+        .with_features(2)
+        .with_base_resolution(4)
+        .with_finest_resolution(32)
+        .with_log2_table(9)
+        .with_init_scale(0.5)
+        .with_seed(3);
+    let enc = config.init(&device);
+    assert!(enc.level_layout()[0].dense && !enc.level_layout()[2].dense);
+    let mut rng = Rng::new(4, 4);
+    let points: Vec<f32> = (0..3 * 64).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect();
+    let lookup = enc.lookup(&points);
+    let loss_of = |enc: &HashEncoding| -> Tensor<1> {
+        let h = enc.forward_lookup(&lookup); // [64, 6]
+        let offsets = Tensor::<2>::from_data(
+            TensorData::new((0..6).map(|c| c as f32).collect::<Vec<f32>>(), [1, 6]),
+            &enc.table.device(),
+        );
+        (h * 3.0 + offsets).sin().sum()
+    };
+    let grads = loss_of(&enc).backward();
+    let analytic = tensor_values(enc.table.val().grad(&grads).expect("table gradient"));
+    let base = tensor_values(enc.table.val().inner());
+    let rows = base.len() / 2;
+    // Rows the points touch most (collisions sum several contributions), and some untouched.
+    let mut counts = vec![0usize; rows];
+    lookup.rows.iter().for_each(|r| counts[*r as usize] += 1);
+    let mut order: Vec<usize> = (0..rows).collect();
+    order.sort_by_key(|r| std::cmp::Reverse(counts[*r]));
+    let mut checked = order[..12].to_vec();
+    checked.extend(order.iter().rev().take(3));
+    let inner = Device::flex();
+    let eps = 1e-2f32;
+    for &row in &checked {
+        for f in 0..2 {
+            let mut plus = base.clone();
+            let mut minus = base.clone();
+            plus[row * 2 + f] += eps;
+            minus[row * 2 + f] -= eps;
+            let value = |v: Vec<f32>| {
+                let mut e = config.init(&inner);
+                set_table(&mut e, v, 2, &inner);
+                f64::from(loss_of(&e).into_scalar::<f32>())
+            };
+            let fd = (value(plus) - value(minus)) / (2.0 * f64::from(eps));
+            let a = f64::from(analytic[row * 2 + f]);
+            assert!(
+                (fd - a).abs() < 2e-3 * (1.0 + a.abs()),
+                "row {row} (used {}×) feature {f}: analytic {a}, fd {fd}",
+                counts[row]
+            );
+        }
+    }
+    assert!(counts[order[0]] > 8, "the check must include rows shared by many corners");
+}
+
+/// Ragged rays: 3, 0, 1 and 5 samples.
+const RAY_START: [usize; 5] = [0, 3, 3, 4, 9];
+
+fn packed_inputs() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+    let mut rng = Rng::new(21, 1);
+    let sigma: Vec<f32> = (0..9).map(|_| rng.uniform_in(0.0, 3.0) as f32).collect();
+    let rgb: Vec<f32> = (0..27).map(|_| rng.uniform() as f32).collect();
+    let t: Vec<f32> = (0..9).map(|i| 1.0 + 0.1 * i as f32).collect();
+    let delta: Vec<f32> = (0..9).map(|_| rng.uniform_in(0.05, 0.4) as f32).collect();
+    (sigma, rgb, t, delta)
+}
+
+/// The direct composite on the CPU: `Σ Tᵢαᵢcᵢ + T_end·background`.
+fn composite_cpu(sigma: &[f32], rgb: &[f32], delta: &[f32], background: [f32; 3]) -> Vec<f32> {
+    let mut out = Vec::new();
+    for r in 0..4 {
+        let (mut transmittance, mut c) = (1.0f64, [0.0f64; 3]);
+        for i in RAY_START[r]..RAY_START[r + 1] {
+            let alpha = 1.0 - (-(f64::from(sigma[i]) * f64::from(delta[i]))).exp();
+            for k in 0..3 {
+                c[k] += transmittance * alpha * f64::from(rgb[i * 3 + k]);
+            }
+            transmittance *= 1.0 - alpha;
+        }
+        out.extend((0..3).map(|k| (c[k] + transmittance * f64::from(background[k])) as f32));
+    }
+    out
+}
+
+/// Packed render on `backend`: colours, and gradients of Σ colour·weights w.r.t. σ and rgb.
+fn packed_probe(backend: Backend) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let device = nerf_cli::backend::device(backend).autodiff();
+    let (sigma, rgb, t, delta) = packed_inputs();
+    let s = Tensor::<1>::from_data(TensorData::new(sigma, [9]), &device).require_grad();
+    let c = Tensor::<2>::from_data(TensorData::new(rgb, [9, 3]), &device).require_grad();
+    let bg = Tensor::<2>::from_data(TensorData::new([0.2f32, 0.5, 0.9].repeat(4), [4, 3]), &device);
+    let out = render_packed(s.clone(), c.clone(), &RAY_START, &t, &delta, bg);
+    let w = Tensor::<2>::from_data(
+        TensorData::new((0..12).map(|i| 0.5 + 0.1 * i as f32).collect::<Vec<f32>>(), [4, 3]),
+        &device,
+    );
+    let loss = (out.rgb.clone() * w).sum();
+    let grads = loss.backward();
+    (
+        tensor_values(out.rgb),
+        tensor_values(s.grad(&grads).expect("σ gradient")),
+        tensor_values(c.grad(&grads).expect("rgb gradient")),
+    )
+}
+
+fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
+#[test]
+fn packed_rendering_is_the_direct_composite_and_agrees_across_cpu_backends() {
+    let (sigma, rgb, _, delta) = packed_inputs();
+    let want = composite_cpu(&sigma, &rgb, &delta, [0.2, 0.5, 0.9]);
+    let flex = packed_probe(Backend::Flex);
+    assert!(max_abs_diff(&flex.0, &want) < 1e-6, "{:?} vs {want:?}", flex.0);
+    assert_eq!(&flex.0[3..6], &[0.2, 0.5, 0.9], "a ray without samples shows the background");
+    // d(Σ w·rgb)/d rgb_i = w_r · Tᵢαᵢ: positive exactly for real samples.
+    assert!(flex.2.iter().all(|g| *g > 0.0));
+    // Finite differences of the CPU composite for the σ gradient.
+    let weights: Vec<f64> = (0..12).map(|i| 0.5 + 0.1 * i as f64).collect();
+    let objective = |s: &[f32]| -> f64 {
+        composite_cpu(s, &rgb, &delta, [0.2, 0.5, 0.9]).iter().zip(&weights).map(|(c, w)| f64::from(*c) * w).sum()
+    };
+    for i in 0..9 {
+        let (mut p, mut m) = (sigma.clone(), sigma.clone());
+        p[i] += 1e-3;
+        m[i] -= 1e-3;
+        let fd = (objective(&p) - objective(&m)) / 2e-3;
+        assert!((fd - f64::from(flex.1[i])).abs() < 1e-3, "σ {i}: fd {fd} vs {}", flex.1[i]);
+    }
+    let nd = packed_probe(Backend::Ndarray);
+    for (what, a, b) in [("rgb", &nd.0, &flex.0), ("dσ", &nd.1, &flex.1), ("drgb", &nd.2, &flex.2)] {
+        assert!(max_abs_diff(a, b) < 1e-5, "ndarray vs flex {what}");
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn packed_rendering_agrees_on_wgpu() {
+    require_wgpu("packed_rendering_agrees_on_wgpu");
+    let (nd, gpu) = (packed_probe(Backend::Ndarray), packed_probe(Backend::Wgpu));
+    for (what, a, b) in [("rgb", &nd.0, &gpu.0), ("dσ", &nd.1, &gpu.1), ("drgb", &nd.2, &gpu.2)] {
+        assert!(max_abs_diff(a, b) < 1e-5, "ndarray vs wgpu {what}");
+    }
+}
+
+#[test]
+fn the_ngp_model_fits_the_procedural_scene() {
+    let loaded = load_config(
+        &repo_root().join("configs/quickstart-ngp.toml"),
+        &["train.steps=150".into(), "eval.every=0".into()],
+    )
+    .expect("preset");
+    let config = loaded.config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
+    let device = Device::flex();
+    let fit = fit_scene(&config, &train, Some(&val), &device, None, &mut |_: SceneEvent<'_>| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .expect("fit");
+    let ngp = fit.state.model.ngp().expect("an NGP model");
+    let usage = ngp.usage();
+    // The spheres fill a small part of the box: the grid must have found the empty space.
+    assert!(usage.occupied_cells * 2 < usage.grid_cells, "{usage:?}");
+    assert!(fit.samples_per_ray < 40.0, "{} samples per ray", fit.samples_per_ray);
+    // Measured (seed 0, 2-core machine): 150 steps reach 21.96 dB on 2 val views at 6.0
+    // samples per ray, with 562 of 4096 cells occupied. The bar leaves 2 dB.
+    eprintln!("ngp model: val PSNR {:.2} dB, {:.1} samples per ray, {usage:?}", fit.final_psnr, fit.samples_per_ray);
+    assert!(fit.final_psnr > 20.0, "val PSNR {}", fit.final_psnr);
+}
+
+/// The NGP model's forward colours and table gradient for fixed rays on `backend`.
+fn ngp_probe(backend: Backend) -> (Vec<f32>, Vec<f32>) {
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &[]).expect("preset").config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let shape = nerf_core::models::ngp::NgpModelConfig::from_run(&config, &train);
+    let device = nerf_cli::backend::device(backend).autodiff();
+    let model = shape.init(&device);
+    let rays = train.image_rays(0, 300, 200);
+    let out = model.forward(&rays, &nerf_core::models::ForwardOptions::default(), None);
+    let target = Tensor::<2>::from_data(TensorData::new(rays.colors.clone(), [rays.len(), 3]), &device);
+    let loss = (out.render.rgb.clone() - target).powf_scalar(2.0).mean();
+    let grads = loss.backward();
+    (
+        tensor_values(out.render.rgb),
+        tensor_values(model.field.position_encoding.table.val().grad(&grads).expect("table gradient")),
+    )
+}
+
+fn select_gradient(backend: Backend, picks: usize) -> Vec<f32> {
+    let device = nerf_cli::backend::device(backend).autodiff();
+    let rows = 5000;
+    let table = Tensor::<2>::zeros([rows, 2], &device).require_grad();
+    let idx: Vec<i32> = (0..picks).map(|i| ((i * 7919) % rows) as i32).collect();
+    let weights = Tensor::<2>::from_data(
+        TensorData::new((0..picks * 2).map(|i| (i % 5) as f32).collect::<Vec<f32>>(), [picks, 2]),
+        &device,
+    );
+    let grads = (nerf_core::ops::select_rows(table.clone(), &idx) * weights).sum().backward();
+    tensor_values(table.grad(&grads).expect("gradient"))
+}
+
+/// Picks of 5000 rows, 2 features: more than three chunks of `select`.
+const PICKS: usize = 200_000;
+
+/// The gradient of `Σ wᵢ·t[idxᵢ]` with respect to row r: the sum of the wᵢ that picked r.
+fn select_oracle() -> Vec<f32> {
+    let mut want = vec![0f32; 5000 * 2];
+    for i in 0..PICKS {
+        for f in 0..2 {
+            want[((i * 7919) % 5000) * 2 + f] += ((i * 2 + f) % 5) as f32;
+        }
+    }
+    want
+}
+
+#[test]
+fn chunked_select_gradients_count_every_pick_on_the_cpu_backends() {
+    const { assert!(PICKS > 3 * nerf_core::ops::SELECT_CHUNK) };
+    let want = select_oracle();
+    for backend in [Backend::Flex, Backend::Ndarray] {
+        assert!(max_abs_diff(&select_gradient(backend, PICKS), &want) < 1e-3, "{backend:?}");
+    }
+}
+
+/// Burn's wgpu backward of `select` applied only the first 65 535 picks before the chunking.
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn chunked_select_gradients_count_every_pick_on_wgpu() {
+    require_wgpu("chunked_select_gradients_count_every_pick_on_wgpu");
+    assert!(max_abs_diff(&select_gradient(Backend::Wgpu, PICKS), &select_oracle()) < 1e-3, "wgpu");
+}
+
+#[test]
+fn the_ngp_model_agrees_across_the_cpu_backends() {
+    // Same CPU-drawn weights, same CPU-computed samples and hash rows: the backends differ only
+    // in float reduction order.
+    let (rgb_f, g_f) = ngp_probe(Backend::Flex);
+    let (rgb_n, g_n) = ngp_probe(Backend::Ndarray);
+    let scale = g_n.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    assert!(scale > 0.0, "the table gets a gradient");
+    assert!(max_abs_diff(&rgb_f, &rgb_n) < 1e-5, "rgb ndarray vs flex");
+    assert!(max_abs_diff(&g_f, &g_n) < 1e-4 * scale, "table gradient ndarray vs flex");
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_ngp_model_agrees_on_wgpu() {
+    require_wgpu("the_ngp_model_agrees_on_wgpu");
+    let (rgb_n, g_n) = ngp_probe(Backend::Ndarray);
+    let scale = g_n.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let (rgb_w, g_w) = ngp_probe(Backend::Wgpu);
+    assert!(max_abs_diff(&rgb_w, &rgb_n) < 1e-5, "rgb ndarray vs wgpu");
+    let d = max_abs_diff(&g_w, &g_n);
+    let worst = g_w
+        .iter()
+        .zip(&g_n)
+        .enumerate()
+        .max_by(|a, b| (a.1.0 - a.1.1).abs().total_cmp(&(b.1.0 - b.1.1).abs()))
+        .map(|(i, (a, b))| (i, *a, *b));
+    assert!(
+        d < 1e-4 * scale,
+        "table gradient ndarray vs wgpu: max |Δ| {d} (scale {scale}, worst {worst:?}, nonzero {} vs {})",
+        g_w.iter().filter(|g| **g != 0.0).count(),
+        g_n.iter().filter(|g| **g != 0.0).count()
+    );
+}
