@@ -226,6 +226,51 @@ fn broken_scenes_give_typed_errors_naming_file_frame_or_key() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A three-image LLFF folder (`images_8`, 4×4 PNGs) whose poses are the identity in this
+/// project's axes, 0.1 apart along x, with `(h, w, f) = (32, 32, 40)` and bounds 1 .. 5;
+/// `edit(row, values)` changes a row first.
+fn tiny_llff(dir: &Path, edit: impl Fn(usize, &mut [f64])) {
+    std::fs::create_dir_all(dir.join("images_8")).expect("mkdir");
+    let mut data = Vec::new();
+    for (i, name) in ["a", "b", "c"].iter().enumerate() {
+        write_png(&dir.join(format!("images_8/{name}.png")), 4, 4);
+        // [down, right, back] columns: right = x, down = −y, back = z.
+        let mut row =
+            [0.0, 1.0, 0.0, 0.1 * i as f64, 32.0, -1.0, 0.0, 0.0, 0.0, 32.0, 0.0, 0.0, 1.0, 0.0, 40.0, 1.0, 5.0];
+        edit(i, &mut row);
+        data.extend(row);
+    }
+    std::fs::write(dir.join("poses_bounds.npy"), npy_bytes(&[3, 17], &data)).expect("npy");
+}
+
+#[test]
+fn llff_cameras_that_cannot_make_rays_are_refused_naming_the_image() {
+    let dir = scratch("llff-cameras");
+    let load = |d: &Path, split| load_llff(d, split, &DataSection::default());
+    let ok = dir.join("ok");
+    tiny_llff(&ok, |_, _| {});
+    assert_eq!(load(&ok, Split::Train).expect("valid").frames.len(), 2, "frame 0 is held out");
+    // (row to break, the change, what the error must say). Row 1 (b.png) is a training frame.
+    let cases: [(&str, fn(&mut [f64]), &str); 5] = [
+        ("focal 0", |r| r[14] = 0.0, "focal length"),
+        ("negative focal", |r| r[14] = -40.0, "focal length"),
+        ("far before near", |r| (r[15], r[16]) = (5.0, 1.0), "depth bounds near 5 .. far 1"),
+        ("near behind the camera", |r| r[15] = -1.0, "need 0 < near < far"),
+        ("zero rotation", |r| [0, 1, 2, 5, 6, 7, 10, 11, 12].iter().for_each(|&k| r[k] = 0.0), "not orthonormal"),
+    ];
+    for (what, change, needle) in cases {
+        let bad = dir.join(what.replace(' ', "-"));
+        tiny_llff(&bad, |i, r| {
+            if i == 1 {
+                change(r)
+            }
+        });
+        let e = load(&bad, Split::Train).expect_err(what).to_string();
+        assert!(e.contains(needle) && e.contains("b.png"), "{what}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Property test over the parsers: mutated and truncated `transforms_train.json` and
 /// `poses_bounds.npy` bytes (fixed seed, 400 cases each, bounded time) give `Ok` or a typed
 /// error, never a panic.

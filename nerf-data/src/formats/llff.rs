@@ -143,6 +143,17 @@ pub fn load_llff(root: &Path, split: Split, options: &DataSection) -> Result<Sce
         hwf.push((m(0, 4), m(1, 4), m(2, 4)));
         bounds.push((row[15], row[16]));
     }
+    // Each camera's own depth bounds: a far before its near (or a near at or behind the
+    // camera) would pass the scene-wide min and max unseen.
+    for (i, (near, far)) in bounds.iter().enumerate() {
+        if !(*near > 0.0 && far > near) {
+            return Err(DataError::BadCamera {
+                path: npy_path,
+                frame: files[i].strip_prefix(root).unwrap_or(&files[i]).display().to_string(),
+                reason: format!("has depth bounds near {near} .. far {far} (row {i}): need 0 < near < far"),
+            });
+        }
+    }
     let min_bound = bounds.iter().map(|b| b.0).fold(f64::INFINITY, f64::min);
     let max_bound = bounds.iter().map(|b| b.1).fold(0.0, f64::max);
     if !(min_bound > 0.0) {
