@@ -92,6 +92,18 @@ fn ngp_values_are_checked_naming_the_key() {
 }
 
 #[test]
+fn a_scene_model_without_a_batch_size_says_why_it_needs_one() {
+    // The default 0 means "every pixel", which is right for an image fit and meaningless for
+    // a scene: the error says so instead of "0 must be at least 1".
+    let e = load_config_str("[data]\nkind = \"procedural\"\n[model]\nkind = \"ngp\"\n", "s.toml", &[])
+        .expect_err("no batch size");
+    assert_eq!(e.key(), Some("train.batch_size"));
+    let text = e.to_string();
+    assert!(text.starts_with("default:") && text.contains("every pixel") && text.contains("ngp model"), "{text}");
+    load_config_str("", "i.toml", &[]).expect("an image fit takes every pixel by default");
+}
+
+#[test]
 fn wild_values_are_checked_naming_the_key() {
     let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
     let cases = [

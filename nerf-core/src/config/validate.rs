@@ -216,7 +216,17 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         positive("eval.appearance_lr", c.eval.appearance_lr)?;
     }
     if c.model.kind.is_scene() {
-        at_least("train.batch_size", c.train.batch_size, 1)?;
+        if c.train.batch_size == 0 {
+            // 0 (the default) means "every pixel" for an image fit; a scene has no such size.
+            return Err(bad(
+                "train.batch_size",
+                format!(
+                    "0 means every pixel of the image, which only an image fit has: a {} model needs rays per \
+                     step (the presets use 1024 to 4096)",
+                    c.model.kind
+                ),
+            ));
+        }
         at_least("eval.chunk", c.eval.chunk, 1)?;
         if !(c.train.precrop_fraction > 0.0 && c.train.precrop_fraction <= 1.0) {
             return Err(bad("train.precrop_fraction", format!("{} must lie in (0, 1]", c.train.precrop_fraction)));
