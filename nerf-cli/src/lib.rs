@@ -14,6 +14,7 @@ pub mod backend;
 mod charts;
 pub mod cli;
 mod commands;
+pub mod malloc_tuning;
 mod peak_memory;
 mod progress;
 pub mod run;

@@ -1,6 +1,7 @@
 //! `nerf-cli`: all logic lives in the library; this only hands over the arguments.
 
 fn main() -> std::process::ExitCode {
+    nerf_cli::malloc_tuning::tune_malloc();
     // Burn materialises restored optimizer state on `Device::default()`, which prefers wgpu
     // over the CPU backends and panics where no adapter exists. Pin the default to the CPU
     // backend (restored tensors then move to the configured device on the next step).

@@ -251,7 +251,9 @@ fn llff_cameras_that_cannot_make_rays_are_refused_naming_the_image() {
     tiny_llff(&ok, |_, _| {});
     assert_eq!(load(&ok, Split::Train).expect("valid").frames.len(), 2, "frame 0 is held out");
     // (row to break, the change, what the error must say). Row 1 (b.png) is a training frame.
-    let cases: [(&str, fn(&mut [f64]), &str); 5] = [
+    // (what, how a row is broken, what the error must say).
+    type Case = (&'static str, fn(&mut [f64]), &'static str);
+    let cases: [Case; 5] = [
         ("focal 0", |r| r[14] = 0.0, "focal length"),
         ("negative focal", |r| r[14] = -40.0, "focal length"),
         ("far before near", |r| (r[15], r[16]) = (5.0, 1.0), "depth bounds near 5 .. far 1"),
