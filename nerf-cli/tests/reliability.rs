@@ -333,6 +333,19 @@ fn cameras_that_cannot_make_rays_are_refused_naming_the_frame() {
 }
 
 #[test]
+fn steps_whose_rays_take_no_sample_stop_the_fit_naming_what_to_check() {
+    // An ngp marching step far longer than the scene box: no ray takes a sample, so the loss
+    // does not depend on any parameter (it used to panic in the backward pass).
+    let dir = scratch("nosamples");
+    let cfg = tiny(&dir);
+    let run = dir.join("run");
+    let out = fit(&cfg, &run, &["model.kind=\"ngp\"", "model.ngp.max_log2_table=12", "model.ngp.step=1e30"]);
+    assert_one_line_error(&out, "took no samples along their rays");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("model.ngp.step"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn a_gl_only_wgpu_adapter_is_refused_with_a_clear_message() {
     // Hiding every Vulkan driver leaves wgpu Mesa's GL backend, which cannot run the kernels
     // (no subgroups for matmul): the fit must say so at once, not run for minutes.
