@@ -150,22 +150,23 @@ pub fn fit_scene(
         let fine_mse = mse(out.render.rgb.clone(), target.clone());
         let out_rays = out.rays;
         let loss = out.loss(target);
-        if !loss.is_tracked() {
-            // No ray took a sample: the loss does not depend on a parameter. The step counts but
-            // changes nothing (Adam's moments included); a run that keeps doing it is refused.
+        // No ray took a sample: the loss does not depend on a parameter. Such a step counts, is
+        // logged and validated, but changes nothing (Adam's moments included); a run that keeps
+        // doing it is refused.
+        let raw_grads = if loss.is_tracked() {
+            empty_steps = 0;
+            Some(loss.backward())
+        } else {
             empty_steps += 1;
             if step == 0 || empty_steps >= MAX_EMPTY_STEPS {
                 return Err(FitError::NoSamples { step: step + 1, steps: empty_steps });
             }
-            state.step += 1;
-            continue;
-        }
-        empty_steps = 0;
-        let raw_grads = loss.backward();
+            None
+        };
         let loss_value = f64::from(loss.into_scalar::<f32>());
         let problem = if !loss_value.is_finite() {
             Some(format!("the loss is {loss_value}"))
-        } else if !gradients_finite(&state.model, &raw_grads) {
+        } else if raw_grads.as_ref().is_some_and(|g| !gradients_finite(&state.model, g)) {
             Some("a gradient is not finite".to_owned())
         } else {
             None
@@ -185,8 +186,10 @@ pub fn fit_scene(
             }
             return Err(FitError::Diverged { step: step + 1, reason, lr });
         }
-        let grads = GradientsParams::from_grads(raw_grads, &state.model);
-        state.model = state.optim.step(lr, state.model, grads);
+        if let Some(raw_grads) = raw_grads {
+            let grads = GradientsParams::from_grads(raw_grads, &state.model);
+            state.model = state.optim.step(lr, state.model, grads);
+        }
         state.step += 1;
         let psnr_value = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
         last_psnr = psnr_value;
