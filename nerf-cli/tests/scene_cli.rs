@@ -180,6 +180,30 @@ fn fit_straight_and_split(dir: &Path, cfg: &Path, sets: &[&str]) -> (PathBuf, Pa
     (straight, split)
 }
 
+/// The settings of the exact-resume tests: ndarray (bit-exact), no validation, a checkpoint
+/// every 10 steps and a schedule fixed at 40 steps.
+const EXACT_RESUME: [&str; 11] = [
+    "--set",
+    "backend=\"ndarray\"",
+    "--set",
+    "eval.every=0",
+    "--set",
+    "eval.val_images=0",
+    "--set",
+    "train.checkpoint_every=10",
+    "--set",
+    "train.lr_decay_steps=40",
+    "--quiet",
+];
+
+/// [`fit_straight_and_split`] with [`EXACT_RESUME`] and `extra`, then the split run resumed
+/// to 40 steps: the two runs should then hold the same checkpoint.
+fn fit_straight_and_resumed(dir: &Path, cfg: &Path, extra: &[&str]) -> (PathBuf, PathBuf) {
+    let (straight, split) = fit_straight_and_split(dir, cfg, &[&EXACT_RESUME[..], extra].concat());
+    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    (straight, split)
+}
+
 #[test]
 fn n_steps_then_resume_equals_2n_steps_on_ndarray() {
     let dir = scratch("resume");
@@ -267,21 +291,7 @@ fn write_format_one(run: &Path, nerfw: bool) -> serde_json::Value {
 fn ngp_fits_evaluates_renders_and_resumes_exactly_on_ndarray() {
     let dir = scratch("ngp");
     let cfg = ngp_config(&dir);
-    let sets = [
-        "--set",
-        "backend=\"ndarray\"",
-        "--set",
-        "eval.every=0",
-        "--set",
-        "eval.val_images=0",
-        "--set",
-        "train.checkpoint_every=10",
-        "--set",
-        "train.lr_decay_steps=40",
-        "--quiet",
-    ];
-    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
-    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let (straight, split) = fit_straight_and_resumed(&dir, &cfg, &[]);
     let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
     assert_eq!(ia.rng_state, ib.rng_state, "the random stream continued");
@@ -537,9 +547,7 @@ fn fern_trains_briefly_and_renders_a_spiral() {
 fn nerf_w_resumes_exactly_scores_the_right_half_and_renders_its_layers() {
     let dir = scratch("nerfw");
     let cfg = ngp_config(&dir);
-    let sets = [
-        "--set",
-        "backend=\"ndarray\"",
+    let nerfw = [
         "--set",
         "data.wild.enabled=true",
         "--set",
@@ -549,23 +557,13 @@ fn nerf_w_resumes_exactly_scores_the_right_half_and_renders_its_layers() {
         "--set",
         "model.nerfw.transient_warmup=10",
         "--set",
-        "eval.every=0",
-        "--set",
-        "eval.val_images=0",
-        "--set",
         "eval.appearance=\"left-half\"",
         "--set",
         "eval.appearance_steps=4",
         "--set",
         "eval.appearance_rays=128",
-        "--set",
-        "train.checkpoint_every=10",
-        "--set",
-        "train.lr_decay_steps=40",
-        "--quiet",
     ];
-    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
-    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let (straight, split) = fit_straight_and_resumed(&dir, &cfg, &nerfw);
     assert!(
         checkpoint_values(&straight) == checkpoint_values(&split),
         "latents, transient head and field resume exactly"
@@ -721,21 +719,7 @@ fn an_mpi_fits_fern_resumes_exactly_evaluates_and_renders_a_spiral() {
     let fern = fern();
     let dir = scratch("mpi");
     let cfg = mpi_config(&dir, &fern);
-    let sets = [
-        "--set",
-        "backend=\"ndarray\"",
-        "--set",
-        "eval.every=0",
-        "--set",
-        "eval.val_images=0",
-        "--set",
-        "train.checkpoint_every=10",
-        "--set",
-        "train.lr_decay_steps=40",
-        "--quiet",
-    ];
-    let (straight, split) = fit_straight_and_split(&dir, &cfg, &sets);
-    ok(&cli(&["fit", "--resume", split.to_str().expect("utf8"), "--set", "train.steps=40", "--quiet"]));
+    let (straight, split) = fit_straight_and_resumed(&dir, &cfg, &[]);
     let (ia, ib) = (read_info(&straight), read_info(&split));
     assert_eq!((ia.step, ib.step), (40, 40));
     let nerf_core::models::SceneModelConfig::Mpi(shape) = &ia.model else {
