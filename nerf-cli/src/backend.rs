@@ -52,9 +52,10 @@ pub fn available(backend: Backend) -> Result<(), String> {
 }
 
 /// Where no Vulkan driver is installed, wgpu on Linux falls back to OpenGL (Mesa's llvmpipe
-/// on a CPU-only machine), which runs this project's kernels: the quickstart's first 20 steps ran
-/// at 54 rays/s there against 1026 on flex, on the same 2-core machine (docs/reliability.md), so a fit that
-/// looks hung. That is refused with what to install, unless `NERF_ALLOW_GL=1`.
+/// on a CPU-only machine), which runs this project's kernels, slowly: the quickstart's first
+/// 20 steps ran at 54 rays/s there against 1026 on flex, on the same 2-core machine and equally
+/// loaded (docs/reliability.md), so a fit looks hung. That is refused with what to install,
+/// unless `NERF_ALLOW_GL=1`.
 fn gl_fallback() -> Option<String> {
     if !cfg!(target_os = "linux") || std::env::var_os("NERF_ALLOW_GL").is_some_and(|v| v == "1") {
         return None;
