@@ -8,8 +8,11 @@
 //   `VK_ICD_FILENAMES`) on Linux; macOS (Metal) and Windows (DX12) are assumed to have one.
 // - `nerf_no_data`: `../shared/data` is absent beside the checkout.
 // - `nerf_no_fonts`: DejaVu Sans (the bench charts' font) is absent.
+// - `nerf_no_plyfile`: `python3 -c "import plyfile"` fails (the exports' independent PLY
+//   reader: `pip install plyfile`).
 //
-// `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1` and `NERF_REQUIRE_FONTS=1` (set by `.ci/run`)
+// `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1`, `NERF_REQUIRE_FONTS=1` and
+// `NERF_REQUIRE_PLYFILE=1` (set by `.ci/run`)
 // never skip: the tests run and fail where the machine lacks what they need. The decision is
 // made when the crate builds; after installing a driver or fetching the data, rebuild with
 // `touch tests/build.rs nerf-cli/build.rs`.
@@ -27,10 +30,17 @@ fn has_json(dir: &str) -> bool {
 }
 
 fn detect_skips(repo_root: &Path) {
-    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts"] {
+    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile"] {
         println!("cargo::rustc-check-cfg=cfg({flag})");
     }
-    for var in ["NERF_REQUIRE_WGPU", "NERF_REQUIRE_DATA", "NERF_REQUIRE_FONTS", "VK_ICD_FILENAMES", "VK_DRIVER_FILES"] {
+    for var in [
+        "NERF_REQUIRE_WGPU",
+        "NERF_REQUIRE_DATA",
+        "NERF_REQUIRE_FONTS",
+        "NERF_REQUIRE_PLYFILE",
+        "VK_ICD_FILENAMES",
+        "VK_DRIVER_FILES",
+    ] {
         println!("cargo::rerun-if-env-changed={var}");
     }
     let vulkan = std::env::var_os("VK_ICD_FILENAMES").is_some()
@@ -48,5 +58,14 @@ fn detect_skips(repo_root: &Path) {
     let fonts = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/dejavu/DejaVuSans.ttf"];
     if !(fonts.iter().any(|f| Path::new(f).is_file()) || required("NERF_REQUIRE_FONTS")) {
         println!("cargo::rustc-cfg=nerf_no_fonts");
+    }
+    let plyfile = std::process::Command::new("python3")
+        .args(["-c", "import plyfile"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !(plyfile || required("NERF_REQUIRE_PLYFILE")) {
+        println!("cargo::rustc-cfg=nerf_no_plyfile");
     }
 }

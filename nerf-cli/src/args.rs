@@ -2,7 +2,7 @@
 //! (no list of spellings is written twice).
 
 use clap::ValueEnum;
-use nerf_core::config::EvalAppearance;
+use nerf_core::config::{Backend, EvalAppearance};
 use nerf_data::Split;
 
 /// A split of a scene (`--split`).
@@ -19,6 +19,24 @@ impl From<SplitArg> for Split {
             SplitArg::Train => Split::Train,
             SplitArg::Val => Split::Val,
             SplitArg::Test => Split::Test,
+        }
+    }
+}
+
+/// A backend to run a command on instead of the run's own (`--backend`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BackendArg {
+    Flex,
+    Ndarray,
+    Wgpu,
+}
+
+impl From<BackendArg> for Backend {
+    fn from(b: BackendArg) -> Self {
+        match b {
+            BackendArg::Flex => Backend::Flex,
+            BackendArg::Ndarray => Backend::Ndarray,
+            BackendArg::Wgpu => Backend::Wgpu,
         }
     }
 }

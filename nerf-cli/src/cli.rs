@@ -24,6 +24,9 @@ pub enum Command {
     Eval(crate::commands::eval::EvalArgs),
     /// Render a trained run along a camera path: RGB, depth and opacity images and a GIF.
     Render(crate::commands::render::RenderArgs),
+    /// Export a trained NeRF or ngp run as a mesh (PLY or OBJ) and a point cloud (PLY), in
+    /// the scene's own world coordinates.
+    Export(crate::commands::export::ExportArgs),
     /// Run a suite of configs under one time budget; chart PSNR against time and parameters.
     Bench(crate::commands::bench::BenchArgs),
     /// Write a "wild" copy of a Blender scene (per-image exposure, white balance, tone and
@@ -80,6 +83,7 @@ where
         Command::Inspect(args) => crate::commands::inspect::inspect_command(&args),
         Command::Eval(args) => crate::commands::eval::eval_command(&args),
         Command::Render(args) => crate::commands::render::render_command(&args),
+        Command::Export(args) => crate::commands::export::export_command(&args),
         Command::Bench(args) => crate::commands::bench::bench_command(&args),
         Command::Wild(args) => crate::commands::wild::wild_command(&args),
         Command::Stereo(args) => crate::commands::stereo::stereo_command(&args),

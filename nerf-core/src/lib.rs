@@ -11,11 +11,13 @@
 //! | [`models`] | [`models::SceneModel`]: NeRF, instant-ngp, NeRF-W, multiplane images |
 //! | [`train`] | step reports, schedules, the image, scene and stereo trainers |
 //! | [`eval`] | metrics, frame rendering and scoring, the test-time appearance fit |
+//! | [`export`] | meshes and point clouds from a trained field, PLY and OBJ |
 //! | [`ops`] | tensor operations Burn lacks as needed (chunked `select`) |
 
 pub mod config;
 pub mod encoding;
 pub mod eval;
+pub mod export;
 pub mod field;
 pub mod models;
 pub mod ops;

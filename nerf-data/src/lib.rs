@@ -46,7 +46,7 @@ pub use procedural::image::procedural_image;
 pub use procedural::scene::{CAMERA_RADIUS, FOV_X, ProceduralScene, Sphere};
 pub use ray_sampler::{BatchOptions, RayBatchCpu, camera_pixel_rays, camera_rays};
 pub use rng::Rng;
-pub use scene::{Aabb, Frame, NdcSpace, SceneSplit, Split};
+pub use scene::{Aabb, Frame, NdcSpace, SceneSplit, SourceTransform, Split};
 pub use wild::{
     Occluder, OccluderShape, WILD_STREAM, WildChange, WildManifest, WildOptions, make_wild, write_wild_blender,
 };

@@ -126,6 +126,16 @@ impl SceneSplit {
         out.image.push(frame as u32);
     }
 
+    /// The rays of the pixels `picks` (`(frame, row-major pixel)` pairs), in that order,
+    /// composited on `background`.
+    pub fn pixel_rays(&self, picks: &[(u32, u32)], background: [f32; 3]) -> RayBatchCpu {
+        let mut out = RayBatchCpu::default();
+        for &(frame, pixel) in picks {
+            self.push_ray(&mut out, frame as usize, pixel as usize, background);
+        }
+        out
+    }
+
     /// `n` random rays across all frames (uniform over pixels of the crop), seeded by `rng`.
     pub fn sample_rays(&self, rng: &mut Rng, n: usize, options: BatchOptions) -> RayBatchCpu {
         let mut out = RayBatchCpu::default();

@@ -51,6 +51,29 @@ impl Aabb {
     }
 }
 
+/// The similarity that takes a loader's world coordinates back to the frame the scene's poses
+/// are given in (`p_source = scale · (R·p + t)`): identity for Blender, instant-ngp and the
+/// procedural scene, which keep the file's coordinates; LLFF's recentring and rescaling
+/// undone (see `llff`). Exports use it so that meshes line up with the cameras in other tools.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SourceTransform {
+    pub rotation: [[f32; 3]; 3],
+    pub translation: [f32; 3],
+    pub scale: f32,
+}
+
+impl SourceTransform {
+    /// The loader kept the file's coordinates.
+    pub const IDENTITY: Self =
+        Self { rotation: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], translation: [0.0; 3], scale: 1.0 };
+
+    /// `p` in the source frame.
+    pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
+        let r = &self.rotation;
+        [0, 1, 2].map(|i| self.scale * (r[i][0] * p[0] + r[i][1] * p[1] + r[i][2] * p[2] + self.translation[i]))
+    }
+}
+
 /// One posed image.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frame {
@@ -73,6 +96,23 @@ pub struct NdcSpace {
     pub depth_bounds: (f32, f32),
 }
 
+impl NdcSpace {
+    /// A world point (in the frame of the reference camera at the origin, looking down −z) in
+    /// NDC: `(−fx/(W/2)·x/z, −fy/(H/2)·y/z, 1 + 2·near/z)`, the map `ndc_rays` applies to rays.
+    pub fn from_world(&self, p: [f32; 3]) -> [f32; 3] {
+        let (w2, h2) = (self.width as f32 / 2.0, self.height as f32 / 2.0);
+        [-self.fx / w2 * p[0] / p[2], -self.fy / h2 * p[1] / p[2], 1.0 + 2.0 * self.near / p[2]]
+    }
+
+    /// The inverse of [`from_world`](Self::from_world), for NDC depths `z < 1` (in front of the
+    /// camera, closer than infinity).
+    pub fn to_world(&self, q: [f32; 3]) -> [f32; 3] {
+        let (w2, h2) = (self.width as f32 / 2.0, self.height as f32 / 2.0);
+        let z = 2.0 * self.near / (q[2] - 1.0);
+        [-q[0] * z * w2 / self.fx, -q[1] * z * h2 / self.fy, z]
+    }
+}
+
 /// One split of a scene, ready for ray batching.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SceneSplit {
@@ -90,6 +130,8 @@ pub struct SceneSplit {
     pub ndc: Option<NdcSpace>,
     /// Non-fatal problems (for example skipped frames), for the caller to report.
     pub warnings: Vec<String>,
+    /// From these world coordinates (before NDC) back to the file's own frame.
+    pub to_source: SourceTransform,
 }
 
 impl SceneSplit {
@@ -188,4 +230,46 @@ pub(crate) fn parse_transform(
         }
     }
     Ok(m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ndc_points_map_back_to_the_world_and_agree_with_ndc_rays() {
+        let ndc = NdcSpace { fx: 40.0, fy: 38.0, width: 64, height: 48, near: 1.0, depth_bounds: (1.0, 9.0) };
+        for p in [[0.3f32, -0.2, -1.5], [-2.0, 1.0, -7.0], [0.0, 0.0, -1.0]] {
+            let q = ndc.from_world(p);
+            let back = ndc.to_world(q);
+            assert!((0..3).all(|k| (back[k] - p[k]).abs() < 1e-5 * p[k].abs().max(1.0)), "{p:?} -> {back:?}");
+            // The NDC ray of a ray through `p` starts at `p`'s NDC image when `p` is on the
+            // near plane, and passes through it otherwise.
+            let o = [0.1f32, 0.05, 0.0];
+            let d = [p[0] - o[0], p[1] - o[1], p[2] - o[2]];
+            let r = crate::camera::ndc_rays(
+                &crate::camera::Rays { origins: o.to_vec(), directions: d.to_vec() },
+                ndc.fx,
+                ndc.fy,
+                ndc.width,
+                ndc.height,
+                ndc.near,
+            );
+            let t = (q[2] - r.origins[2]) / r.directions[2];
+            for k in 0..2 {
+                assert!((r.origins[k] + t * r.directions[k] - q[k]).abs() < 1e-4, "{p:?}: axis {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn source_transform_is_scale_after_rigid_motion() {
+        let t = SourceTransform {
+            rotation: [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            translation: [1.0, 2.0, 3.0],
+            scale: 2.0,
+        };
+        assert_eq!(t.apply([1.0, 0.0, 0.0]), [2.0, 6.0, 6.0]);
+        assert_eq!(SourceTransform::IDENTITY.apply([0.5, -1.0, 2.0]), [0.5, -1.0, 2.0]);
+    }
 }

@@ -106,6 +106,30 @@ fn fern_follows_the_llff_conventions() {
 
 #[test]
 #[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn llff_to_source_undoes_the_rescale_and_recentring() {
+    // The oracle is the file itself: column 3 of each 3×5 pose in poses_bounds.npy is the
+    // camera centre in the capture's own frame; to_source must take the loaded centre there.
+    let root = shared_data("llff_to_source_undoes_the_rescale_and_recentring", "nerf_llff_data/fern");
+    let raw = nerf_data::read_npy(&root.join("poses_bounds.npy")).expect("npy");
+    let train = load_llff(&root, Split::Train, &DataSection::default()).expect("train");
+    assert_ne!(train.to_source, nerf_data::SourceTransform::IDENTITY);
+    // Training frames are every image but 0, 8 and 16, in order.
+    let kept: Vec<usize> = (0..20).filter(|i| i % 8 != 0).collect();
+    for (f, &i) in train.frames.iter().zip(&kept) {
+        let row = &raw.data[i * 17..i * 17 + 15];
+        let file_centre = [row[3], row[8], row[13]].map(|v| v as f32);
+        let back = train.to_source.apply(f.camera.centre());
+        let err = (0..3).map(|k| (back[k] - file_centre[k]).abs()).fold(0.0f32, f32::max);
+        assert!(err < 1e-4 * norm(file_centre).max(1.0), "{}: {back:?} vs {file_centre:?}", f.name);
+    }
+    // The other loaders keep the file's frame.
+    let lego = shared_data("llff_to_source_undoes_the_rescale_and_recentring", "nerf_synthetic/lego_100");
+    let lego = load_blender(&lego, Split::Val, &DataSection::default()).expect("lego");
+    assert_eq!(lego.to_source, nerf_data::SourceTransform::IDENTITY);
+}
+
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
 fn fox_names_its_missing_images_or_skips_them_when_asked() {
     let root = shared_data("fox_names_its_missing_images_or_skips_them_when_asked", "instant_ngp/fox");
     assert_eq!(detect_kind(&root).expect("layout"), DataKind::InstantNgp);

@@ -167,6 +167,17 @@ impl SceneModel {
         }
     }
 
+    /// Densities σ at `points` `[n · 3]` in the model's coordinates (NDC for forward-facing
+    /// scenes), without gradients, in chunks: NeRF's fine field where it has one (the field
+    /// that renders), ngp's static field. `None` for an MPI, which has no density in space.
+    pub fn density_at(&self, points: &[f32], device: &Device) -> Option<Vec<f32>> {
+        match self {
+            Self::Nerf(m) => Some(m.density_at(points, device)),
+            Self::Ngp(m) => Some(m.density_at(points)),
+            Self::Mpi(_) => None,
+        }
+    }
+
     /// The training hook before step `step` (0-based): the model's own upkeep (NGP updates
     /// its occupancy grid, drawing from `rng`) and the options of the step's forward pass.
     pub fn before_step(&mut self, step: usize, config: &RunConfig, rng: &mut Rng) -> ForwardOptions {

@@ -14,7 +14,7 @@ use crate::camera::Camera;
 use crate::data_section::DataSection;
 use crate::error::DataError;
 use crate::scene::parse_transform;
-use crate::scene::{Aabb, Frame, SceneSplit, Split};
+use crate::scene::{Aabb, Frame, SceneSplit, SourceTransform, Split};
 
 #[derive(Deserialize)]
 struct TransformsJson {
@@ -112,6 +112,7 @@ pub fn load_blender(root: &Path, split: Split, options: &DataSection) -> Result<
         background: options.background_color(),
         ndc: None,
         warnings,
+        to_source: SourceTransform::IDENTITY,
     };
     scene.check()?;
     Ok(scene)

@@ -23,7 +23,7 @@ use crate::camera::{Camera, Distortion};
 use crate::data_section::DataSection;
 use crate::error::DataError;
 use crate::scene::parse_transform;
-use crate::scene::{Aabb, Frame, SceneSplit, Split};
+use crate::scene::{Aabb, Frame, SceneSplit, SourceTransform, Split};
 
 #[derive(Deserialize, Default, Clone)]
 struct Intrinsics {
@@ -178,6 +178,7 @@ pub fn load_instant_ngp(path: &Path, split: Split, options: &DataSection) -> Res
         background: options.background_color(),
         ndc: None,
         warnings,
+        to_source: SourceTransform::IDENTITY,
     };
     scene.check()?;
     Ok(scene)

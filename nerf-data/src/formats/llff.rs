@@ -20,7 +20,7 @@ use super::npy::read_npy;
 use crate::camera::Camera;
 use crate::data_section::DataSection;
 use crate::error::DataError;
-use crate::scene::{Aabb, Frame, NdcSpace, SceneSplit, Split};
+use crate::scene::{Aabb, Frame, NdcSpace, SceneSplit, SourceTransform, Split};
 use crate::vector::{cross, normalize};
 
 type Mat34 = [[f64; 4]; 3];
@@ -225,6 +225,11 @@ pub fn load_llff(root: &Path, split: Split, options: &DataSection) -> Result<Sce
         background: options.background_color(),
         ndc,
         warnings: Vec::new(),
+        to_source: SourceTransform {
+            rotation: [0, 1, 2].map(|r| [0, 1, 2].map(|c| avg[r][c] as f32)),
+            translation: [0, 1, 2].map(|r| avg[r][3] as f32),
+            scale: (1.0 / sc) as f32,
+        },
     };
     scene.check()?;
     Ok(scene)

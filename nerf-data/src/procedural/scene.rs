@@ -11,7 +11,7 @@ use std::path::PathBuf;
 
 use crate::byte_image::ByteImage;
 use crate::camera::{Camera, look_at};
-use crate::scene::{Aabb, Frame, SceneSplit, Split};
+use crate::scene::{Aabb, Frame, SceneSplit, SourceTransform, Split};
 
 /// A ball of constant density and colour.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -59,6 +59,22 @@ impl ProceduralScene {
     /// The exact colour and opacity of the ray `o + t·d`, `t ∈ [near, far]`, composited on
     /// `background`.
     pub fn render_ray(&self, o: [f32; 3], d: [f32; 3], near: f32, far: f32, background: [f32; 3]) -> ([f32; 3], f32) {
+        let (rgb, opacity, _) = self.trace_ray(o, d, near, far, background);
+        (rgb, opacity)
+    }
+
+    /// [`render_ray`](Self::render_ray) and the exact expected ray parameter `∫ T(t)σ(t)·t dt`
+    /// (not divided by the opacity, as a volume renderer's `Σ wᵢtᵢ`). On a piece `[a, a + ℓ]`
+    /// of density `k` per unit `t`, entered with transmittance `T`, it adds
+    /// `T·(a·(1 − e^{−kℓ}) + (1 − e^{−kℓ}·(1 + kℓ))/k)`.
+    pub fn trace_ray(
+        &self,
+        o: [f32; 3],
+        d: [f32; 3],
+        near: f32,
+        far: f32,
+        background: [f32; 3],
+    ) -> ([f32; 3], f32, f32) {
         let (o, d) = (o.map(f64::from), d.map(f64::from));
         let mut cuts = vec![f64::from(near), f64::from(far)];
         for s in &self.spheres {
@@ -79,7 +95,7 @@ impl ProceduralScene {
         }
         cuts.sort_by(f64::total_cmp);
         let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        let (mut transmittance, mut rgb) = (1.0f64, [0.0f64; 3]);
+        let (mut transmittance, mut rgb, mut depth) = (1.0f64, [0.0f64; 3], 0.0f64);
         for w in cuts.windows(2) {
             let mid = (w[0] + w[1]) / 2.0;
             let p = [o[0] + mid * d[0], o[1] + mid * d[1], o[2] + mid * d[2]].map(|v| v as f32);
@@ -93,15 +109,18 @@ impl ProceduralScene {
                 }
             }
             if sigma > 0.0 {
-                let absorbed = 1.0 - (-sigma * (w[1] - w[0]) * norm).exp();
-                for k in 0..3 {
-                    rgb[k] += transmittance * absorbed * weighted[k] / sigma;
+                let (k, len) = (sigma * norm, w[1] - w[0]);
+                let kept = (-k * len).exp();
+                let absorbed = 1.0 - kept;
+                for c in 0..3 {
+                    rgb[c] += transmittance * absorbed * weighted[c] / sigma;
                 }
-                transmittance *= 1.0 - absorbed;
+                depth += transmittance * (w[0] * absorbed + (1.0 - kept * (1.0 + k * len)) / k);
+                transmittance *= kept;
             }
         }
         let opacity = 1.0 - transmittance;
-        ([0, 1, 2].map(|k| (rgb[k] + transmittance * f64::from(background[k])) as f32), opacity as f32)
+        ([0, 1, 2].map(|k| (rgb[k] + transmittance * f64::from(background[k])) as f32), opacity as f32, depth as f32)
     }
 
     /// Camera poses of a split.
@@ -165,6 +184,7 @@ impl ProceduralScene {
             background,
             ndc: None,
             warnings: Vec::new(),
+            to_source: SourceTransform::IDENTITY,
         }
     }
 }
@@ -184,6 +204,29 @@ mod tests {
         // A ray that misses shows the background.
         let (rgb, a) = scene.render_ray([0.0, 2.0, 3.0], [0.0, 0.0, -1.0], 1.0, 5.0, [0.3, 0.3, 0.3]);
         assert_eq!((rgb, a), ([0.3; 3], 0.0));
+    }
+
+    #[test]
+    fn expected_depth_of_a_slab_matches_numerical_integration() {
+        // Through the centre of one sphere, with an unnormalised direction: the chord is
+        // t ∈ [2.5, 3.5] / |d|; integrate T(t)·σ|d|·t by the midpoint rule as the oracle.
+        let s = Sphere { centre: [0.0; 3], radius: 0.5, density: 3.0, color: [1.0; 3] };
+        let scene = ProceduralScene { spheres: vec![s] };
+        let d = [0.0, 0.0, -2.0];
+        let (_, a, depth) = scene.trace_ray([0.0, 0.0, 3.0], d, 0.5, 5.0, [0.0; 3]);
+        let (k, t0, t1, n) = (3.0f64 * 2.0, 1.25f64, 1.75f64, 200_000);
+        let h = (t1 - t0) / n as f64;
+        let want: f64 = (0..n)
+            .map(|i| {
+                let t = t0 + (i as f64 + 0.5) * h;
+                (-k * (t - t0)).exp() * k * t * h
+            })
+            .sum();
+        assert!((f64::from(depth) - want).abs() < 1e-5, "{depth} vs {want}");
+        assert!((f64::from(a) - (1.0 - (-k * 0.5).exp())).abs() < 1e-6);
+        // Normalised by the opacity it lies inside the chord, nearer the front.
+        let mean = depth / a;
+        assert!(mean > 1.25 && mean < 1.5, "{mean}");
     }
 
     #[test]

@@ -123,6 +123,18 @@ impl NerfModel {
         self.config.clone()
     }
 
+    /// Densities at `points` `[n · 3]` from the fine field (the coarse one without it), no
+    /// gradients, in chunks of 16 384 points.
+    pub fn density_at(&self, points: &[f32], device: &Device) -> Vec<f32> {
+        let field = self.fine.as_ref().unwrap_or(&self.coarse).valid();
+        let mut out = Vec::with_capacity(points.len() / 3);
+        for chunk in points.chunks(3 << 14) {
+            let x = Tensor::<2>::from_data(TensorData::new(chunk.to_vec(), [chunk.len() / 3, 3]), device);
+            out.extend(field.density(x).into_data().convert::<f32>().iter::<f32>());
+        }
+        out
+    }
+
     fn render_pass(
         &self,
         field: &NerfField,
