@@ -153,3 +153,73 @@ fn exports_of_the_procedural_scene_are_already_in_its_frame() {
     assert_eq!(w.apply([0.25, -0.5, 0.75]), [0.25, -0.5, 0.75]);
     assert!(!w.flips_at([0.0; 3]));
 }
+
+/// A ball given in fern's own (file) coordinates, seen by the model in NDC: densities are
+/// looked up through the same map the export writes with.
+struct BallInFileFrame {
+    to_world: ToWorld,
+    centre: [f32; 3],
+    radius: f32,
+}
+
+impl FieldProbe for BallInFileFrame {
+    fn density(&self, points: &[f32]) -> Vec<f32> {
+        points
+            .chunks_exact(3)
+            .map(|q| {
+                let p = self.to_world.apply([q[0], q[1], q[2]]);
+                let d = [p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]];
+                if dot(d, d) < self.radius * self.radius { 10.0 } else { 0.0 }
+            })
+            .collect()
+    }
+
+    fn render(&self, _rays: &nerf_data::RayBatchCpu) -> nerf_core::export::RenderedRays {
+        unreachable!("the mesh is exported without colours")
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn a_forward_facing_mesh_comes_out_in_the_capture_frame_and_outward() {
+    // fern in NDC: the lattice lives in NDC between the scene's depth bounds, the vertices are
+    // mapped through NDC⁻¹ and LLFF's rescale and recentring (undone), and NDC's reversal of
+    // orientation is undone by rewinding. A ball 3 (rescaled) units in front of the average
+    // camera, stated in the file's frame, must come out there, closed and outward.
+    let root = nerf_tests::shared_data("a_forward_facing_mesh_comes_out_in_the_capture_frame", "nerf_llff_data/fern");
+    let train =
+        nerf_data::formats::llff::load_llff(&root, Split::Train, &nerf_data::DataSection::default()).expect("fern");
+    let to_world = ToWorld::of(&train);
+    assert!(train.ndc.is_some() && to_world.flips_at([0.0, 0.0, 0.0]));
+    let scale = train.to_source.scale;
+    let centre = train.to_source.apply([0.0, 0.0, -3.0]);
+    let radius = 0.6 * scale;
+    let ball = BallInFileFrame { to_world, centre, radius };
+    let ndc = train.ndc.expect("ndc");
+    let z = |depth: f32| ndc.from_world([0.0, 0.0, -depth])[2];
+    let mesh_box = Aabb { min: [-0.5, -0.5, z(2.0)], max: [0.5, 0.5, z(4.5)] };
+    let (mut mesh, _) = mesh_field(&ball, mesh_box, 5.0, &OPTIONS).expect("mesh");
+    assert_eq!(mesh.open_and_nonmanifold_edges(), (0, 0));
+    // Outward in NDC; the map to the world reverses orientation, which `mesh` undoes.
+    assert!(mesh.volume() > 0.0);
+    ball.to_world.mesh(&mut mesh);
+    let want = 4.0 / 3.0 * std::f64::consts::PI * f64::from(radius).powi(3);
+    let got = mesh.volume();
+    assert!((got - want).abs() / want < 0.05, "volume {got} vs {want}");
+    let off: Vec<f32> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            let d = [v[0] - centre[0], v[1] - centre[1], v[2] - centre[2]];
+            (dot(d, d).sqrt() - radius).abs() / radius
+        })
+        .collect();
+    let mean = off.iter().sum::<f32>() / off.len() as f32;
+    // Measured: volume 1872.8 against 1870.4, mean radial error 1.8 % of the radius (a step
+    // density puts vertices mid-edge, and an NDC cell is 0.07 rescaled units deep there).
+    assert!(mean < 0.03, "mean radial error {mean} of the radius");
+    // The recomputed normals point out of the ball in the file's frame.
+    for (v, n) in mesh.vertices.iter().zip(&mesh.normals).step_by(53) {
+        assert!(dot([v[0] - centre[0], v[1] - centre[1], v[2] - centre[2]], *n) > 0.0);
+    }
+}
