@@ -149,7 +149,8 @@ fn read_points(path: &Path) -> Vec<[f64; 3]> {
 fn plyfile_reads_the_mesh_and_the_points_as_written() {
     let dir = scratch("plyfile");
     let (ply, obj, pc) = (dir.join("m.ply"), dir.join("m.obj"), dir.join("p.ply"));
-    let same = ["--threshold", "4", "--resolution", "48", "--points", "500"];
+    // Smoothed (Taubin moves vertices, never the connectivity): still closed, as both writers say.
+    let same = ["--threshold", "4", "--resolution", "48", "--points", "500", "--smooth", "3"];
     for out in [["--mesh", s(&ply)], ["--mesh", s(&obj)]] {
         let mut cmd = vec!["export", "--run", s(ngp_run())];
         cmd.extend(out);
