@@ -157,7 +157,7 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
         to_world.mesh(&mut mesh);
         let comment = format!("{comment}\nthreshold {threshold} ({how}); lattice {}", report.lattice.replace('×', "x"));
         match format {
-            MeshFormat::Ply => write(path, &mesh_ply(&mesh, &comment))?,
+            MeshFormat::Ply => write(path, &mesh_ply(&mesh, &comment)?)?,
             MeshFormat::Obj => write(path, mesh_obj(&mesh, &comment).as_bytes())?,
         }
         let (open, nonmanifold) = mesh.open_and_nonmanifold_edges();
@@ -192,13 +192,8 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
             return Err(ExportError::NoOpaquePixels { tried: cloud.rendered, min_opacity: args.min_opacity }.into());
         }
         to_world.points(&mut cloud);
-        write(
-            path,
-            &points_ply(
-                &cloud,
-                &format!("{comment}\nexpected depth of training pixels of opacity >= {}", args.min_opacity),
-            ),
-        )?;
+        let note = format!("{comment}\nexpected depth of training pixels of opacity >= {}", args.min_opacity);
+        write(path, &points_ply(&cloud, &note)?)?;
         println!(
             "export: point cloud of {} points from {} training pixels rendered (opacity ≥ {}); {:.1} s -> {}",
             cloud.points.len(),

@@ -23,4 +23,6 @@ pub enum ExportError {
          {threshold} crosses no surface: give a --threshold inside that range"
     )]
     NoSurface { threshold: f32, smallest: f32, largest: f32, cells: String },
+    #[error("cannot write the PLY file: {0}")]
+    Ply(String),
 }

@@ -7,6 +7,7 @@
 use serde::Serialize;
 use serde_ply::{SerializeOptions, to_bytes};
 
+use crate::export::error::ExportError;
 use crate::export::mesh::Mesh;
 use crate::export::point_cloud::PointCloud;
 
@@ -76,13 +77,12 @@ fn options(comment: &str) -> SerializeOptions {
     SerializeOptions::binary_le().with_comments(comment.lines().map(ascii).collect())
 }
 
-fn bytes<V: Serialize>(vertex: Vec<V>, face: Option<Vec<Face>>, comment: &str) -> Vec<u8> {
-    // Every value is a plain number or a list of them: serialising cannot fail.
-    to_bytes(&File { vertex, face }, options(comment)).unwrap_or_default()
+fn bytes<V: Serialize>(vertex: Vec<V>, face: Option<Vec<Face>>, comment: &str) -> Result<Vec<u8>, ExportError> {
+    to_bytes(&File { vertex, face }, options(comment)).map_err(|e| ExportError::Ply(e.to_string()))
 }
 
 /// `mesh` as a binary PLY file; `comment` lines go in the header.
-pub fn mesh_ply(mesh: &Mesh, comment: &str) -> Vec<u8> {
+pub fn mesh_ply(mesh: &Mesh, comment: &str) -> Result<Vec<u8>, ExportError> {
     let n = mesh.vertices.len();
     let (normals, colors) = (mesh.normals.len() == n && n > 0, mesh.colors.len() == n && n > 0);
     let faces = Some(mesh.triangles.iter().map(|t| Face { vertex_indices: t.map(|i| i as i32).to_vec() }).collect());
@@ -120,7 +120,7 @@ pub fn mesh_ply(mesh: &Mesh, comment: &str) -> Vec<u8> {
 }
 
 /// `cloud` as a binary PLY file of coloured vertices.
-pub fn points_ply(cloud: &PointCloud, comment: &str) -> Vec<u8> {
+pub fn points_ply(cloud: &PointCloud, comment: &str) -> Result<Vec<u8>, ExportError> {
     let vertex = cloud
         .points
         .iter()
@@ -145,8 +145,12 @@ mod tests {
             normals: Vec::new(),
             colors: vec![[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.5]],
         };
-        let bytes = mesh_ply(&mesh, "made by a test");
-        assert!(mesh_ply(&mesh, "σ ≥ 1").starts_with(b"ply\nformat binary_little_endian 1.0\ncomment ? ? 1\n"));
+        let bytes = mesh_ply(&mesh, "made by a test").expect("ply");
+        assert!(
+            mesh_ply(&mesh, "σ ≥ 1")
+                .expect("ply")
+                .starts_with(b"ply\nformat binary_little_endian 1.0\ncomment ? ? 1\n")
+        );
         let text = String::from_utf8_lossy(&bytes);
         let end = text.find("end_header\n").expect("header") + "end_header\n".len();
         assert!(text.starts_with("ply\nformat binary_little_endian 1.0\ncomment made by a test\n"));
