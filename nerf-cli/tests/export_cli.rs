@@ -7,15 +7,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use common::{assert_one_line_error, cli, ok};
+use common::{assert_one_line_error, cli, ok, s};
 use nerf_data::ProceduralScene;
 
 fn scratch(name: &str) -> PathBuf {
     common::scratch("export", name)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
 }
 
 /// quickstart-ngp, shorter: one fit shared by the tests of this file.

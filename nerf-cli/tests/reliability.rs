@@ -7,14 +7,10 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use common::{assert_one_line_error, blender_copy, cli, configs, ok};
+use common::{assert_one_line_error, blender_copy, cli, configs, ok, s};
 
 fn scratch(name: &str) -> PathBuf {
     common::scratch("reliability", name)
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf8 path")
 }
 
 /// A tiny NeRF on the procedural scene: seconds per run.

@@ -18,6 +18,11 @@ pub fn cli(args: &[&str]) -> Output {
         .expect("nerf-cli runs")
 }
 
+/// A path as a command-line argument (test paths are UTF-8).
+pub fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
 /// The repository's `configs/` folder.
 pub fn configs() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs")

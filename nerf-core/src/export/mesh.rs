@@ -91,22 +91,23 @@ impl Mesh {
     }
 }
 
+/// The unit cube [0, 1]³ as 12 outward-wound triangles (for tests).
+#[cfg(test)]
+pub(crate) fn unit_cube() -> Mesh {
+    let vertices = (0..8).map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]).collect();
+    // Faces as quads (counter-clockwise from outside), split in two.
+    let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
+    let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
+    Mesh { vertices, triangles, ..Mesh::default() }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The unit cube [0, 1]³ as 12 outward-wound triangles.
-    fn cube() -> Mesh {
-        let vertices = (0..8).map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]).collect();
-        // Faces as quads (counter-clockwise from outside), split in two.
-        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-        let triangles = quads.iter().flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-        Mesh { vertices, triangles, ..Mesh::default() }
-    }
-
     #[test]
     fn the_unit_cube_has_volume_one_area_six_and_no_open_edge() {
-        let mut m = cube();
+        let mut m = unit_cube();
         assert!((m.volume() - 1.0).abs() < 1e-12);
         assert!((m.area() - 6.0).abs() < 1e-12);
         assert_eq!(m.open_and_nonmanifold_edges(), (0, 0));

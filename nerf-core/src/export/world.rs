@@ -74,6 +74,7 @@ impl ToWorld {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::export::mesh::unit_cube;
 
     #[test]
     fn ndc_flips_orientation_and_a_similarity_does_not() {
@@ -90,16 +91,10 @@ mod tests {
         };
         assert!(!rigid.flips_at([0.1, 0.2, 0.3]));
         // A unit cube keeps volume · scale³ and stays outward-wound through either map.
-        let cube = || {
-            let vertices = (0..8).map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32]).collect();
-            let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
-            let triangles = quads.iter().flat_map(|q: &[u32; 4]| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]).collect();
-            Mesh { vertices, triangles, ..Mesh::default() }
-        };
-        let mut m = cube();
+        let mut m = unit_cube();
         rigid.mesh(&mut m);
         assert!((m.volume() - 2.5f64.powi(3)).abs() < 1e-4, "{}", m.volume());
-        let mut small = cube();
+        let mut small = unit_cube();
         small.vertices.iter_mut().for_each(|v| *v = v.map(|x| x * 0.1 - 0.05));
         with_ndc.mesh(&mut small);
         assert!(small.volume() > 0.0, "{}", small.volume());
