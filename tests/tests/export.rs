@@ -90,7 +90,7 @@ fn auto_threshold_is_half_a_solid_density_and_its_mesh_keeps_the_volume() {
     let cloud = point_cloud(&scene, &train, PointCloudOptions { count: 512, min_opacity: 0.9, seed: 1 });
     assert_eq!(cloud.points.len(), 512);
     // Every expected-depth point lies inside a sphere, where σ = 30: the median is 30.
-    let threshold = auto_threshold(&scene, &cloud).expect("points");
+    let threshold = auto_threshold(&scene, &cloud.points).expect("points");
     assert_eq!(threshold, 15.0);
     let (mesh, _) = mesh_field(&scene, Aabb::cube(1.0), threshold, &OPTIONS).expect("mesh");
     let want: f64 = scene.spheres.iter().map(|s| 4.0 / 3.0 * std::f64::consts::PI * f64::from(s.radius).powi(3)).sum();
@@ -133,7 +133,7 @@ fn point_clouds_lie_on_the_spheres_within_the_depth_light_reaches() {
     let cloud = point_cloud(&faint, &train, PointCloudOptions { count: 100, min_opacity: 0.9, seed: 0 });
     assert!(cloud.points.is_empty());
     assert_eq!(cloud.rendered, 4 * 16 * 16, "every pixel was tried");
-    assert!(auto_threshold(&faint, &cloud).is_none());
+    assert!(auto_threshold(&faint, &cloud.points).is_none());
 }
 
 #[test]

@@ -130,19 +130,34 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
         config.data.kind
     );
     let cloud_options = |count| PointCloudOptions { count, min_opacity: args.min_opacity, seed: args.seed };
+    // The point cloud (in the model's coordinates until written), rendered once: pixels are
+    // visited in the same seeded order for any count, so its first points are also the ones
+    // `--threshold auto` reads.
+    let cloud = args.pointcloud.as_ref().map(|_| {
+        let t0 = Instant::now();
+        (point_cloud(&probe, &train, cloud_options(args.points)), t0.elapsed().as_secs_f64())
+    });
     if let (Some(path), Some(format)) = (&args.mesh, format) {
         let t0 = Instant::now();
         let (threshold, how) = match args.threshold {
             Threshold::Value(v) => (v, "given".to_string()),
             Threshold::Auto => {
-                let cloud = point_cloud(&probe, &train, cloud_options(AUTO_THRESHOLD_POINTS));
-                let value = auto_threshold(&probe, &cloud)
-                    .ok_or(ExportError::NoOpaquePixels { tried: cloud.rendered, min_opacity: args.min_opacity })?;
+                let own;
+                let sample = match &cloud {
+                    Some((c, _)) if args.points >= AUTO_THRESHOLD_POINTS => c,
+                    _ => {
+                        own = point_cloud(&probe, &train, cloud_options(AUTO_THRESHOLD_POINTS));
+                        &own
+                    }
+                };
+                let points = &sample.points[..sample.points.len().min(AUTO_THRESHOLD_POINTS)];
+                let value = auto_threshold(&probe, points)
+                    .ok_or(ExportError::NoOpaquePixels { tried: sample.rendered, min_opacity: args.min_opacity })?;
                 (
                     value,
                     format!(
                         "auto: half the median density at {} expected-depth points of training pixels",
-                        cloud.points.len()
+                        points.len()
                     ),
                 )
             }
@@ -185,9 +200,7 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
             println!("export: {} vertices saw no colour along their normal and are grey", report.unseen);
         }
     }
-    if let Some(path) = &args.pointcloud {
-        let t0 = Instant::now();
-        let mut cloud = point_cloud(&probe, &train, cloud_options(args.points));
+    if let (Some(path), Some((mut cloud, seconds))) = (&args.pointcloud, cloud) {
         if cloud.points.is_empty() {
             return Err(ExportError::NoOpaquePixels { tried: cloud.rendered, min_opacity: args.min_opacity }.into());
         }
@@ -199,7 +212,7 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
             cloud.points.len(),
             cloud.rendered,
             args.min_opacity,
-            t0.elapsed().as_secs_f64(),
+            seconds,
             path.display()
         );
     }

@@ -12,12 +12,11 @@
 //! σ 8, 20 and 40 make a median of 20, whose half leaves out the σ 8 sphere): give
 //! `--threshold` there.
 
-use crate::export::point_cloud::PointCloud;
 use crate::export::probe::FieldProbe;
 
-/// Half the median density at `cloud`'s points (`None` for an empty cloud).
-pub fn auto_threshold(probe: &dyn FieldProbe, cloud: &PointCloud) -> Option<f32> {
-    let flat: Vec<f32> = cloud.points.iter().flatten().copied().collect();
+/// Half the median density at `points`, a point cloud's (`None` for no points).
+pub fn auto_threshold(probe: &dyn FieldProbe, points: &[[f32; 3]]) -> Option<f32> {
+    let flat: Vec<f32> = points.iter().flatten().copied().collect();
     let mut sigma: Vec<f32> = probe.density(&flat).into_iter().filter(|s| s.is_finite()).collect();
     if sigma.is_empty() {
         return None;
