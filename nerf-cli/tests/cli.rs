@@ -3,9 +3,10 @@
 
 mod common;
 
+use std::path::Path;
 use std::process::Output;
 
-use common::{assert_one_line_error, cli, configs};
+use common::{assert_one_line_error, cli, configs, ok, read_summary, s};
 
 use nerf_cli::run::image_checkpoint::load_checkpoint_model;
 use nerf_cli::run::summary::Summary;
@@ -194,5 +195,91 @@ fn inspect_prints_the_scene_and_draws_its_cameras() {
     assert_one_line_error(&out, "no-such-scene");
     let out = cli(&["inspect", "--data", dir.to_str().expect("utf8")]);
     assert_one_line_error(&out, "not a scene folder");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A tiny COLMAP capture in the text format: 8 cameras of 24×16 on a ring looking at
+/// (0.5, 0, 0), and 40 sparse points around it, under `dir/sparse/0` and `dir/images`.
+fn tiny_colmap(dir: &Path) {
+    use nerf_data::formats::colmap::model::{CameraModel, ColmapCamera, ColmapImage, ColmapModel, ColmapPoint};
+    use nerf_data::formats::colmap::{model::matrix_to_quaternion, write_model};
+    let mut model = ColmapModel::default();
+    let pinhole = CameraModel::from_name("PINHOLE").expect("model");
+    model
+        .cameras
+        .insert(1, ColmapCamera { id: 1, model: pinhole, width: 24, height: 16, params: vec![20.0, 20.0, 12.0, 8.0] });
+    std::fs::create_dir_all(dir.join("images")).expect("images");
+    let target = [0.5f32, 0.0, 0.0];
+    for k in 0..8u32 {
+        let a = k as f32 * std::f32::consts::TAU / 8.0;
+        let eye = [target[0] + 3.0 * a.cos(), 3.0 * a.sin(), 1.0];
+        let c2w = nerf_data::look_at(eye, target, [0.0, 0.0, 1.0]);
+        // OpenGL camera-to-world → COLMAP world-to-camera in OpenCV axes.
+        let r_cv = [0, 1, 2].map(|i| [c2w[i][0], -c2w[i][1], -c2w[i][2]].map(f64::from));
+        let r = [0, 1, 2].map(|i| [0, 1, 2].map(|j| r_cv[j][i]));
+        let tvec = [0, 1, 2].map(|i| -(0..3).map(|j| r[i][j] * f64::from(eye[j])).sum::<f64>());
+        let name = format!("view_{k}.png");
+        let shade = (40 + 25 * k) as u8;
+        image::RgbImage::from_pixel(24, 16, image::Rgb([shade, 100, 200 - shade]))
+            .save(dir.join("images").join(&name))
+            .expect("png");
+        model.images.push(ColmapImage {
+            id: k + 1,
+            qvec: matrix_to_quaternion(r),
+            tvec,
+            camera_id: 1,
+            name,
+            points2d: Vec::new(),
+        });
+    }
+    let mut rng = nerf_data::Rng::new(3, 0);
+    for id in 1..=40u64 {
+        let xyz = [0.5 + rng.uniform() - 0.5, rng.uniform() - 0.5, rng.uniform() - 0.5];
+        model.points.push(ColmapPoint { id, xyz, rgb: [9, 9, 9], error: 1.0, track: Vec::new() });
+    }
+    write_model(&model, &dir.join("sparse/0"), false).expect("write the model");
+}
+
+#[test]
+fn a_colmap_capture_is_inspected_with_its_framing_and_fitted_from_the_preset() {
+    let dir = scratch("colmap");
+    let capture = dir.join("capture");
+    tiny_colmap(&capture);
+    let png = dir.join("cams.png");
+    let out = cli(&["inspect", "--data", s(&capture), "--out", s(&png)]);
+    let stdout = ok(&out);
+    assert!(stdout.contains(": colmap") && stdout.contains("train    7 frames  24x16"), "{stdout}");
+    assert!(stdout.contains("the origin is (0.500, 0.000, 0.000) in the file's frame"), "{stdout}");
+    assert!(stdout.contains("40 sparse points, 40 inside the scene box"), "{stdout}");
+    let img = nerf_data::ImageData::load(&png).expect("png written").to_rgb8();
+    assert!(img.chunks(3).any(|p| p == [170, 120, 70]), "the sparse points are drawn");
+
+    let preset = configs().join("colmap-fast.toml");
+    let out = cli(&["fit", "--config", s(&preset), "--out", s(&dir.join("run0"))]);
+    assert_one_line_error(&out, "needs data.path");
+    let run = dir.join("run");
+    let path = format!("data.path={:?}", s(&capture));
+    let sets = [&path, "train.steps=4", "train.max_seconds=0", "train.batch_size=128", "model.ngp.max_log2_table=12"];
+    let mut args = vec!["fit", "--config", s(&preset), "--out", s(&run)];
+    for set in sets {
+        args.extend(["--set", set]);
+    }
+    ok(&cli(&args));
+    let summary = read_summary(&run);
+    assert_eq!(summary.steps, 4);
+
+    // NeRF in the Wild on the capture: a latent per training image, the left-half protocol.
+    let wild = dir.join("wild");
+    let wild_preset = configs().join("lego-wild.toml");
+    let mut args = vec!["fit", "--config", s(&wild_preset), "--out", s(&wild)];
+    for set in sets.iter().copied().chain(["data.kind=\"colmap\"", "model.nerfw.transient_warmup=0"]) {
+        args.extend(["--set", set]);
+    }
+    ok(&cli(&args));
+    let report = dir.join("eval.json");
+    ok(&cli(&["eval", "--run", s(&wild), "--appearance", "left-half", "--out", s(&report)]));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).expect("eval")).expect("json");
+    assert_eq!(json["appearance"], "left-half", "{json}");
+    assert!(json["psnr"].as_f64().is_some_and(f64::is_finite), "{json}");
     std::fs::remove_dir_all(&dir).ok();
 }

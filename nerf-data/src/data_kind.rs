@@ -15,6 +15,8 @@ pub enum DataKind {
     InstantNgp,
     /// LLFF: `poses_bounds.npy` and `images_N/`.
     Llff,
+    /// A COLMAP sparse model (binary or text) and its image folder.
+    Colmap,
     /// The embedded scene of three spheres (no files).
     Procedural,
 }

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::background::Background;
 use crate::data_kind::DataKind;
+use crate::formats::colmap::options::ColmapOptions;
 use crate::wild::WildOptions;
 
 /// `[data]`
@@ -25,7 +26,8 @@ pub struct DataSection {
     pub downscale: usize,
     /// Skip frames whose image file is missing (with a warning) instead of failing.
     pub skip_missing: bool,
-    /// instant-ngp and LLFF: frame `i` is held out (val/test) when `i % holdout_every == 0`.
+    /// instant-ngp, LLFF and COLMAP (images sorted by name): frame `i` is held out (val/test)
+    /// when `i % holdout_every == 0`.
     pub holdout_every: usize,
     /// LLFF: when > 0, the N cameras farthest from the mean camera centre are held out
     /// instead (views outside the training baseline: extrapolation).
@@ -40,6 +42,8 @@ pub struct DataSection {
     /// `[data.wild]`: a seeded "wild" transform of the training images (NeRF in the Wild
     /// experiments).
     pub wild: WildOptions,
+    /// `[data.colmap]`: the model and image folders of a COLMAP capture, and normalisation.
+    pub colmap: ColmapOptions,
 }
 
 impl Default for DataSection {
@@ -59,6 +63,7 @@ impl Default for DataSection {
             views: 24,
             val_views: 8,
             wild: WildOptions::default(),
+            colmap: ColmapOptions::default(),
         }
     }
 }

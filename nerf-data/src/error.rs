@@ -60,8 +60,15 @@ pub enum DataError {
     /// A `.npy` file has the wrong magic, header, dtype or shape.
     #[error("{path}: {message}")]
     Npy { path: PathBuf, message: String },
+    /// A COLMAP model file is malformed: `at` is the line of a text file or the byte offset in
+    /// a binary one.
+    #[error("{path}: {at}: {message}")]
+    Colmap { path: PathBuf, at: String, message: String },
     /// No known scene layout was found in a folder.
-    #[error("{path}: not a scene folder (expected transforms_train.json, transforms.json or poses_bounds.npy)")]
+    #[error(
+        "{path}: not a scene folder (expected transforms_train.json, transforms.json, poses_bounds.npy or a COLMAP \
+         model: sparse/0/cameras.bin or cameras.txt)"
+    )]
     UnknownLayout { path: PathBuf },
     /// Encoding an image for writing failed.
     #[error("cannot encode image {path}: {message}")]

@@ -6,7 +6,7 @@
 //! | module | what |
 //! |---|---|
 //! | `data_section`, `data_kind`, `background`, `wild` | the `[data]` and `[data.wild]` tables, read by every loader |
-//! | [`formats`] | one file per scene format (Blender, instant-ngp, LLFF, `.npy`) and [`formats::load_split`] |
+//! | [`formats`] | one file per scene format (Blender, instant-ngp, LLFF, COLMAP, `.npy`) and [`formats::load_split`] |
 //! | `procedural` | the embedded image and the three-sphere scene |
 //! | `camera`, `ray_sampler`, `scene` | cameras and rays, seeded ray batches, posed splits |
 //! | `image_data`, `byte_image`, `atomic_file` | float and 8-bit images, atomic writes |
@@ -37,6 +37,7 @@ pub use camera::{Camera, Distortion, IDENTITY_POSE, Rays, look_at, ndc_rays};
 pub use data_kind::DataKind;
 pub use data_section::{DataSection, Holdout};
 pub use error::DataError;
+pub use formats::colmap::options::ColmapOptions;
 pub use formats::llff::mean_pose;
 pub use formats::npy::{NpyArray, npy_bytes, parse_npy, read_npy};
 pub use formats::{detect_kind, load_scene, load_split, load_val_split};

@@ -132,6 +132,9 @@ pub struct SceneSplit {
     pub warnings: Vec<String>,
     /// From these world coordinates (before NDC) back to the file's own frame.
     pub to_source: SourceTransform,
+    /// Sparse points the capture came with (COLMAP's `points3D`), in world coordinates; empty
+    /// for the other formats. For pictures and diagnostics.
+    pub points: Vec<[f32; 3]>,
 }
 
 impl SceneSplit {

@@ -1,5 +1,6 @@
 //! Shared helpers for the cross-crate tests in `tests/tests/`.
 
+pub mod colmap_writer;
 mod support;
 
 pub use support::{repo_root, require_wgpu, shared_data, tensor_values};

@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use nerf_data::formats::blender::load_blender;
+use nerf_data::formats::colmap::{self, ModelFiles, read_model, write_model};
 use nerf_data::formats::instant_ngp::load_instant_ngp;
 use nerf_data::formats::llff::load_llff;
 use nerf_data::{BatchOptions, DataError, DataKind, DataSection, Rng, Split, detect_kind, npy_bytes};
@@ -297,9 +298,49 @@ fn llff_cameras_that_cannot_make_rays_are_refused_naming_the_image() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Property test over the parsers: mutated and truncated `transforms_train.json` and
-/// `poses_bounds.npy` bytes (fixed seed, 400 cases each, bounded time) give `Ok` or a typed
-/// error, never a panic.
+/// A small COLMAP model in both formats under `dir/colmap`, for the fuzz test.
+fn colmap_fuzz_model(dir: &Path) -> PathBuf {
+    use nerf_data::formats::colmap::model::{CameraModel, ColmapCamera, ColmapImage, ColmapModel, ColmapPoint};
+    let camera = |id: u32, name: &str, params: Vec<f64>| ColmapCamera {
+        id,
+        model: CameraModel::from_name(name).expect("model"),
+        width: 64,
+        height: 48,
+        params,
+    };
+    let mut model = ColmapModel::default();
+    model.cameras.insert(1, camera(1, "PINHOLE", vec![50.0, 50.0, 32.0, 24.0]));
+    model.cameras.insert(2, camera(2, "OPENCV", vec![50.0, 51.0, 32.0, 24.0, 0.1, -0.01, 0.001, 0.002]));
+    for id in 1..=3u32 {
+        model.images.push(ColmapImage {
+            id,
+            qvec: [1.0, 0.0, 0.1 * f64::from(id), 0.0],
+            tvec: [0.0, 0.0, 4.0],
+            camera_id: 1 + id % 2,
+            name: format!("im {id}.png"),
+            points2d: vec![([10.5, 20.25], 1), ([30.0, 5.0], -1), ([3.0, 4.0], 2)],
+        });
+    }
+    for id in 1..=2u64 {
+        model.points.push(ColmapPoint {
+            id,
+            xyz: [0.1, 0.2, 0.3],
+            rgb: [1, 2, 3],
+            error: 0.5,
+            track: vec![(1, 0), (2, 2)],
+        });
+    }
+    let out = dir.join("colmap");
+    write_model(&model, &out, true).expect("binary");
+    write_model(&model, &out, false).expect("text");
+    assert_eq!(read_model(&ModelFiles { dir: out.clone(), binary: true }).expect("binary"), model);
+    assert_eq!(read_model(&ModelFiles { dir: out.clone(), binary: false }).expect("text"), model);
+    out
+}
+
+/// Property test over the parsers: mutated and truncated `transforms_train.json`,
+/// `poses_bounds.npy` and COLMAP model bytes (binary and text; fixed seed, 400 cases each,
+/// bounded time) give `Ok` or a typed error, never a panic.
 #[test]
 fn parsers_never_panic_on_mutated_input() {
     let dir = scratch("fuzz");
@@ -311,6 +352,13 @@ fn parsers_never_panic_on_mutated_input() {
         ),
     );
     let json = std::fs::read(dir.join("transforms_train.json")).expect("json");
+    // A COLMAP model with two cameras, three images (keypoints) and two points, binary and text.
+    let colmap = colmap_fuzz_model(&dir);
+    let colmap_files: Vec<(PathBuf, Vec<u8>)> =
+        ["cameras.bin", "images.bin", "points3D.bin", "images.txt", "cameras.txt"]
+            .iter()
+            .map(|n| (colmap.join(n), std::fs::read(colmap.join(n)).expect("colmap file")))
+            .collect();
     let npy = npy_bytes(&[3, 17], &(0..51).map(f64::from).collect::<Vec<_>>());
     let mut rng = Rng::new(2026, 0);
     let mutate = |bytes: &[u8], rng: &mut Rng| -> Vec<u8> {
@@ -334,6 +382,7 @@ fn parsers_never_panic_on_mutated_input() {
     };
     let started = std::time::Instant::now();
     let (mut oks, mut errs) = (0, 0);
+    let (mut colmap_oks, mut colmap_errs) = (0, 0);
     for _ in 0..400 {
         std::fs::write(dir.join("transforms_train.json"), mutate(&json, &mut rng)).expect("write");
         let r = std::panic::catch_unwind(|| {
@@ -346,7 +395,24 @@ fn parsers_never_panic_on_mutated_input() {
         let bytes = mutate(&npy, &mut rng);
         let r = std::panic::catch_unwind(|| nerf_data::parse_npy(&bytes, Path::new("fuzz.npy")).map(|a| a.data.len()));
         assert!(r.is_ok(), "parse_npy panicked");
+        for (path, original) in &colmap_files {
+            let bytes = mutate(original, &mut rng);
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            let r = std::panic::catch_unwind(|| match name {
+                "cameras.bin" => colmap::binary::parse_cameras(&bytes, path).map(|v| v.len()),
+                "images.bin" => colmap::binary::parse_images(&bytes, path).map(|v| v.len()),
+                "points3D.bin" => colmap::binary::parse_points(&bytes, path).map(|v| v.len()),
+                "images.txt" => colmap::text::parse_images(&String::from_utf8_lossy(&bytes), path).map(|v| v.len()),
+                _ => colmap::text::parse_cameras(&String::from_utf8_lossy(&bytes), path).map(|v| v.len()),
+            });
+            match r {
+                Ok(Ok(_)) => colmap_oks += 1,
+                Ok(Err(_)) => colmap_errs += 1,
+                Err(_) => panic!("the COLMAP reader panicked on a mutated {name}"),
+            }
+        }
     }
+    assert!(colmap_oks > 0 && colmap_errs > 0, "COLMAP mutations: {colmap_oks} ok, {colmap_errs} err");
     assert!(oks > 0 && errs > 0, "mutations should both keep and break the file: {oks} ok, {errs} err");
     assert!(started.elapsed().as_secs() < 60);
     std::fs::remove_dir_all(&dir).ok();

@@ -1,5 +1,6 @@
 //! A picture of a scene's cameras: top (x–y) and side (x–z) views of the camera frusta, the
-//! scene box and the world origin. No text is drawn (the command prints the legend), so no
+//! scene box, the world origin and a capture's sparse points (COLMAP's `points3D`; points
+//! outside the cameras' and box's extent are clipped). No text is drawn (the command prints the legend), so no
 //! font is needed.
 
 use nerf_data::{Aabb, Camera, SceneSplit};
@@ -11,6 +12,7 @@ const PAD: f32 = 24.0;
 pub const SPLIT_COLORS: [[u8; 3]; 3] = [[31, 119, 180], [255, 127, 14], [44, 160, 44]];
 const BOX: [u8; 3] = [120, 120, 120];
 const AXES: [u8; 3] = [200, 200, 200];
+const POINTS: [u8; 3] = [170, 120, 70];
 
 struct Canvas {
     width: usize,
@@ -93,6 +95,10 @@ pub fn plot_cameras(splits: &[(&SceneSplit, [u8; 3])]) -> (usize, usize, Vec<u8>
         canvas.line((o.0 - 8.0, o.1), (o.0 + 8.0, o.1), AXES);
         canvas.line((o.0, o.1 - 8.0), (o.0, o.1 + 8.0), AXES);
         if let Some((s, _)) = splits.first() {
+            for p in &s.points {
+                let (x, y) = panel.map(*p);
+                canvas.put(x.round() as i64, y.round() as i64, POINTS);
+            }
             let c = box_corners(&s.scene_box);
             for a in 0..8 {
                 for k in 0..3 {

@@ -18,7 +18,7 @@ pub struct InspectArgs {
     /// A config whose [data] section names the scene.
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
-    /// A scene folder (Blender, instant-ngp or LLFF layout, detected).
+    /// A scene folder (Blender, instant-ngp, LLFF or COLMAP layout, detected).
     #[arg(long, value_name = "PATH")]
     pub data: Option<PathBuf>,
     /// Where to write the camera picture (default: inspect-<scene>.png).
@@ -74,6 +74,30 @@ fn describe(s: &SceneSplit) -> String {
     )
 }
 
+/// How the loaded world sits in the file's own frame, where the loader moved it (LLFF's
+/// recentring, a capture's normalisation), and the sparse points it came with.
+fn source_frame(s: &SceneSplit) -> Option<String> {
+    let t = &s.to_source;
+    let mut lines = Vec::new();
+    if *t != nerf_data::SourceTransform::IDENTITY {
+        // Values that print as ±0.000 print as 0.000.
+        let tidy = |v: f32| if v.abs() < 5e-4 { 0.0 } else { v };
+        let centre = t.apply([0.0; 3]).map(tidy);
+        let up = [0, 1, 2].map(|i| tidy(t.rotation[i][2]));
+        lines.push(format!(
+            "  normalised: the origin is ({:.3}, {:.3}, {:.3}) in the file's frame, +z is its ({:.3}, {:.3}, \
+             {:.3}), one unit is {:.4} of its units",
+            centre[0], centre[1], centre[2], up[0], up[1], up[2], t.scale
+        ));
+    }
+    if !s.points.is_empty() {
+        let inside =
+            s.points.iter().filter(|p| (0..3).all(|k| p[k] >= s.scene_box.min[k] && p[k] <= s.scene_box.max[k]));
+        lines.push(format!("  {} sparse points, {} inside the scene box", s.points.len(), inside.count()));
+    }
+    (!lines.is_empty()).then(|| lines.join("\n"))
+}
+
 fn human_bytes(b: usize) -> String {
     let b = b as f64;
     if b >= 1024.0 * 1024.0 { format!("{:.1} MiB", b / (1024.0 * 1024.0)) } else { format!("{:.1} KiB", b / 1024.0) }
@@ -122,6 +146,9 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
             "  scene box ({:.3}, {:.3}, {:.3}) .. ({:.3}, {:.3}, {:.3})",
             b.min[0], b.min[1], b.min[2], b.max[0], b.max[1], b.max[2]
         );
+        if let Some(line) = source_frame(s) {
+            println!("{line}");
+        }
         if let Some(line) = config.as_ref().filter(|c| c.model.kind.is_scene()).and_then(|c| model_sizes(c, s)) {
             println!("{line}");
         }
@@ -148,9 +175,10 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
     let pixels = pixels.iter().map(|&v| f32::from(v) / 255.0).collect();
     nerf_data::ImageData::new(w, h, pixels).save_png(&out)?;
     println!(
-        "cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box)",
+        "cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box{})",
         out.display(),
-        legend.join(", ")
+        legend.join(", "),
+        if splits.first().is_some_and(|s| !s.points.is_empty()) { "; brown dots: sparse points" } else { "" }
     );
     Ok(())
 }

@@ -113,6 +113,7 @@ pub fn load_blender(root: &Path, split: Split, options: &DataSection) -> Result<
         ndc: None,
         warnings,
         to_source: SourceTransform::IDENTITY,
+        points: Vec::new(),
     };
     scene.check()?;
     Ok(scene)

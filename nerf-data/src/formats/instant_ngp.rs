@@ -179,6 +179,7 @@ pub fn load_instant_ngp(path: &Path, split: Split, options: &DataSection) -> Res
         ndc: None,
         warnings,
         to_source: SourceTransform::IDENTITY,
+        points: Vec::new(),
     };
     scene.check()?;
     Ok(scene)

@@ -230,6 +230,7 @@ pub fn load_llff(root: &Path, split: Split, options: &DataSection) -> Result<Sce
             translation: [0, 1, 2].map(|r| avg[r][3] as f32),
             scale: (1.0 / sc) as f32,
         },
+        points: Vec::new(),
     };
     scene.check()?;
     Ok(scene)

@@ -3,6 +3,7 @@
 //! path, [`detect_kind`] tells a folder's format from its layout.
 
 pub mod blender;
+pub mod colmap;
 pub mod instant_ngp;
 pub mod llff;
 pub mod npy;
@@ -34,7 +35,8 @@ pub(crate) fn read_frame_image(path: &Path, factor: usize) -> Result<ByteImage, 
 }
 
 /// Detects the layout of `path`: `transforms_train.json` (Blender), `transforms.json` or a
-/// `.json` file (instant-ngp), `poses_bounds.npy` (LLFF).
+/// `.json` file (instant-ngp), `poses_bounds.npy` (LLFF), a COLMAP model in `sparse/0`, `sparse`
+/// or the folder itself (COLMAP).
 pub fn detect_kind(path: &Path) -> Result<DataKind, DataError> {
     if path.is_file() && path.extension().is_some_and(|e| e == "json") {
         return Ok(DataKind::InstantNgp);
@@ -48,6 +50,8 @@ pub fn detect_kind(path: &Path) -> Result<DataKind, DataError> {
         Ok(DataKind::InstantNgp)
     } else if path.join("poses_bounds.npy").is_file() {
         Ok(DataKind::Llff)
+    } else if colmap::find_model(path, "").is_ok() {
+        Ok(DataKind::Colmap)
     } else {
         Err(DataError::UnknownLayout { path: path.to_path_buf() })
     }
@@ -60,6 +64,7 @@ pub fn load_scene(path: &Path, kind: DataKind, split: Split, data: &DataSection)
         DataKind::Blender => blender::load_blender(path, split, data),
         DataKind::InstantNgp => instant_ngp::load_instant_ngp(path, split, data),
         DataKind::Llff => llff::load_llff(path, split, data),
+        DataKind::Colmap => colmap::load_colmap(path, split, data),
         DataKind::Procedural => {
             let views = if split == Split::Train { data.views } else { data.val_views };
             Ok(ProceduralScene::default().split(split, views, data.image_size, data.background_color()))

@@ -185,6 +185,7 @@ impl ProceduralScene {
             ndc: None,
             warnings: Vec::new(),
             to_source: SourceTransform::IDENTITY,
+            points: Vec::new(),
         }
     }
 }
