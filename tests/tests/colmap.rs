@@ -306,7 +306,12 @@ fn broken_models_are_named_errors() {
         Ok::<_, nerf_data::DataError>(train.frames.len() + load_split(&data(root), Split::Val)?.frames.len())
     };
     type Change = fn(&Path);
-    let cases: [(&str, Change, &[&str]); 7] = [
+    let cases: [(&str, Change, &[&str]); 8] = [
+        (
+            "zero focal length",
+            |d| std::fs::write(d.join("cameras.txt"), "1 PINHOLE 64 48 0 50 32 24\n").expect("w"),
+            &["camera 1 (PINHOLE 64x48", "positive focal lengths"],
+        ),
         ("missing image", |d| std::fs::remove_file(d.join("images/b.png")).expect("rm"), &["b.png (image id 2)"]),
         (
             "fisheye camera",

@@ -206,10 +206,14 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                 ),
             });
         }
-        if c.width == 0 || c.height == 0 {
+        let focal = intrinsics(c).map(|(fx, fy, ..)| (fx, fy));
+        if c.width == 0 || c.height == 0 || focal.is_none_or(|(fx, fy)| !(fx > 0.0 && fy > 0.0)) {
             return Err(DataError::BadKey {
                 path: cameras_file.clone(),
-                message: format!("camera {} is {}x{}", c.id, c.width, c.height),
+                message: format!(
+                    "camera {} ({} {}x{}, parameters {:?}) needs a size and positive focal lengths",
+                    c.id, c.model.name, c.width, c.height, c.params
+                ),
             });
         }
     }
