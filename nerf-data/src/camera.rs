@@ -153,6 +153,30 @@ pub fn look_at(eye: [f32; 3], target: [f32; 3], up: [f32; 3]) -> [[f32; 4]; 3] {
 pub const IDENTITY_POSE: [[f32; 4]; 3] = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]];
 
 impl Camera {
+    /// A camera for a `width × height` image whose file gives the intrinsics `[fx, fy, cx, cy]`
+    /// for an image `scale = (width/w_file, height/h_file)` times smaller or larger (a
+    /// downscaled copy): each is scaled along its own axis.
+    pub fn scaled(
+        intrinsics: [f64; 4],
+        scale: (f64, f64),
+        (width, height): (usize, usize),
+        c2w: [[f32; 4]; 3],
+        distortion: Option<Distortion>,
+    ) -> Self {
+        let [fx, fy, cx, cy] = intrinsics;
+        let (sx, sy) = scale;
+        Self {
+            fx: (fx * sx) as f32,
+            fy: (fy * sy) as f32,
+            cx: (cx * sx) as f32,
+            cy: (cy * sy) as f32,
+            width,
+            height,
+            c2w,
+            distortion,
+        }
+    }
+
     /// A camera with horizontal field of view `fov_x` (radians), square pixels, centred
     /// principal point (`cx = width/2`, `cy = height/2`).
     pub fn from_fov(width: usize, height: usize, fov_x: f32, c2w: [[f32; 4]; 3]) -> Self {

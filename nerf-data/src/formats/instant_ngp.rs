@@ -111,16 +111,7 @@ fn camera_for(
         p1: k.p1.unwrap_or(0.0) as f32,
         p2: k.p2.unwrap_or(0.0) as f32,
     });
-    Ok(Camera {
-        fx: (fl_x * sx) as f32,
-        fy: (fl_y * sy) as f32,
-        cx: (cx * sx) as f32,
-        cy: (cy * sy) as f32,
-        width: image.width,
-        height: image.height,
-        c2w,
-        distortion,
-    })
+    Ok(Camera::scaled([fl_x, fl_y, cx, cy], (sx, sy), (image.width, image.height), c2w, distortion))
 }
 
 /// Loads one split of an instant-ngp scene (`path` is the folder or its `transforms.json`).

@@ -285,16 +285,7 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
         }
         let (fx, fy, cx, cy, distortion) = intrinsics(c).unwrap_or((0.0, 0.0, 0.0, 0.0, None));
         let c2w = world.pose(&cv_poses[i]);
-        let camera = Camera {
-            fx: (fx * sx) as f32,
-            fy: (fy * sy) as f32,
-            cx: (cx * sx) as f32,
-            cy: (cy * sy) as f32,
-            width: image.width,
-            height: image.height,
-            c2w,
-            distortion,
-        };
+        let camera = Camera::scaled([fx, fy, cx, cy], (sx, sy), (image.width, image.height), c2w, distortion);
         // Depths along the axis of the box's near and far faces, in world units.
         let centre = axes[i].centre;
         let d = length(sub(framing.centre, centre));
