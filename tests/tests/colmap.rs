@@ -45,12 +45,17 @@ fn unit(v: [f32; 3]) -> [f32; 3] {
     v.map(|x| x / n)
 }
 
+/// The COLMAP image name of a Blender frame (`./train/r_0` → `train/r_0.png`).
+fn colmap_name(blender: &str) -> String {
+    format!("{}.png", blender.trim_start_matches("./"))
+}
+
 /// The Blender scene's frames as `(COLMAP image name, camera)`, train then val.
 fn lego_frames(root: &Path) -> Vec<(String, Camera)> {
     let mut out = Vec::new();
     for split in [Split::Train, Split::Val] {
         for f in load_blender(root, split, &DataSection::default()).expect("lego").frames {
-            out.push((format!("{}.png", f.name.trim_start_matches("./")), f.camera));
+            out.push((colmap_name(&f.name), f.camera));
         }
     }
     out
@@ -202,11 +207,7 @@ fn points_reproject_into_their_recorded_keypoints() {
     hand_model(&dir, (64, 48));
     let model = read_model(&find_model(&dir, "").expect("model")).expect("read");
     for normalize in [false, true] {
-        let data = DataSection {
-            holdout_every: 1000,
-            colmap: ColmapOptions { normalize, ..ColmapOptions::default() },
-            ..colmap_data(&dir, Path::new("images"), normalize)
-        };
+        let data = DataSection { holdout_every: 1000, ..colmap_data(&dir, Path::new("images"), normalize) };
         let scene = load_split(&data, Split::Train).expect("scene");
         let frames = both_splits(&data);
         assert_eq!(frames.len(), 2);
@@ -438,7 +439,7 @@ fn a_fit_of_lego_written_as_colmap_scores_as_the_blender_loader_does() {
         let mut s = all.clone();
         s.frames = names
             .iter()
-            .map(|f| all.frames.iter().find(|g| format!("{}.png", g.name.trim_start_matches("./")) == f.name).cloned())
+            .map(|f| all.frames.iter().find(|g| colmap_name(&g.name) == f.name).cloned())
             .collect::<Option<_>>()
             .expect("every COLMAP frame is a Blender frame");
         s

@@ -139,8 +139,18 @@ pub fn write_model(model: &ColmapModel, dir: &Path, binary: bool) -> Result<(), 
     if binary { binary::write_binary(model, dir) } else { text::write_text(model, dir) }
 }
 
-/// `(fx, fy, cx, cy, distortion)` of a supported camera, in the model's pixels.
-fn intrinsics(c: &ColmapCamera) -> Option<(f64, f64, f64, f64, Option<Distortion>)> {
+/// A supported camera's pinhole intrinsics and distortion, in the model's pixels.
+#[derive(Debug, Clone, Copy)]
+struct Pinhole {
+    fx: f64,
+    fy: f64,
+    cx: f64,
+    cy: f64,
+    distortion: Option<Distortion>,
+}
+
+/// The intrinsics of a supported camera model (`None` for the others).
+fn intrinsics(c: &ColmapCamera) -> Option<Pinhole> {
     let p = &c.params;
     let radial = |k1: f64, k2: f64, p1: f64, p2: f64| {
         [k1, k2, p1, p2].iter().any(|v| *v != 0.0).then_some(Distortion {
@@ -150,14 +160,15 @@ fn intrinsics(c: &ColmapCamera) -> Option<(f64, f64, f64, f64, Option<Distortion
             p2: p2 as f32,
         })
     };
-    Some(match c.model.name {
+    let (fx, fy, cx, cy, distortion) = match c.model.name {
         "SIMPLE_PINHOLE" => (p[0], p[0], p[1], p[2], None),
         "PINHOLE" => (p[0], p[1], p[2], p[3], None),
         "SIMPLE_RADIAL" => (p[0], p[0], p[1], p[2], radial(p[3], 0.0, 0.0, 0.0)),
         "RADIAL" => (p[0], p[0], p[1], p[2], radial(p[3], p[4], 0.0, 0.0)),
         "OPENCV" => (p[0], p[1], p[2], p[3], radial(p[4], p[5], p[6], p[7])),
         _ => return None,
-    })
+    };
+    Some(Pinhole { fx, fy, cx, cy, distortion })
 }
 
 /// The camera-to-world pose (rows of `[R | t]`, OpenCV axes) of a COLMAP image.
@@ -183,6 +194,8 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
     }
     let mut images: Vec<&ColmapImage> = model.images.iter().collect();
     images.sort_by(|a, b| a.name.cmp(&b.name));
+    // Each image's camera and its intrinsics, checked once.
+    let mut cameras: Vec<(&ColmapCamera, Pinhole)> = Vec::with_capacity(images.len());
     for im in &images {
         let Some(c) = model.cameras.get(&im.camera_id) else {
             return Err(DataError::BadKey {
@@ -206,15 +219,17 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                 ),
             });
         }
-        let focal = intrinsics(c).map(|(fx, fy, ..)| (fx, fy));
-        if c.width == 0 || c.height == 0 || focal.is_none_or(|(fx, fy)| !(fx > 0.0 && fy > 0.0)) {
-            return Err(DataError::BadKey {
-                path: cameras_file.clone(),
-                message: format!(
-                    "camera {} ({} {}x{}, parameters {:?}) needs a size and positive focal lengths",
-                    c.id, c.model.name, c.width, c.height, c.params
-                ),
-            });
+        match intrinsics(c) {
+            Some(k) if c.width > 0 && c.height > 0 && k.fx > 0.0 && k.fy > 0.0 => cameras.push((c, k)),
+            _ => {
+                return Err(DataError::BadKey {
+                    path: cameras_file.clone(),
+                    message: format!(
+                        "camera {} ({} {}x{}, parameters {:?}) needs a size and positive focal lengths",
+                        c.id, c.model.name, c.width, c.height, c.params
+                    ),
+                });
+            }
         }
     }
     let image_dir = path.join(&o.images);
@@ -226,22 +241,27 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
     // Framing from every registered image (all splits see the same world).
     let cv_poses: Vec<[[f64; 4]; 3]> = images.iter().map(|im| camera_to_world(im)).collect();
     let positions: HashMap<u64, [f64; 3]> = model.points.iter().map(|p| (p.id, p.xyz)).collect();
-    let depths_of = |im: &ColmapImage| -> Vec<f64> {
-        let r = quaternion_to_matrix(im.qvec);
-        im.points2d
-            .iter()
-            .filter_map(|(_, id)| u64::try_from(*id).ok().and_then(|id| positions.get(&id)))
-            .map(|x| dot(r[2], *x) + im.tvec[2])
-            .filter(|z| *z > 0.0)
-            .collect()
-    };
-    let axes: Vec<CameraAxes> = images
+    // Each image's sparse-point depths along its optical axis, sorted.
+    let depths: Vec<Vec<f64>> = images
+        .iter()
+        .map(|im| {
+            let r = quaternion_to_matrix(im.qvec);
+            let mut z: Vec<f64> = im
+                .points2d
+                .iter()
+                .filter_map(|(_, id)| u64::try_from(*id).ok().and_then(|id| positions.get(&id)))
+                .map(|x| dot(r[2], *x) + im.tvec[2])
+                .filter(|z| *z > 0.0)
+                .collect();
+            z.sort_by(f64::total_cmp);
+            z
+        })
+        .collect();
+    let axes: Vec<CameraAxes> = cameras
         .iter()
         .zip(&cv_poses)
-        .map(|(im, m)| {
-            let c = &model.cameras[&im.camera_id];
-            let (fx, fy, _, _, _) = intrinsics(c).unwrap_or((1.0, 1.0, 0.0, 0.0, None));
-            let tan = (c.width as f64 / (2.0 * fx)).max(c.height as f64 / (2.0 * fy));
+        .map(|((c, k), m)| {
+            let tan = (c.width as f64 / (2.0 * k.fx)).max(c.height as f64 / (2.0 * k.fy));
             CameraAxes {
                 centre: [m[0][3], m[1][3], m[2][3]],
                 forward: [m[0][2], m[1][2], m[2][2]],
@@ -250,7 +270,7 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
             }
         })
         .collect();
-    let all_depths: Vec<f64> = images.iter().flat_map(|im| depths_of(im)).collect();
+    let all_depths: Vec<f64> = depths.iter().flatten().copied().collect();
     let framing = frame_capture(&axes, &all_depths)
         .ok_or_else(|| DataError::BadKey { path: images_file.clone(), message: "no cameras to frame".into() })?;
     if !framing.converging && all_depths.is_empty() {
@@ -269,7 +289,7 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
         if (i % every == 0) == (split == Split::Train) || !present[i] {
             continue;
         }
-        let c = &model.cameras[&im.camera_id];
+        let (c, k) = &cameras[i];
         let file = &listed[i].1;
         let image = super::read_frame_image(file, options.downscale)?;
         let (sx, sy) = (image.width as f64 / c.width as f64, image.height as f64 / c.height as f64);
@@ -283,18 +303,16 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                 ),
             });
         }
-        let (fx, fy, cx, cy, distortion) = intrinsics(c).unwrap_or((0.0, 0.0, 0.0, 0.0, None));
         let c2w = world.pose(&cv_poses[i]);
-        let camera = Camera::scaled([fx, fy, cx, cy], (sx, sy), (image.width, image.height), c2w, distortion);
+        let camera = Camera::scaled([k.fx, k.fy, k.cx, k.cy], (sx, sy), (image.width, image.height), c2w, k.distortion);
         // Depths along the axis of the box's near and far faces, in world units.
         let centre = axes[i].centre;
         let d = length(sub(framing.centre, centre));
         let r = framing.radius * 3f64.sqrt();
         near = near.min((d - r).max(0.01 * d));
         far = far.max(d + r);
-        let mut z = depths_of(im);
+        let z = &depths[i];
         if !z.is_empty() {
-            z.sort_by(f64::total_cmp);
             let pick = |q: f64| z[((z.len() - 1) as f64 * q).round() as usize];
             pts_near = pts_near.min(0.9 * pick(0.001));
             pts_far = pts_far.max(1.1 * pick(0.999));
