@@ -307,7 +307,19 @@ fn broken_models_are_named_errors() {
         Ok::<_, nerf_data::DataError>(train.frames.len() + load_split(&data(root), Split::Val)?.frames.len())
     };
     type Change = fn(&Path);
-    let cases: [(&str, Change, &[&str]); 8] = [
+    let cases: [(&str, Change, &[&str]); 10] = [
+        (
+            "camera listed twice",
+            |d| {
+                std::fs::write(d.join("cameras.txt"), format!("{CAMERAS_TXT}1 PINHOLE 64 48 40 40 32 24\n")).expect("w")
+            },
+            &["cameras.txt", "camera 1 is listed twice"],
+        ),
+        (
+            "unknown model",
+            |d| std::fs::write(d.join("cameras.txt"), "1 PANORAMA 64 48 50\n").expect("w"),
+            &["cameras.txt: line 1", "unknown camera model `PANORAMA`"],
+        ),
         (
             "zero focal length",
             |d| std::fs::write(d.join("cameras.txt"), "1 PINHOLE 64 48 0 50 32 24\n").expect("w"),
