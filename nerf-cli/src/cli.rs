@@ -29,6 +29,9 @@ pub enum Command {
     Export(crate::commands::export::ExportArgs),
     /// Run a suite of configs under one time budget; chart PSNR against time and parameters.
     Bench(crate::commands::bench::BenchArgs),
+    /// Run a suite over seeds and hyperparameter grids; judge each run ok, collapsed, diverged
+    /// or stalled; chart failure rates (resumable; can emit a Slurm array job).
+    Sweep(crate::commands::sweep::SweepArgs),
     /// Write a "wild" copy of a Blender scene (per-image exposure, white balance, tone and
     /// occluders in the training images) for NeRF in the Wild experiments.
     Wild(crate::commands::wild::WildArgs),
@@ -85,6 +88,7 @@ where
         Command::Render(args) => crate::commands::render::render_command(&args),
         Command::Export(args) => crate::commands::export::export_command(&args),
         Command::Bench(args) => crate::commands::bench::bench_command(&args),
+        Command::Sweep(args) => crate::commands::sweep::sweep_command(&args),
         Command::Wild(args) => crate::commands::wild::wild_command(&args),
         Command::Stereo(args) => crate::commands::stereo::stereo_command(&args),
     };

@@ -6,6 +6,7 @@
 //! | [`cli`] | argument parsing and the one-line error report |
 //! | `commands` | one file per subcommand; commands do not call each other |
 //! | [`run`] | the run directory and what every command reads and writes in it |
+//! | [`sweep`] | seed and grid sweeps: plans, outcomes, results, Slurm |
 //! | `args` | argument value types shared by several commands |
 //! | `charts`, `progress`, `peak_memory` | pictures, the progress bar, peak memory |
 
@@ -18,6 +19,7 @@ pub mod malloc_tuning;
 mod peak_memory;
 mod progress;
 pub mod run;
+pub mod sweep;
 
 pub use cli::{Cli, Command, FitArgs, main_with_args};
 pub use commands::bench::{BenchPoint, Suite, SuiteRun, eval_times, load_suite};

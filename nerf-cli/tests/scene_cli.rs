@@ -390,6 +390,12 @@ fn the_divergence_guard_stops_and_keeps_the_last_good_checkpoint() {
     let info: SceneCheckpointInfo =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("typed");
     assert_eq!(info.step, step - 1, "the checkpoint is the last good step");
+    // The run says in a file that the guard stopped it (sweeps tell a divergence from a crash).
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("divergence.json")).expect("divergence.json"))
+            .expect("json");
+    assert_eq!(record["step"].as_u64(), Some(step as u64), "{record}");
+    assert!(record["reason"].as_str().is_some_and(|r| r.contains("not finite")), "{record}");
     let config = nerf_core::config::load_config(&run.join("config.toml"), &[]).expect("config").config;
     let device = nerf_cli::backend::device(config.backend);
     nerf_cli::run::scene_checkpoint::load_scene_model(&run, &device).expect("the last good checkpoint loads");

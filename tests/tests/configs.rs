@@ -13,8 +13,8 @@ fn every_file_in_configs_parses() {
         for entry in std::fs::read_dir(&d).expect("configs/ readable") {
             let path = entry.expect("entry").path();
             if path.is_dir() {
-                if path.file_name().is_some_and(|n| n == "bench") {
-                    continue; // bench suites, checked below
+                if path.file_name().is_some_and(|n| n == "bench" || n == "sweeps") {
+                    continue; // bench and sweep suites, checked below
                 }
                 stack.push(path);
             } else if path.extension().is_some_and(|e| e == "toml") {
@@ -225,6 +225,27 @@ fn every_bench_suite_parses_and_its_runs_resolve() {
         count += 1;
     }
     assert!(count >= 3, "expected the image, lego_100_cpu and fern_cpu suites");
+}
+
+#[test]
+fn every_sweep_suite_expands_into_runs_that_resolve() {
+    use nerf_cli::sweep::suite::{load_sweep_suite, plan};
+    let dir = repo_root().join("configs/sweeps");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(&dir).expect("configs/sweeps") {
+        let path = entry.expect("entry").path();
+        if path.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        let suite = load_sweep_suite(&path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        // Planning resolves every task's config with its grid values and seed.
+        let plan = plan(&suite, &path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+        let cells: usize = suite.runs.iter().map(|r| r.grid.values().map(Vec::len).product::<usize>()).sum();
+        assert!(plan.tasks.len() >= 8 * cells, "{}: at least 8 seeds per cell", path.display());
+        names.push(suite.name);
+    }
+    names.sort();
+    assert_eq!(names, ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_precrop", "ngp_lego_100", "wild_lego_100"]);
 }
 
 #[test]

@@ -20,7 +20,7 @@ pub struct Series {
     pub final_psnr: f64,
 }
 
-const COLORS: [RGBColor; 8] = [
+pub(crate) const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -31,16 +31,16 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
-fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     if lo.is_finite() { (lo, hi.max(lo + 1e-9)) } else { (0.0, 1.0) }
 }
 
-type LogXChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
+pub(crate) type LogXChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
 
 /// A white chart with a caption, log-scale x over `x` (widened by `pad`) and linear y over `y`
 /// (rounded out to whole dB), axes described.
-fn frame<'a, DB: DrawingBackend>(
+pub(crate) fn frame<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, Shift>,
     caption: String,
     x: (f64, f64),
@@ -60,14 +60,15 @@ fn frame<'a, DB: DrawingBackend>(
     Ok(chart)
 }
 
-/// Draws the legend in the lower right and presents the drawing.
-fn finish<'a, DB: DrawingBackend + 'a>(
+/// Draws the legend at `at` and presents the drawing.
+pub(crate) fn finish<'a, DB: DrawingBackend + 'a>(
     mut chart: LogXChart<'a, DB>,
     root: &DrawingArea<DB, Shift>,
+    at: SeriesLabelPosition,
 ) -> Result<(), String> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
+        .position(at)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
@@ -89,7 +90,7 @@ fn time_chart<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, series: &[Serie
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
         chart.draw_series(s.points.iter().map(|p| Circle::new(*p, 3, c.filled()))).map_err(|e| e.to_string())?;
     }
-    finish(chart, root)
+    finish(chart, root, SeriesLabelPosition::LowerRight)
 }
 
 fn params_chart<DB: DrawingBackend>(
@@ -110,10 +111,11 @@ fn params_chart<DB: DrawingBackend>(
             .label(s.label.clone())
             .legend(move |(x, y)| Circle::new((x + 9, y), 4, c.filled()));
     }
-    finish(chart, root)
+    finish(chart, root, SeriesLabelPosition::LowerRight)
 }
 
-fn register_font() -> bool {
+/// Registers DejaVu Sans as plotters' "sans-serif" (once); false when it is not installed.
+pub(crate) fn register_font() -> bool {
     static DONE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *DONE.get_or_init(|| {
         let candidates = ["/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf", "/usr/share/fonts/dejavu/DejaVuSans.ttf"];
@@ -130,37 +132,36 @@ fn register_font() -> bool {
 }
 
 /// A chart drawn onto an SVG or a bitmap drawing area (of any lifetime).
-type DrawSvg<'a> = dyn for<'b> Fn(&DrawingArea<SVGBackend<'b>, Shift>) -> Result<(), String> + 'a;
-type DrawPng<'a> = dyn for<'b> Fn(&DrawingArea<BitMapBackend<'b>, Shift>) -> Result<(), String> + 'a;
+pub(crate) type DrawSvg<'a> = dyn for<'b> Fn(&DrawingArea<SVGBackend<'b>, Shift>) -> Result<(), String> + 'a;
+pub(crate) type DrawPng<'a> = dyn for<'b> Fn(&DrawingArea<BitMapBackend<'b>, Shift>) -> Result<(), String> + 'a;
+
+/// Draws one chart of `size` pixels as `out/<stem>.svg` and `out/<stem>.png`.
+pub(crate) fn save_chart(out: &Path, stem: &str, size: (u32, u32), svg: &DrawSvg<'_>, png: &DrawPng<'_>) -> Result<()> {
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size).into_drawing_area();
+        svg(&root).map_err(|e| anyhow!("chart {stem}.svg: {e}"))?;
+    }
+    nerf_data::atomic_write(&out.join(format!("{stem}.svg")), text.as_bytes())?;
+    let (w, h) = size;
+    let mut buf = vec![255u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        png(&root).map_err(|e| anyhow!("chart {stem}.png: {e}"))?;
+    }
+    let pixels = buf.iter().map(|&v| f32::from(v) / 255.0).collect();
+    nerf_data::ImageData::new(w as usize, h as usize, pixels).save_png(&out.join(format!("{stem}.png")))?;
+    Ok(())
+}
 
 /// Writes both charts as SVG and PNG; returns false (writing nothing) when no font is found.
 pub fn draw_charts(series: &[Series], out: &Path, title: &str) -> Result<bool> {
     if !register_font() {
         return Ok(false);
     }
-    let svg = |name: &str, f: &DrawSvg<'_>| -> Result<()> {
-        let mut text = String::new();
-        {
-            let root = SVGBackend::with_string(&mut text, (900, 560)).into_drawing_area();
-            f(&root).map_err(|e| anyhow!("chart {name}: {e}"))?;
-        }
-        nerf_data::atomic_write(&out.join(name), text.as_bytes())?;
-        Ok(())
-    };
-    svg("psnr_vs_time.svg", &|r| time_chart(r, series, title))?;
-    svg("psnr_vs_params.svg", &|r| params_chart(r, series, title))?;
-    let png = |name: &str, f: &DrawPng<'_>| -> Result<()> {
-        let (w, h) = (900u32, 560u32);
-        let mut buf = vec![255u8; (w * h * 3) as usize];
-        {
-            let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
-            f(&root).map_err(|e| anyhow!("chart {name}: {e}"))?;
-        }
-        let pixels = buf.iter().map(|&v| f32::from(v) / 255.0).collect();
-        nerf_data::ImageData::new(w as usize, h as usize, pixels).save_png(&out.join(name))?;
-        Ok(())
-    };
-    png("psnr_vs_time.png", &|r| time_chart(r, series, title))?;
-    png("psnr_vs_params.png", &|r| params_chart(r, series, title))?;
+    save_chart(out, "psnr_vs_time", (900, 560), &|r| time_chart(r, series, title), &|r| time_chart(r, series, title))?;
+    save_chart(out, "psnr_vs_params", (900, 560), &|r| params_chart(r, series, title), &|r| {
+        params_chart(r, series, title)
+    })?;
     Ok(true)
 }

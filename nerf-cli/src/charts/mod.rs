@@ -1,4 +1,5 @@
-//! Pictures: the bench's PSNR charts and inspect's camera plot.
+//! Pictures: the bench's PSNR charts, the sweep's outcome pictures and inspect's camera plot.
 
 pub mod bench_chart;
 pub mod camera_plot;
+pub mod sweep_charts;

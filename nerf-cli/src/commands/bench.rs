@@ -29,6 +29,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::charts::bench_chart::{Series, draw_charts};
+use crate::run::slug::slug;
 use crate::run::summary::Summary;
 
 /// Arguments of `bench`.
@@ -106,7 +107,8 @@ pub struct BenchPoint {
 /// Reads and checks a suite file.
 pub fn load_suite(path: &Path) -> Result<Suite> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read suite {}", path.display()))?;
-    let suite: Suite = toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let suite: Suite =
+        toml::from_str(&text).map_err(|e| anyhow::anyhow!(crate::sweep::suite::toml_error(path, &text, &e)))?;
     if suite.runs.is_empty() {
         bail!("{}: the suite has no [[runs]]", path.display());
     }
@@ -119,10 +121,6 @@ pub fn load_suite(path: &Path) -> Result<Suite> {
 /// Log-spaced evaluation times: `budget / 2^(k−1−i)` for `i < k`.
 pub fn eval_times(budget: f64, points: usize) -> Vec<f64> {
     (0..points).map(|i| budget / 2f64.powi((points - 1 - i) as i32)).collect()
-}
-
-fn slug(label: &str) -> String {
-    label.chars().map(|c| if c.is_ascii_alphanumeric() { c.to_ascii_lowercase() } else { '-' }).collect()
 }
 
 pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {

@@ -9,8 +9,8 @@ use burn::module::Module;
 use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
 use nerf_core::models::SceneModelConfig;
 use nerf_core::train::{
-    ImageEvent, ImageFit, MemoryEstimate, SceneEvent, TrainState, available_memory, data_memory, fit_image, fit_scene,
-    training_memory,
+    FitError, ImageEvent, ImageFit, MemoryEstimate, SceneEvent, TrainState, available_memory, data_memory, fit_image,
+    fit_scene, training_memory,
 };
 use nerf_data::{SceneSplit, Split, load_split, load_val_split};
 
@@ -77,8 +77,9 @@ pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
         Some(r) => format!("{r:.0} rays/s"),
         None => format!("{:.0} samples/s", s.samples_per_s),
     };
+    let baseline = s.baseline_psnr.map(|b| format!(" (a constant image: {b:.2})")).unwrap_or_default();
     println!(
-        "fit: {} steps in {:.1} s on {} ({rate}), PSNR {:.2} dB{ssim}, {} params -> {}",
+        "fit: {} steps in {:.1} s on {} ({rate}), PSNR {:.2} dB{baseline}{ssim}, {} params -> {}",
         s.steps,
         s.train_seconds,
         s.backend,
@@ -130,6 +131,7 @@ pub fn run_fit(
     if let Some(e) = failure {
         return Err(e.context(format!("training stopped; {}", image_checkpoint_state(&run))));
     }
+    record_divergence(&run, &fit)?;
     let fit = fit.with_context(|| {
         if run.file("checkpoint.json").is_file() {
             format!("run directory {} keeps its last checkpoint", run.path.display())
@@ -147,6 +149,7 @@ pub fn run_fit(
         train_pixels: fit.train_pixels,
         val_pixels: fit.val_pixels,
         final_ssim: fit.final_ssim,
+        baseline_psnr: Some(fit.baseline_psnr),
         params: fit.params,
         samples_per_s: fit.samples_per_s,
         stopped_by: fit.stop.to_string(),
@@ -156,6 +159,24 @@ pub fn run_fit(
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(FitOutcome { run_dir: run.path.clone(), summary })
+}
+
+/// A run stopped by the divergence guard leaves `divergence.json` (`step`, `reason`, `lr`) in
+/// its directory beside the error, so that sweeps and scripts tell it from a crash (a resumed
+/// run that then finishes removes it).
+fn record_divergence<T>(run: &RunDir, fit: &Result<T, FitError>) -> Result<()> {
+    let path = run.file("divergence.json");
+    match fit {
+        Err(FitError::Diverged { step, reason, lr }) => {
+            let record = serde_json::json!({ "step": step, "reason": reason, "lr": lr });
+            run.write("divergence.json", serde_json::to_string_pretty(&record)?.as_bytes())?;
+        }
+        Ok(_) if path.exists() => {
+            std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?
+        }
+        _ => {}
+    }
+    Ok(())
 }
 
 /// Keeps the first error and stops the trainer on it.
@@ -261,6 +282,7 @@ fn run_scene_fit(
     if let Some(e) = failure {
         return Err(e.context(format!("training stopped; {}", state())));
     }
+    record_divergence(&run, &fit)?;
     let fit = fit.with_context(state)?;
     let (w, h) = (train.frames[0].image.width, train.frames[0].image.height);
     let summary = Summary {
@@ -271,6 +293,8 @@ fn run_scene_fit(
         train_pixels: train.num_rays(),
         val_pixels: val.as_ref().map(|v| v.num_rays()).unwrap_or(0),
         final_ssim: fit.final_ssim,
+        baseline_psnr: fit.baseline_psnr,
+        rollbacks: fit.rollbacks,
         params: fit.params,
         samples_per_s: fit.rays_per_s,
         rays_per_s: Some(fit.rays_per_s),

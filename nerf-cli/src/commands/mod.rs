@@ -7,4 +7,5 @@ pub mod fit;
 pub mod inspect;
 pub mod render;
 pub mod stereo;
+pub mod sweep;
 pub mod wild;

@@ -9,4 +9,5 @@ pub mod legacy_checkpoint;
 pub mod metrics_line;
 pub mod run_dir;
 pub mod scene_checkpoint;
+pub mod slug;
 pub mod summary;

@@ -18,6 +18,13 @@ pub struct Summary {
     pub train_pixels: usize,
     pub val_pixels: usize,
     pub final_ssim: Option<f64>,
+    /// PSNR of the best constant image on the same validation pixels: what a fit that learned
+    /// nothing (a collapse to the background) scores. Absent without validation pixels.
+    #[serde(default)]
+    pub baseline_psnr: Option<f64>,
+    /// Divergence-guard rollbacks (`train.divergence = "rollback"`) in this process.
+    #[serde(default)]
+    pub rollbacks: usize,
     pub params: usize,
     /// Training samples per second (pixels for an image fit).
     pub samples_per_s: f64,
@@ -73,6 +80,8 @@ impl Summary {
             train_pixels: 0,
             val_pixels: 0,
             final_ssim: None,
+            baseline_psnr: None,
+            rollbacks: 0,
             params: 0,
             samples_per_s: 0.0,
             rays_per_s: None,

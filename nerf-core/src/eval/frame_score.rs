@@ -24,6 +24,17 @@ pub fn frame_quality_in(
     frame: usize,
     columns: std::ops::Range<usize>,
 ) -> (f64, Option<f64>) {
+    rgb_quality_in(&render.rgb, split, frame, columns)
+}
+
+/// PSNR and SSIM of any colour image (8-bit round trip) against frame `frame` of `split` on
+/// the pixel columns `columns`: the scoring of [`frame_quality_in`], for renders and baselines.
+pub fn rgb_quality_in(
+    rgb: &ImageData,
+    split: &SceneSplit,
+    frame: usize,
+    columns: std::ops::Range<usize>,
+) -> (f64, Option<f64>) {
     let crop = |img: &ImageData| {
         let pixels = (0..img.height)
             .flat_map(|r| {
@@ -33,7 +44,7 @@ pub fn frame_quality_in(
         ImageData::new(columns.len(), img.height, pixels)
     };
     let target = crop(&split.frames[frame].image.composite(split.background).round_trip_8bit());
-    let r8 = crop(&render.rgb.round_trip_8bit());
+    let r8 = crop(&rgb.round_trip_8bit());
     (psnr(&r8.pixels, &target.pixels), ssim(&r8.pixels, &target.pixels, target.width, target.height, 3))
 }
 
@@ -59,18 +70,16 @@ pub fn score_frame(
     device: &Device,
 ) -> FrameScore {
     let width = split.frames[frame].image.width;
-    let (appearance, columns) = match eval.appearance {
-        EvalAppearance::Mean => (Appearance::Mean, 0..width),
+    let columns = scored_columns(eval, width);
+    let appearance = match eval.appearance {
+        EvalAppearance::Mean => Appearance::Mean,
         EvalAppearance::LeftHalf => {
             let options =
                 LatentFit { steps: eval.appearance_steps, lr: eval.appearance_lr, rays: eval.appearance_rays };
             let latent = fit_appearance(model, split, frame, 0..width / 2, &options);
-            (
-                latent.map_or(Appearance::Mean, |z| {
-                    Appearance::Latent(Tensor::from_data(TensorData::new(z.clone(), [z.len()]), device))
-                }),
-                width / 2..width,
-            )
+            latent.map_or(Appearance::Mean, |z| {
+                Appearance::Latent(Tensor::from_data(TensorData::new(z.clone(), [z.len()]), device))
+            })
         }
     };
     let render = render_frame(model, split, frame, eval.chunk, device, &appearance);
@@ -87,11 +96,10 @@ pub fn validate(
     eval: &EvalSection,
     device: &Device,
 ) -> (f64, Option<f64>) {
-    let n = split.frames.len();
-    let k = if count == 0 { n } else { count.min(n) };
+    let frames = validation_frames(split, count);
+    let k = frames.len();
     let (mut p, mut s, mut s_count) = (0.0, 0.0, 0usize);
-    for j in 0..k {
-        let frame = j * n / k;
+    for frame in frames {
         let score = score_frame(model, split, frame, eval, device);
         let (fp, fs) = (score.psnr, score.ssim);
         p += fp;
@@ -101,4 +109,20 @@ pub fn validate(
         }
     }
     (p / k as f64, (s_count > 0).then(|| s / s_count as f64))
+}
+
+/// The frames [`validate`] scores: `count` evenly spaced through `split` (0 = all).
+pub fn validation_frames(split: &SceneSplit, count: usize) -> Vec<usize> {
+    let n = split.frames.len();
+    let k = if count == 0 { n } else { count.min(n) };
+    (0..k).map(|j| j * n / k).collect()
+}
+
+/// The pixel columns of a `width`-wide held-out image that `eval.appearance` scores (the
+/// right half under `"left-half"`).
+pub fn scored_columns(eval: &EvalSection, width: usize) -> std::ops::Range<usize> {
+    match eval.appearance {
+        EvalAppearance::Mean => 0..width,
+        EvalAppearance::LeftHalf => width / 2..width,
+    }
 }

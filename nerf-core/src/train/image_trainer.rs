@@ -13,6 +13,7 @@ use nerf_data::ImageData;
 use nerf_data::Rng;
 
 use crate::config::{Holdout, RunConfig};
+use crate::eval::baseline::constant_image_psnr;
 use crate::eval::image_render::{image_quality, psnr_on, render_image};
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::coordinate_field::{CoordinateField, CoordinateFieldConfig};
@@ -39,6 +40,9 @@ pub struct ImageFit {
     pub eval_seconds: f64,
     /// PSNR (dB) of the 8-bit round-tripped render on the validation pixels.
     pub final_psnr: f64,
+    /// PSNR (dB) of the best constant image on the validation pixels
+    /// ([`crate::eval::constant_image_psnr`]): what a fit that learned nothing scores.
+    pub baseline_psnr: f64,
     /// PSNR (dB) of the 8-bit render on the training pixels.
     pub train_psnr: f64,
     /// Pixels trained on / validated on.
@@ -187,6 +191,7 @@ pub fn fit_image(
         train_seconds,
         eval_seconds,
         final_psnr,
+        baseline_psnr: constant_image_psnr(target, &val_idx),
         train_psnr,
         train_pixels: train_idx.len(),
         val_pixels: val_idx.len(),

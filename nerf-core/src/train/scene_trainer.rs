@@ -18,6 +18,7 @@ use burn::prelude::*;
 use nerf_data::{Background, BatchOptions, Rng, SceneSplit};
 
 use crate::config::{DivergencePolicy, RunConfig};
+use crate::eval::baseline::constant_scene_psnr;
 use crate::eval::frame_score::validate;
 use crate::eval::metrics::psnr_from_mse;
 use crate::models::scene_model::{SceneModel, SceneModelConfig};
@@ -92,6 +93,11 @@ pub struct SceneFit {
     /// batch PSNR of the last step when there is no val split.
     pub final_psnr: f64,
     pub final_ssim: Option<f64>,
+    /// PSNR of the best constant image on the validation pixels
+    /// ([`crate::eval::constant_scene_psnr`]), when there is a val split.
+    pub baseline_psnr: Option<f64>,
+    /// Divergence-guard rollbacks in this call (`train.divergence = "rollback"`).
+    pub rollbacks: usize,
     pub params: usize,
     pub rays_per_s: f64,
     /// Field evaluations (with gradients) per training ray, over this call's steps (since the
@@ -251,6 +257,8 @@ pub fn fit_scene(
         eval_seconds,
         final_psnr,
         final_ssim,
+        baseline_psnr: val.map(|v| constant_scene_psnr(v, &config.eval)),
+        rollbacks,
         params,
         rays_per_s: rays_done as f64 / train_seconds.max(1e-9),
         samples_per_ray: samples_done as f64 / rays_done.max(1) as f64,

@@ -1,0 +1,160 @@
+//! `nerf-cli sweep --suite FILE [--jobs N] [--out DIR]`: a bench suite run over seeds and
+//! grids of hyperparameters, each run judged ok, collapsed, diverged or stalled from its own
+//! metrics ([`crate::sweep`]); writes `plan.json`, `runs/`, `logs/`, `results.jsonl`,
+//! `table.md` and the pictures (`psnr_vs_time`, `failure_rate`, `final_psnr`, SVG and PNG).
+//! Re-run with the same `--out`, it skips finished runs and restarts unfinished ones.
+//!
+//! `--emit slurm DIR` writes the same plan as a Slurm array job instead of running it
+//! (`DIR/sweep.sbatch`, whose tasks call `--run-task I --out DIR`), and `--collect DIR` draws
+//! the pictures of a folder a cluster filled.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+
+use crate::charts::sweep_charts::draw_sweep_charts;
+use crate::sweep::execute::{run_plan, run_task};
+use crate::sweep::outcome::Outcome;
+use crate::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
+use crate::sweep::slurm::{sbatch_script, tasks_tsv};
+use crate::sweep::suite::{Plan, load_sweep_suite, plan};
+
+/// Arguments of `sweep`.
+#[derive(Debug, clap::Args)]
+pub struct SweepArgs {
+    /// The sweep suite (TOML): a bench suite plus `seeds` and `[runs.grid]` (configs/bench/README.md).
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["collect", "run_task"])]
+    pub suite: Option<PathBuf>,
+    /// Runs at once, each its own process.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub jobs: usize,
+    /// The sweep folder (default: sweep-results/<suite name>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write the sweep as a cluster job in DIR instead of running it (FORMAT: slurm).
+    #[arg(
+        long,
+        num_args = 2,
+        value_names = ["FORMAT", "DIR"],
+        requires = "suite",
+        conflicts_with_all = ["collect", "run_task", "out"]
+    )]
+    pub emit: Option<Vec<String>>,
+    /// Write results.jsonl, table.md and the pictures of a sweep folder (one a cluster ran).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["suite", "run_task", "out"])]
+    pub collect: Option<PathBuf>,
+    /// Run task INDEX of the plan in --out and nothing else (what the Slurm script calls).
+    #[arg(long, value_name = "INDEX", requires = "out", conflicts_with = "suite")]
+    pub run_task: Option<usize>,
+}
+
+fn read_plan(dir: &Path) -> Result<Plan> {
+    let path = dir.join("plan.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!("{} holds no sweep plan (plan.json): run `nerf-cli sweep --suite` first", dir.display())
+    })?;
+    serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))
+}
+
+fn write_plan(plan: &Plan, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    nerf_data::atomic_write(&dir.join("plan.json"), serde_json::to_string_pretty(plan)?.as_bytes())?;
+    Ok(())
+}
+
+/// Writes results.jsonl, table.md and the pictures; returns the per-config results.
+fn write_results(plan: &Plan, out: &Path) -> Result<Vec<CellResults>> {
+    let results = gather(plan, out);
+    let cells = by_cell(&results);
+    nerf_data::atomic_write(&out.join("results.jsonl"), results_jsonl(plan, &results)?.as_bytes())?;
+    let table = table(plan, &cells);
+    nerf_data::atomic_write(&out.join("table.md"), table.as_bytes())?;
+    print!("{table}");
+    let charts = if cells.iter().any(|c| c.runs.iter().any(|r| r.record.is_some())) {
+        draw_sweep_charts(&cells, out, &plan.name)?
+    } else {
+        false
+    };
+    println!(
+        "sweep {}: {} runs -> {} (results.jsonl, table.md{})",
+        plan.name,
+        results.len(),
+        out.display(),
+        if charts {
+            ", psnr_vs_time, failure_rate and final_psnr as .svg and .png"
+        } else {
+            "; no pictures: no finished run, or DejaVu Sans not found (apt-get install fonts-dejavu-core)"
+        }
+    );
+    Ok(cells)
+}
+
+pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
+    if let Some(dir) = &args.collect {
+        let plan = read_plan(dir)?;
+        write_results(&plan, dir)?;
+        return Ok(());
+    }
+    if let (Some(index), Some(out)) = (args.run_task, &args.out) {
+        let plan = read_plan(out)?;
+        let task = plan.tasks.get(index).ok_or_else(|| {
+            anyhow!("{}: the plan has {} tasks; there is no task {index}", out.display(), plan.tasks.len())
+        })?;
+        let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
+        let (record, ran) = run_task(&plan, task, out, &exe)?;
+        println!(
+            "sweep {}: task {index} ({}): {} ({}){}",
+            plan.name,
+            task.id,
+            record.outcome,
+            record.detail,
+            if ran { "" } else { ", finished earlier" }
+        );
+        if record.outcome == Outcome::Error {
+            bail!(
+                "task {index} ({}) failed: see {}",
+                task.id,
+                out.join("logs").join(format!("{}.log", task.id)).display()
+            );
+        }
+        return Ok(());
+    }
+    let suite_path = args.suite.as_deref().ok_or_else(|| anyhow!("sweep needs --suite FILE (or --collect DIR)"))?;
+    let suite = load_sweep_suite(suite_path)?;
+    let plan = plan(&suite, suite_path)?;
+    if let Some(emit) = &args.emit {
+        let (format, dir) = (emit[0].as_str(), PathBuf::from(&emit[1]));
+        if format != "slurm" {
+            bail!("--emit {format}: the one format is `slurm`");
+        }
+        write_plan(&plan, &dir)?;
+        let dir = dir.canonicalize().with_context(|| format!("cannot resolve {}", dir.display()))?;
+        let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
+        let script = dir.join("sweep.sbatch");
+        nerf_data::atomic_write(&script, sbatch_script(&plan, &exe, &dir, args.jobs.max(1)).as_bytes())?;
+        nerf_data::atomic_write(&dir.join("tasks.tsv"), tasks_tsv(&plan).as_bytes())?;
+        println!(
+            "sweep {}: {} runs as a Slurm array -> {}\n  sbatch {}\n  nerf-cli sweep --collect {}",
+            plan.name,
+            plan.tasks.len(),
+            dir.display(),
+            script.display(),
+            dir.display()
+        );
+        return Ok(());
+    }
+    let out = args.out.clone().unwrap_or_else(|| PathBuf::from("sweep-results").join(&plan.name));
+    write_plan(&plan, &out)?;
+    eprintln!("sweep {}: {} runs, {} at a time -> {}", plan.name, plan.tasks.len(), args.jobs.max(1), out.display());
+    run_plan(&plan, &out, args.jobs.max(1))?;
+    let cells = write_results(&plan, &out)?;
+    let errors: usize = cells.iter().map(|c| c.count(Outcome::Error)).sum();
+    if errors > 0 {
+        bail!(
+            "{errors} run(s) failed with an error, not a verdict on the method (see {}); \
+             run the same command again to retry them",
+            out.join("logs").display()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,223 @@
+//! What became of a run, judged from its own metrics and data, never from a number set by
+//! hand per scene:
+//!
+//! - `diverged`: the divergence guard stopped it (`divergence.json`), it rolled back more than
+//!   `max_rollbacks` times, or its final PSNR is not finite;
+//! - `collapsed`: its final val PSNR is within `collapse_db` of the best constant image on the
+//!   same pixels (`summary.json`'s `baseline_psnr`: lego's white background scores 9.5 dB);
+//! - `stalled`: it gained less than `stall_db` over the second half of its training time;
+//! - `ok`: none of these;
+//! - `error`: the fit failed for another reason (bad data, out of memory, killed); a resumed
+//!   sweep runs it again.
+//!
+//! The checks apply in that order (a run the guard stopped is `diverged`, not an `error`): a
+//! collapsed run has usually stalled too, and is called collapsed. A run that converged early
+//! and then held still is `stalled` by this rule: set `stall_db = 0` where plateaus are
+//! expected.
+
+use serde::{Deserialize, Serialize};
+
+/// The thresholds (`[outcomes]` in a sweep suite).
+#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Thresholds {
+    /// dB above the constant-image baseline a final PSNR must reach not to be a collapse.
+    pub collapse_db: f64,
+    /// dB a run must gain over the second half of its training time not to have stalled.
+    pub stall_db: f64,
+    /// Rollbacks a run may take and still count as not diverged.
+    pub max_rollbacks: usize,
+}
+
+impl Default for Thresholds {
+    fn default() -> Self {
+        Self { collapse_db: 1.0, stall_db: 0.5, max_rollbacks: 1 }
+    }
+}
+
+impl Thresholds {
+    /// Why the thresholds are unusable, if they are.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.collapse_db.is_finite() && self.collapse_db >= 0.0) {
+            return Err(format!("collapse_db = {} must be ≥ 0", self.collapse_db));
+        }
+        if !(self.stall_db.is_finite() && self.stall_db >= 0.0) {
+            return Err(format!("stall_db = {} must be ≥ 0", self.stall_db));
+        }
+        Ok(())
+    }
+}
+
+/// A run's outcome.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    Ok,
+    Collapsed,
+    Diverged,
+    Stalled,
+    Error,
+}
+
+impl Outcome {
+    pub const ALL: [Outcome; 5] =
+        [Outcome::Ok, Outcome::Collapsed, Outcome::Diverged, Outcome::Stalled, Outcome::Error];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Ok => "ok",
+            Outcome::Collapsed => "collapsed",
+            Outcome::Diverged => "diverged",
+            Outcome::Stalled => "stalled",
+            Outcome::Error => "error",
+        }
+    }
+
+    /// A failure of the method (not `ok`, not an `error` of the machinery).
+    pub fn is_failure(self) -> bool {
+        matches!(self, Outcome::Collapsed | Outcome::Diverged | Outcome::Stalled)
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What a finished (or failed) run left behind.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Evidence {
+    /// The fit exited successfully.
+    pub finished: bool,
+    /// `divergence.json`'s reason, when the guard stopped it.
+    pub divergence: Option<String>,
+    /// The fit's last error line, when it failed.
+    pub error: Option<String>,
+    /// `(training seconds, val PSNR)` of every validation, in order.
+    pub curve: Vec<(f64, f64)>,
+    pub final_psnr: Option<f64>,
+    pub baseline_psnr: Option<f64>,
+    pub rollbacks: usize,
+}
+
+/// The verdict on one run, with the figures it rests on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub outcome: Outcome,
+    /// One line saying why.
+    pub detail: String,
+    /// Val PSNR gained over the second half of the training time (None with under two
+    /// validations).
+    pub second_half_gain: Option<f64>,
+}
+
+/// The PSNR gained from the validation nearest half the last validation's training time to
+/// the last validation.
+pub fn second_half_gain(curve: &[(f64, f64)]) -> Option<f64> {
+    let (&(t_end, p_end), rest) = curve.split_last()?;
+    let half = t_end / 2.0;
+    let mid = rest.iter().min_by(|a, b| (a.0 - half).abs().total_cmp(&(b.0 - half).abs()))?;
+    Some(p_end - mid.1)
+}
+
+/// Judges a run (see the module docs for the rules).
+pub fn classify(e: &Evidence, t: &Thresholds) -> Verdict {
+    let gain = second_half_gain(&e.curve);
+    let verdict = |outcome, detail: String| Verdict { outcome, detail, second_half_gain: gain };
+    if let Some(reason) = &e.divergence {
+        return verdict(Outcome::Diverged, format!("stopped by the divergence guard: {reason}"));
+    }
+    if !e.finished {
+        return verdict(Outcome::Error, e.error.clone().unwrap_or_else(|| "the fit failed".into()));
+    }
+    if e.rollbacks > t.max_rollbacks {
+        return verdict(
+            Outcome::Diverged,
+            format!("rolled back {} times (max_rollbacks = {})", e.rollbacks, t.max_rollbacks),
+        );
+    }
+    let Some(last) = e.final_psnr.or(e.curve.last().map(|p| p.1)) else {
+        return verdict(Outcome::Error, "the run reports no PSNR".into());
+    };
+    if !last.is_finite() {
+        return verdict(Outcome::Diverged, format!("final PSNR {last}"));
+    }
+    if let Some(b) = e.baseline_psnr.filter(|b| last - b < t.collapse_db) {
+        return verdict(Outcome::Collapsed, format!("final {last:.2} dB, a constant image scores {b:.2} dB"));
+    }
+    match gain {
+        Some(g) if g < t.stall_db => {
+            verdict(Outcome::Stalled, format!("final {last:.2} dB, {g:+.2} dB over the second half"))
+        }
+        _ => verdict(Outcome::Ok, format!("final {last:.2} dB")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Validations at log-spaced times, as the sweep asks for: budget/32 … budget.
+    fn curve(psnr: &[f64]) -> Vec<(f64, f64)> {
+        let n = psnr.len();
+        psnr.iter().enumerate().map(|(i, &p)| (60.0 / 2f64.powi((n - 1 - i) as i32) + 0.01, p)).collect()
+    }
+
+    fn finished(psnr: &[f64], baseline: f64) -> Evidence {
+        Evidence {
+            finished: true,
+            curve: curve(psnr),
+            final_psnr: psnr.last().copied(),
+            baseline_psnr: Some(baseline),
+            ..Evidence::default()
+        }
+    }
+
+    #[test]
+    fn a_rising_curve_is_ok() {
+        let v = classify(&finished(&[12.0, 15.0, 18.0, 21.0, 23.0, 24.5], 9.5), &Thresholds::default());
+        assert_eq!(v.outcome, Outcome::Ok, "{v:?}");
+        assert!((v.second_half_gain.unwrap() - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_curve_at_the_background_is_a_collapse_even_though_it_stalled() {
+        // lego's white background: 9.5 dB; the run ends 0.9 dB above it.
+        let v = classify(&finished(&[9.4, 9.6, 10.1, 10.3, 10.4, 10.4], 9.5), &Thresholds::default());
+        assert_eq!(v.outcome, Outcome::Collapsed, "{v:?}");
+        // 1.1 dB above it is no collapse, but flat over the second half: stalled.
+        let v = classify(&finished(&[9.4, 9.6, 10.1, 10.3, 10.5, 10.6], 9.5), &Thresholds::default());
+        assert_eq!(v.outcome, Outcome::Stalled, "{v:?}");
+    }
+
+    #[test]
+    fn the_second_half_is_measured_from_the_validation_nearest_half_time() {
+        // The validation at budget/2 (30.01 s) against the last (60.01 s): +0.4 dB < 0.5.
+        let v = classify(&finished(&[12.0, 15.0, 18.0, 20.0, 22.0, 22.4], 9.5), &Thresholds::default());
+        assert_eq!(v.outcome, Outcome::Stalled, "{v:?}");
+        assert!((v.second_half_gain.unwrap() - 0.4).abs() < 1e-12);
+        // stall_db = 0 turns the check off.
+        let t = Thresholds { stall_db: 0.0, ..Thresholds::default() };
+        assert_eq!(classify(&finished(&[12.0, 15.0, 18.0, 20.0, 22.0, 22.4], 9.5), &t).outcome, Outcome::Ok);
+        // One validation: nothing to compare, so not stalled.
+        assert_eq!(second_half_gain(&[(60.0, 20.0)]), None);
+    }
+
+    #[test]
+    fn the_guard_and_rollbacks_make_a_divergence_and_other_failures_an_error() {
+        let t = Thresholds::default();
+        let guard = Evidence { divergence: Some("the loss is NaN".into()), ..Evidence::default() };
+        assert_eq!(classify(&guard, &t).outcome, Outcome::Diverged);
+        let once = Evidence { rollbacks: 1, ..finished(&[12.0, 20.0, 24.0], 9.5) };
+        assert_eq!(classify(&once, &t).outcome, Outcome::Ok);
+        let twice = Evidence { rollbacks: 2, ..once.clone() };
+        assert_eq!(classify(&twice, &t).outcome, Outcome::Diverged);
+        let nan = Evidence { final_psnr: Some(f64::NAN), ..once };
+        assert_eq!(classify(&nan, &t).outcome, Outcome::Diverged);
+        let crash = Evidence { error: Some("error: cannot read lego".into()), ..Evidence::default() };
+        let v = classify(&crash, &t);
+        assert_eq!((v.outcome, v.detail.as_str()), (Outcome::Error, "error: cannot read lego"));
+        assert!(!Outcome::Error.is_failure() && Outcome::Stalled.is_failure());
+    }
+}
