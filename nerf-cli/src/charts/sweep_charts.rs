@@ -2,8 +2,8 @@
 //! - `psnr_vs_time`: per config, val PSNR against training time: the median over seeds (of
 //!   each validation in turn) with a band from the lowest to the highest seed;
 //! - `failure_rate`: a heatmap of the fraction of finished seeds that failed (collapsed,
-//!   diverged or stalled), rows by run and first grid key, columns by the other grid keys,
-//!   each cell with its counts;
+//!   diverged or stalled), rows by run, columns by grid values (with two or more grid keys the
+//!   first joins the rows), each cell with its counts;
 //! - `final_psnr`: a strip plot of final val PSNR per config, one dot per seed coloured by
 //!   outcome, with the constant image's score marked.
 
@@ -86,16 +86,19 @@ fn time_chart<DB: DrawingBackend>(
     finish(chart, root, SeriesLabelPosition::UpperLeft)
 }
 
-/// The heatmap's rows (run label and first grid value) and columns (the other grid values).
+/// The heatmap's rows (run label, and the first grid value when there are several grid keys)
+/// and columns (the other grid values).
 fn heat_layout(cells: &[CellResults]) -> (Vec<String>, Vec<String>, Vec<(usize, usize)>) {
     let (mut rows, mut cols, mut at) = (Vec::<String>::new(), Vec::<String>::new(), Vec::new());
     for c in cells {
+        // One grid key: its values are the columns; more: the first joins the run's row.
+        let on_row = usize::from(c.grid.len() > 1);
         let mut row = c.label.clone();
-        if let Some((k, v)) = c.grid.first() {
+        for (k, v) in c.grid.iter().take(on_row) {
             row.push_str(&format!(" {}={}", short_key(k), literal(v)));
         }
         let rest: Vec<String> =
-            c.grid.iter().skip(1).map(|(k, v)| format!("{}={}", short_key(k), literal(v))).collect();
+            c.grid.iter().skip(on_row).map(|(k, v)| format!("{}={}", short_key(k), literal(v))).collect();
         let col = if rest.is_empty() { "all seeds".to_owned() } else { rest.join(" ") };
         let r = rows.iter().position(|x| *x == row).unwrap_or_else(|| {
             rows.push(row);

@@ -124,11 +124,14 @@ fn median(v: &mut [f64]) -> Option<f64> {
 pub fn table(plan: &Plan, cells: &[CellResults]) -> String {
     let t = &plan.thresholds;
     let mut s = format!(
-        "Sweep `{}`: outcomes per config (collapsed: within {} dB of the best constant image; stalled: under {} dB \
-         gained over the second half; diverged: stopped by the guard or over {} rollbacks).\n\n\
+        "Sweep `{}`: outcomes per config (collapsed: within {} dB of the best constant image; stalled: {}; \
+         diverged: stopped by the guard or over {} rollbacks).\n\n\
          | config | runs | ok | collapsed | diverged | stalled | error | failure rate | final PSNR median [min, max] | \
          constant image | mean steps |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
-        plan.name, t.collapse_db, t.stall_db, t.max_rollbacks
+        plan.name,
+        t.collapse_db,
+        if t.stall_db > 0.0 { format!("under {} dB gained over the second half", t.stall_db) } else { "off".into() },
+        t.max_rollbacks
     );
     for c in cells {
         let mut finals = c.finals();
