@@ -245,7 +245,10 @@ fn every_sweep_suite_expands_into_runs_that_resolve() {
         names.push(suite.name);
     }
     names.sort();
-    assert_eq!(names, ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_precrop", "ngp_lego_100", "wild_lego_100"]);
+    assert_eq!(
+        names,
+        ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_collapse", "ngp_lego_100", "wild_lego_100"]
+    );
 }
 
 #[test]
