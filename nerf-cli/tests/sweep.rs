@@ -193,6 +193,10 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
     ] {
         assert!(script.contains(&needle), "{needle:?} not in:\n{script}");
     }
+    // Without --jobs the array is not capped.
+    ok(&cli(&["sweep", "--suite", s(&suite), "--emit", "slurm", s(&dir.join("uncapped"))]));
+    let uncapped = std::fs::read_to_string(dir.join("uncapped/sweep.sbatch")).expect("script");
+    assert!(uncapped.contains("#SBATCH --array=0-1\n"), "{uncapped}");
     let tsv = std::fs::read_to_string(job.join("tasks.tsv")).expect("tsv");
     assert_eq!(tsv.lines().skip(1).collect::<Vec<_>>(), ["0\ttiny_s4\ttiny\t4\t", "1\ttiny_s5\ttiny\t5\t"]);
     // No Slurm here: run the script as Slurm would, once per array index (its #SBATCH lines are

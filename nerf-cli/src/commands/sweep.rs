@@ -25,9 +25,10 @@ pub struct SweepArgs {
     /// The sweep suite (TOML): a bench suite plus `seeds` and `[runs.grid]` (configs/bench/README.md).
     #[arg(long, value_name = "FILE", required_unless_present_any = ["collect", "run_task"])]
     pub suite: Option<PathBuf>,
-    /// Runs at once, each its own process.
-    #[arg(long, value_name = "N", default_value_t = 1)]
-    pub jobs: usize,
+    /// Runs at once, each its own process (default 1; with --emit slurm, the array's cap on
+    /// running tasks, none by default).
+    #[arg(long, value_name = "N")]
+    pub jobs: Option<usize>,
     /// The sweep folder (default: sweep-results/<suite name>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -131,7 +132,7 @@ pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
         let dir = dir.canonicalize().with_context(|| format!("cannot resolve {}", dir.display()))?;
         let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
         let script = dir.join("sweep.sbatch");
-        nerf_data::atomic_write(&script, sbatch_script(&plan, &exe, &dir, args.jobs.max(1)).as_bytes())?;
+        nerf_data::atomic_write(&script, sbatch_script(&plan, &exe, &dir, args.jobs.unwrap_or(0)).as_bytes())?;
         nerf_data::atomic_write(&dir.join("tasks.tsv"), tasks_tsv(&plan).as_bytes())?;
         println!(
             "sweep {}: {} runs as a Slurm array -> {}\n  sbatch {}\n  nerf-cli sweep --collect {}",
@@ -145,8 +146,9 @@ pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
     }
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("sweep-results").join(&plan.name));
     write_plan(&plan, &out)?;
-    eprintln!("sweep {}: {} runs, {} at a time -> {}", plan.name, plan.tasks.len(), args.jobs.max(1), out.display());
-    run_plan(&plan, &out, args.jobs.max(1))?;
+    let jobs = args.jobs.unwrap_or(1).max(1);
+    eprintln!("sweep {}: {} runs, {jobs} at a time -> {}", plan.name, plan.tasks.len(), out.display());
+    run_plan(&plan, &out, jobs)?;
     let cells = write_results(&plan, &out)?;
     let errors: usize = cells.iter().map(|c| c.count(Outcome::Error)).sum();
     if errors > 0 {
