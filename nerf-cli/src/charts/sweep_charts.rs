@@ -16,7 +16,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::charts::bench_chart::{COLORS, bounds, finish, frame, register_font, save_chart};
 use crate::sweep::outcome::Outcome;
-use crate::sweep::results::CellResults;
+use crate::sweep::results::{CellResults, median};
 use crate::sweep::suite::{literal, short_key};
 
 /// An outcome's colour in every sweep picture.
@@ -42,12 +42,6 @@ fn series_color(i: usize) -> RGBColor {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-}
-
 /// Per validation index: `(median time, median PSNR, min PSNR, max PSNR)` over the seeds that
 /// reached it.
 pub fn band(cell: &CellResults) -> Vec<(f64, f64, f64, f64)> {
@@ -55,9 +49,11 @@ pub fn band(cell: &CellResults) -> Vec<(f64, f64, f64, f64)> {
     (0..longest)
         .map(|i| {
             let pts: Vec<(f64, f64)> = cell.runs.iter().filter_map(|r| r.curve.get(i).copied()).collect();
-            let p: Vec<f64> = pts.iter().map(|p| p.1).collect();
+            let mut p: Vec<f64> = pts.iter().map(|p| p.1).collect();
             let (lo, hi) = p.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-            (median(pts.iter().map(|p| p.0.max(1e-3)).collect()), median(p), lo, hi)
+            let mut t: Vec<f64> = pts.iter().map(|p| p.0.max(1e-3)).collect();
+            // Each index has at least one seed (the longest curve reaches it).
+            (median(&mut t).unwrap_or(f64::NAN), median(&mut p).unwrap_or(f64::NAN), lo, hi)
         })
         .collect()
 }

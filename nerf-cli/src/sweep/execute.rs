@@ -47,17 +47,20 @@ pub fn read_curve(dir: &Path) -> Vec<(f64, f64)> {
         .collect()
 }
 
-/// `task`'s record if it finished with the plan's config (an `error` does not count).
-pub fn finished_record(out: &Path, task: &Task) -> Option<TaskRecord> {
+/// `task`'s record if it has one for the plan's config (an `error` included).
+pub fn read_record(out: &Path, task: &Task) -> Option<TaskRecord> {
     let text = std::fs::read_to_string(run_dir(out, task).join("outcome.json")).ok()?;
     let record: TaskRecord = serde_json::from_str(&text).ok()?;
-    (record.fingerprint == task.fingerprint && record.outcome != Outcome::Error).then_some(record)
+    (record.fingerprint == task.fingerprint).then_some(record)
 }
 
-/// What a fit left in `dir` (and its log), for [`classify`].
-fn evidence(dir: &Path, log: &Path, finished: bool) -> Evidence {
-    let summary: Option<Summary> =
-        std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+/// `task`'s record if it finished with the plan's config (an `error` does not count).
+pub fn finished_record(out: &Path, task: &Task) -> Option<TaskRecord> {
+    read_record(out, task).filter(|r| r.outcome != Outcome::Error)
+}
+
+/// What a fit left in `dir` (its `summary` already read, and its log), for [`classify`].
+fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool) -> Evidence {
     let divergence = std::fs::read_to_string(dir.join("divergence.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
@@ -74,9 +77,9 @@ fn evidence(dir: &Path, log: &Path, finished: bool) -> Evidence {
         divergence,
         error,
         curve: read_curve(dir),
-        final_psnr: summary.as_ref().map(|s| s.final_psnr),
-        baseline_psnr: summary.as_ref().and_then(|s| s.baseline_psnr),
-        rollbacks: summary.as_ref().map_or(0, |s| s.rollbacks),
+        final_psnr: summary.map(|s| s.final_psnr),
+        baseline_psnr: summary.and_then(|s| s.baseline_psnr),
+        rollbacks: summary.map_or(0, |s| s.rollbacks),
     }
 }
 
@@ -103,10 +106,10 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     let started = Instant::now();
     let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
     let wall_seconds = started.elapsed().as_secs_f64();
-    let e = evidence(&dir, &log_path, status.success());
-    let verdict = classify(&e, &plan.thresholds);
     let summary: Option<Summary> =
         std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let e = evidence(&dir, summary.as_ref(), &log_path, status.success());
+    let verdict = classify(&e, &plan.thresholds);
     let record = TaskRecord {
         fingerprint: task.fingerprint.clone(),
         outcome: verdict.outcome,

@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::json;
 
-use crate::sweep::execute::{TaskRecord, finished_record, read_curve, run_dir};
+use crate::sweep::execute::{TaskRecord, read_curve, read_record, run_dir};
 use crate::sweep::outcome::Outcome;
 use crate::sweep::suite::{Plan, Task};
 
@@ -59,12 +59,8 @@ pub fn gather(plan: &Plan, out: &Path) -> Vec<TaskResult> {
     plan.tasks
         .iter()
         .map(|t| {
-            let record = finished_record(out, t).or_else(|| {
-                // An `error` is shown (it is not "finished", so a resume reruns it).
-                let text = std::fs::read_to_string(run_dir(out, t).join("outcome.json")).ok()?;
-                serde_json::from_str::<TaskRecord>(&text).ok().filter(|r| r.fingerprint == t.fingerprint)
-            });
-            TaskResult { task: t.clone(), record, curve: read_curve(&run_dir(out, t)) }
+            // An `error` is shown too (it is not "finished", so a resume reruns it).
+            TaskResult { task: t.clone(), record: read_record(out, t), curve: read_curve(&run_dir(out, t)) }
         })
         .collect()
 }
@@ -114,7 +110,8 @@ pub fn results_jsonl(plan: &Plan, results: &[TaskResult]) -> Result<String> {
     Ok(out)
 }
 
-fn median(v: &mut [f64]) -> Option<f64> {
+/// The median of `v` (sorted in place); None when empty.
+pub fn median(v: &mut [f64]) -> Option<f64> {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     (n > 0).then(|| if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
