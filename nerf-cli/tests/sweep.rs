@@ -121,6 +121,17 @@ fn a_two_by_two_sweep_writes_results_table_and_pictures() {
     } else {
         eprintln!("SKIPPED the pictures check: DejaVu Sans is not installed");
     }
+    // The same suite with a collapse line no run clears: nothing trains again (the runs keep
+    // their files), every run is judged again and is now collapsed, outcome.json included.
+    let metrics = std::fs::read(out.join("runs/tiny_lr-0-01_s0/metrics.jsonl")).expect("metrics");
+    let strict =
+        std::fs::read_to_string(&suite).expect("suite").replace("stall_db = 0.0", "stall_db = 0.0\ncollapse_db = 60.0");
+    std::fs::write(&suite, strict).expect("suite");
+    let stdout = ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
+    assert_eq!(std::fs::read(out.join("runs/tiny_lr-0-01_s0/metrics.jsonl")).expect("metrics"), metrics);
+    assert!(stdout.contains("| tiny lr=0.01 | 2 | 0 | 2 | 0 | 0 | 0 | 100 % |"), "{stdout}");
+    assert_eq!(outcome(&out, "tiny_lr-0-01_s1")["outcome"], "collapsed");
+    assert!(lines(&out.join("results.jsonl")).iter().all(|l| l["outcome"] == "collapsed"));
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -228,12 +239,17 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
 #[test]
 fn bad_suites_are_refused_before_anything_runs() {
     let dir = scratch("bad");
-    let cases: [(&str, &str, &str); 5] = [
+    let cases: [(&str, &str, &str); 10] = [
         ("seeds = [0]\nrepeats = 3", "", "bad0.toml line 5: unknown field `repeats`"),
         ("budget_seconds = 5", "", "give budget_seconds or budget_steps, not both"),
         ("seeds = []", "", "no seeds"),
         ("", "[runs.grid]\n\"train.lr\" = []\n", "grid key `train.lr` has no values"),
         ("", "[runs.grid]\n\"train.nonsense\" = [1]\n", "nonsense"),
+        ("seeds = 1", "[runs.grid]\n\"train.lr\" = [[1e-3, 2e-3]]\n", "[0.001, 0.002] is not a single value"),
+        ("seeds = 1", "budget_steps = 0\n", "run `tiny`: budget_steps must be ≥ 1"),
+        ("seeds = 1", "budget_steps = -5\n", "bad7.toml line 11: invalid value: integer `-5`"),
+        ("seeds = 1\n[outcomes]\ncollapse_db = -1.0", "", "[outcomes] collapse_db = -1 must be ≥ 0"),
+        ("seeds = 1\n[outcomes]\nstall_db = nan", "", "[outcomes] stall_db = NaN must be ≥ 0"),
     ];
     for (i, (top, run, needle)) in cases.iter().enumerate() {
         let suite = write_suite(&dir, &format!("bad{i}"), top);
@@ -244,5 +260,20 @@ fn bad_suites_are_refused_before_anything_runs() {
         assert!(!out.join("runs").exists(), "case {i}: nothing ran");
     }
     assert_one_line_error(&cli(&["sweep", "--collect", s(&dir)]), "holds no sweep plan");
+    // A budget of seconds must be a positive, finite number: the budget_steps line of
+    // write_suite is replaced, so the suite has only this budget.
+    for (i, bad) in ["0", "-2.5", "inf"].iter().enumerate() {
+        let suite = write_suite(&dir, &format!("seconds{i}"), "seeds = 1");
+        let text = std::fs::read_to_string(&suite).expect("suite");
+        std::fs::write(&suite, text.replace("budget_steps = 200", &format!("budget_seconds = {bad}"))).expect("suite");
+        let res = cli(&["sweep", "--suite", s(&suite), "--out", s(&dir.join("seconds"))]);
+        assert_one_line_error(&res, "must be > 0");
+    }
+    // --emit knows one format; nothing is written for another.
+    let suite = write_suite(&dir, "emit", "seeds = 1");
+    let target = dir.join("pbs");
+    let res = cli(&["sweep", "--suite", s(&suite), "--emit", "pbs", s(&target)]);
+    assert_one_line_error(&res, "--emit pbs: the one format is `slurm`");
+    assert!(!target.exists(), "--emit pbs wrote nothing");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -3,7 +3,8 @@
 //! `runs/<id>/outcome.json`. A task whose `outcome.json` exists with the plan's fingerprint
 //! is finished and skipped; any other run directory (a killed run, a stale config, an error)
 //! is cleared and run again, so a killed sweep re-run with the same folder picks up where it
-//! stopped.
+//! stopped. A finished run is judged again from its files whenever results are gathered
+//! ([`rejudge`]), so changed thresholds apply without training anything again.
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -15,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::run::summary::Summary;
 use crate::sweep::outcome::{Evidence, Outcome, classify};
-use crate::sweep::suite::{Plan, Task};
+use crate::sweep::suite::{Budget, Plan, Task};
 
 /// `runs/<id>/outcome.json`: a finished task's verdict and figures.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -38,13 +39,25 @@ pub fn run_dir(out: &Path, task: &Task) -> PathBuf {
     out.join("runs").join(&task.id)
 }
 
-/// The validation curve in a run directory's `metrics.jsonl`: `(training s, val PSNR)`.
-pub fn read_curve(dir: &Path) -> Vec<(f64, f64)> {
+/// The validations in a run directory's `metrics.jsonl`: `(step, training s, val PSNR)`.
+fn read_validations(dir: &Path) -> Vec<(f64, f64, f64)> {
     let Ok(text) = std::fs::read_to_string(dir.join("metrics.jsonl")) else { return Vec::new() };
     text.lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter_map(|v| Some((v["elapsed_s"].as_f64()?, v["val_psnr"].as_f64()?)))
+        .filter_map(|v| Some((v["step"].as_f64()?, v["elapsed_s"].as_f64()?, v["val_psnr"].as_f64()?)))
         .collect()
+}
+
+/// The validation curve in a run directory's `metrics.jsonl`: `(training s, val PSNR)`.
+pub fn read_curve(dir: &Path) -> Vec<(f64, f64)> {
+    read_validations(dir).into_iter().map(|(_, t, p)| (t, p)).collect()
+}
+
+/// The curve a verdict reads: `(step, val PSNR)` under a step budget, `(training s, val PSNR)`
+/// under a time budget.
+fn progress_curve(dir: &Path, budget: &Budget) -> Vec<(f64, f64)> {
+    let by_step = matches!(budget, Budget::Steps(_));
+    read_validations(dir).into_iter().map(|(s, t, p)| (if by_step { s } else { t }, p)).collect()
 }
 
 /// `task`'s record if it has one for the plan's config (an `error` included).
@@ -60,7 +73,7 @@ pub fn finished_record(out: &Path, task: &Task) -> Option<TaskRecord> {
 }
 
 /// What a fit left in `dir` (its `summary` already read, and its log), for [`classify`].
-fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool) -> Evidence {
+fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool, budget: &Budget) -> Evidence {
     let divergence = std::fs::read_to_string(dir.join("divergence.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
@@ -76,7 +89,7 @@ fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool) -
         finished: finished && summary.is_some(),
         divergence,
         error,
-        curve: read_curve(dir),
+        curve: progress_curve(dir, budget),
         final_psnr: summary.map(|s| s.final_psnr),
         baseline_psnr: summary.and_then(|s| s.baseline_psnr),
         rollbacks: summary.map_or(0, |s| s.rollbacks),
@@ -108,7 +121,7 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     let wall_seconds = started.elapsed().as_secs_f64();
     let summary: Option<Summary> =
         std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-    let e = evidence(&dir, summary.as_ref(), &log_path, status.success());
+    let e = evidence(&dir, summary.as_ref(), &log_path, status.success(), &task.budget);
     let verdict = classify(&e, &plan.thresholds);
     let record = TaskRecord {
         fingerprint: task.fingerprint.clone(),
@@ -125,6 +138,34 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     nerf_data::atomic_write(&dir.join("outcome.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;
     Ok((record, true))
+}
+
+/// `record` (a finished run of `task`) judged again from the run's files with `plan`'s
+/// thresholds; `outcome.json` is rewritten when the verdict changed. An `error`, or a run whose
+/// summary is gone, is returned as it was.
+pub fn rejudge(plan: &Plan, out: &Path, task: &Task, record: TaskRecord) -> TaskRecord {
+    let dir = run_dir(out, task);
+    let summary: Option<Summary> =
+        std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    if record.outcome == Outcome::Error || summary.is_none() {
+        return record;
+    }
+    let log = out.join("logs").join(format!("{}.log", task.id));
+    let verdict = classify(&evidence(&dir, summary.as_ref(), &log, true, &task.budget), &plan.thresholds);
+    if (verdict.outcome, &verdict.detail) == (record.outcome, &record.detail) {
+        return record;
+    }
+    let record = TaskRecord {
+        outcome: verdict.outcome,
+        detail: verdict.detail,
+        second_half_gain: verdict.second_half_gain,
+        ..record
+    };
+    if let Ok(text) = serde_json::to_string_pretty(&record) {
+        // The record in memory is right either way; a read-only folder keeps its old file.
+        let _ = nerf_data::atomic_write(&dir.join("outcome.json"), text.as_bytes());
+    }
+    record
 }
 
 /// Runs every unfinished task of `plan`, `jobs` at a time; prints one line per task.
@@ -164,5 +205,40 @@ pub fn run_plan(plan: &Plan, out: &Path, jobs: usize) -> Result<()> {
     match failure.into_inner().map_err(|_| anyhow!("a sweep worker panicked"))? {
         Some(e) => Err(e),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::outcome::Thresholds;
+
+    /// A run slowed by load between its second and third validations: by the clock, the
+    /// validation nearest half its training time is step 300 (45 s of 60) and the run looks
+    /// stalled (+0.3 dB); by steps it is step 200, and the run gained 3.3 dB.
+    #[test]
+    fn a_step_budget_measures_the_second_half_in_steps_and_a_time_budget_in_seconds() {
+        let dir = std::env::temp_dir().join(format!("nerf-sweep-progress-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let lines: Vec<String> = [(100, 5.0, 12.0), (200, 10.0, 15.0), (300, 45.0, 18.0), (400, 60.0, 18.3)]
+            .iter()
+            .map(|&(step, t, p)| format!(r#"{{"step":{step},"elapsed_s":{t},"loss":0.1,"val_psnr":{p}}}"#))
+            .chain(std::iter::once(r#"{"step":401,"elapsed_s":60.1,"loss":0.1}"#.to_string()))
+            .collect();
+        std::fs::write(dir.join("metrics.jsonl"), lines.join("\n")).expect("metrics");
+        let judge = |budget: Budget| {
+            let mut e = evidence(&dir, None, &dir.join("none.log"), true, &budget);
+            (e.finished, e.final_psnr, e.baseline_psnr) = (true, Some(18.3), Some(9.5));
+            classify(&e, &Thresholds::default())
+        };
+        let by_steps = judge(Budget::Steps(400));
+        assert_eq!(by_steps.outcome, Outcome::Ok, "{by_steps:?}");
+        assert!((by_steps.second_half_gain.expect("gain") - 3.3).abs() < 1e-9);
+        let by_time = judge(Budget::Seconds(60.0));
+        assert_eq!(by_time.outcome, Outcome::Stalled, "{by_time:?}");
+        assert!((by_time.second_half_gain.expect("gain") - 0.3).abs() < 1e-9);
+        // The charts' curve is always against training time, validations only.
+        assert_eq!(read_curve(&dir), vec![(5.0, 12.0), (10.0, 15.0), (45.0, 18.0), (60.0, 18.3)]);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -5,7 +5,9 @@
 //!   `max_rollbacks` times, or its final PSNR is not finite;
 //! - `collapsed`: its final val PSNR is within `collapse_db` of the best constant image on the
 //!   same pixels (`summary.json`'s `baseline_psnr`: lego's white background scores 9.5 dB);
-//! - `stalled`: it gained less than `stall_db` over the second half of its training time;
+//! - `stalled`: it gained less than `stall_db` over the second half of the run: of its steps
+//!   under a step budget (so the verdict does not depend on the machine's load), of its
+//!   training time under a time budget;
 //! - `ok`: none of these;
 //! - `error`: the fit failed for another reason (bad data, out of memory, killed); a resumed
 //!   sweep runs it again.
@@ -94,7 +96,8 @@ pub struct Evidence {
     pub divergence: Option<String>,
     /// The fit's last error line, when it failed.
     pub error: Option<String>,
-    /// `(training seconds, val PSNR)` of every validation, in order.
+    /// `(progress, val PSNR)` of every validation, in order; progress is the step under a step
+    /// budget and the training seconds under a time budget.
     pub curve: Vec<(f64, f64)>,
     pub final_psnr: Option<f64>,
     pub baseline_psnr: Option<f64>,
@@ -107,13 +110,12 @@ pub struct Verdict {
     pub outcome: Outcome,
     /// One line saying why.
     pub detail: String,
-    /// Val PSNR gained over the second half of the training time (None with under two
-    /// validations).
+    /// Val PSNR gained over the second half of the run (None with under two validations).
     pub second_half_gain: Option<f64>,
 }
 
-/// The PSNR gained from the validation nearest half the last validation's training time to
-/// the last validation.
+/// The PSNR gained from the validation nearest half the last validation's progress (step or
+/// training time) to the last validation.
 pub fn second_half_gain(curve: &[(f64, f64)]) -> Option<f64> {
     let (&(t_end, p_end), rest) = curve.split_last()?;
     let half = t_end / 2.0;

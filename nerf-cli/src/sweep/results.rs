@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::json;
 
-use crate::sweep::execute::{TaskRecord, read_curve, read_record, run_dir};
+use crate::sweep::execute::{TaskRecord, read_curve, read_record, rejudge, run_dir};
 use crate::sweep::outcome::Outcome;
 use crate::sweep::suite::{Plan, Task};
 
@@ -54,13 +54,15 @@ impl CellResults {
     }
 }
 
-/// Reads every task's record and curve from the sweep folder `out`.
+/// Reads every task's record and curve from the sweep folder `out`, each finished run judged
+/// again with the plan's thresholds ([`rejudge`]).
 pub fn gather(plan: &Plan, out: &Path) -> Vec<TaskResult> {
     plan.tasks
         .iter()
         .map(|t| {
             // An `error` is shown too (it is not "finished", so a resume reruns it).
-            TaskResult { task: t.clone(), record: read_record(out, t), curve: read_curve(&run_dir(out, t)) }
+            let record = read_record(out, t).map(|r| rejudge(plan, out, t, r));
+            TaskResult { task: t.clone(), record, curve: read_curve(&run_dir(out, t)) }
         })
         .collect()
 }
