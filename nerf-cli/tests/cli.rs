@@ -272,7 +272,10 @@ fn a_colmap_capture_is_inspected_with_its_framing_and_fitted_from_the_preset() {
     let wild = dir.join("wild");
     let wild_preset = configs().join("lego-wild.toml");
     let mut args = vec!["fit", "--config", s(&wild_preset), "--out", s(&wild)];
-    for set in sets.iter().copied().chain(["data.kind=\"colmap\"", "model.nerfw.transient_warmup=0"]) {
+    // 8 latent-fitting steps, not the preset's 64: the protocol runs, cheaply (the fit's own
+    // validation and the eval each fit a latent per held-out image).
+    let wild_sets = ["data.kind=\"colmap\"", "model.nerfw.transient_warmup=0", "eval.appearance_steps=8"];
+    for set in sets.iter().copied().chain(wild_sets) {
         args.extend(["--set", set]);
     }
     ok(&cli(&args));
