@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 
 use crate::charts::sweep_charts::draw_sweep_charts;
-use crate::sweep::execute::{run_plan, run_task};
+use crate::sweep::execute::{log_path, run_plan, run_task};
 use crate::sweep::outcome::Outcome;
 use crate::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
 use crate::sweep::slurm::{sbatch_script, tasks_tsv};
@@ -112,11 +112,7 @@ pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
             if ran { "" } else { ", finished earlier" }
         );
         if record.outcome == Outcome::Error {
-            bail!(
-                "task {index} ({}) failed: see {}",
-                task.id,
-                out.join("logs").join(format!("{}.log", task.id)).display()
-            );
+            bail!("task {index} ({}) failed: see {}", task.id, log_path(out, task).display());
         }
         return Ok(());
     }

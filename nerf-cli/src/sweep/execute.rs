@@ -39,8 +39,17 @@ pub fn run_dir(out: &Path, task: &Task) -> PathBuf {
     out.join("runs").join(&task.id)
 }
 
+/// `task`'s output in the sweep folder `out`: `logs/<id>.log`.
+pub fn log_path(out: &Path, task: &Task) -> PathBuf {
+    out.join("logs").join(format!("{}.log", task.id))
+}
+
+fn read_summary(dir: &Path) -> Option<Summary> {
+    std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok())
+}
+
 /// The validations in a run directory's `metrics.jsonl`: `(step, training s, val PSNR)`.
-fn read_validations(dir: &Path) -> Vec<(f64, f64, f64)> {
+pub fn read_validations(dir: &Path) -> Vec<(f64, f64, f64)> {
     let Ok(text) = std::fs::read_to_string(dir.join("metrics.jsonl")) else { return Vec::new() };
     text.lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
@@ -48,16 +57,16 @@ fn read_validations(dir: &Path) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
-/// The validation curve in a run directory's `metrics.jsonl`: `(training s, val PSNR)`.
-pub fn read_curve(dir: &Path) -> Vec<(f64, f64)> {
-    read_validations(dir).into_iter().map(|(_, t, p)| (t, p)).collect()
+/// The validation curve the charts draw: `(training s, val PSNR)`.
+pub fn time_curve(validations: &[(f64, f64, f64)]) -> Vec<(f64, f64)> {
+    validations.iter().map(|&(_, t, p)| (t, p)).collect()
 }
 
 /// The curve a verdict reads: `(step, val PSNR)` under a step budget, `(training s, val PSNR)`
 /// under a time budget.
-fn progress_curve(dir: &Path, budget: &Budget) -> Vec<(f64, f64)> {
+fn progress_curve(validations: &[(f64, f64, f64)], budget: &Budget) -> Vec<(f64, f64)> {
     let by_step = matches!(budget, Budget::Steps(_));
-    read_validations(dir).into_iter().map(|(s, t, p)| (if by_step { s } else { t }, p)).collect()
+    validations.iter().map(|&(s, t, p)| (if by_step { s } else { t }, p)).collect()
 }
 
 /// `task`'s record if it has one for the plan's config (an `error` included).
@@ -72,13 +81,22 @@ pub fn finished_record(out: &Path, task: &Task) -> Option<TaskRecord> {
     read_record(out, task).filter(|r| r.outcome != Outcome::Error)
 }
 
-/// What a fit left in `dir` (its `summary` already read, and its log), for [`classify`].
-fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool, budget: &Budget) -> Evidence {
+/// What a fit left in `dir` (its `summary` and validations already read, and its log, which is
+/// read only when the fit failed), for [`classify`].
+fn evidence(
+    dir: &Path,
+    summary: Option<&Summary>,
+    validations: &[(f64, f64, f64)],
+    log: &Path,
+    finished: bool,
+    budget: &Budget,
+) -> Evidence {
+    let finished = finished && summary.is_some();
     let divergence = std::fs::read_to_string(dir.join("divergence.json"))
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .map(|v| format!("{} at step {}", v["reason"].as_str().unwrap_or("?"), v["step"]));
-    let error = std::fs::read_to_string(log).ok().and_then(|t| {
+    let error = (!finished).then(|| std::fs::read_to_string(log).ok()).flatten().and_then(|t| {
         t.lines()
             .rev()
             .find(|l| l.starts_with("error:"))
@@ -86,10 +104,10 @@ fn evidence(dir: &Path, summary: Option<&Summary>, log: &Path, finished: bool, b
             .map(str::to_owned)
     });
     Evidence {
-        finished: finished && summary.is_some(),
+        finished,
         divergence,
         error,
-        curve: progress_curve(dir, budget),
+        curve: progress_curve(validations, budget),
         final_psnr: summary.map(|s| s.final_psnr),
         baseline_psnr: summary.and_then(|s| s.baseline_psnr),
         rollbacks: summary.map_or(0, |s| s.rollbacks),
@@ -108,7 +126,7 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     }
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
-    let log_path = logs.join(format!("{}.log", task.id));
+    let log_path = log_path(out, task);
     let log = std::fs::File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
     let mut cmd = std::process::Command::new(exe);
     cmd.arg("fit").arg("--config").arg(&task.config).arg("--out").arg(&dir).arg("--quiet");
@@ -119,9 +137,8 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     let started = Instant::now();
     let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
     let wall_seconds = started.elapsed().as_secs_f64();
-    let summary: Option<Summary> =
-        std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
-    let e = evidence(&dir, summary.as_ref(), &log_path, status.success(), &task.budget);
+    let summary = read_summary(&dir);
+    let e = evidence(&dir, summary.as_ref(), &read_validations(&dir), &log_path, status.success(), &task.budget);
     let verdict = classify(&e, &plan.thresholds);
     let record = TaskRecord {
         fingerprint: task.fingerprint.clone(),
@@ -140,18 +157,23 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     Ok((record, true))
 }
 
-/// `record` (a finished run of `task`) judged again from the run's files with `plan`'s
-/// thresholds; `outcome.json` is rewritten when the verdict changed. An `error`, or a run whose
-/// summary is gone, is returned as it was.
-pub fn rejudge(plan: &Plan, out: &Path, task: &Task, record: TaskRecord) -> TaskRecord {
+/// `record` (a finished run of `task`) judged again from the run's files (its `validations`
+/// already read) with `plan`'s thresholds; `outcome.json` is rewritten when the verdict
+/// changed. An `error`, or a run whose summary is gone, is returned as it was.
+pub fn rejudge(
+    plan: &Plan,
+    out: &Path,
+    task: &Task,
+    record: TaskRecord,
+    validations: &[(f64, f64, f64)],
+) -> TaskRecord {
     let dir = run_dir(out, task);
-    let summary: Option<Summary> =
-        std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let summary = read_summary(&dir);
     if record.outcome == Outcome::Error || summary.is_none() {
         return record;
     }
-    let log = out.join("logs").join(format!("{}.log", task.id));
-    let verdict = classify(&evidence(&dir, summary.as_ref(), &log, true, &task.budget), &plan.thresholds);
+    let e = evidence(&dir, summary.as_ref(), validations, &log_path(out, task), true, &task.budget);
+    let verdict = classify(&e, &plan.thresholds);
     if (verdict.outcome, &verdict.detail) == (record.outcome, &record.detail) {
         return record;
     }
@@ -227,7 +249,7 @@ mod tests {
             .collect();
         std::fs::write(dir.join("metrics.jsonl"), lines.join("\n")).expect("metrics");
         let judge = |budget: Budget| {
-            let mut e = evidence(&dir, None, &dir.join("none.log"), true, &budget);
+            let mut e = evidence(&dir, None, &read_validations(&dir), &dir.join("none.log"), true, &budget);
             (e.finished, e.final_psnr, e.baseline_psnr) = (true, Some(18.3), Some(9.5));
             classify(&e, &Thresholds::default())
         };
@@ -238,7 +260,7 @@ mod tests {
         assert_eq!(by_time.outcome, Outcome::Stalled, "{by_time:?}");
         assert!((by_time.second_half_gain.expect("gain") - 0.3).abs() < 1e-9);
         // The charts' curve is always against training time, validations only.
-        assert_eq!(read_curve(&dir), vec![(5.0, 12.0), (10.0, 15.0), (45.0, 18.0), (60.0, 18.3)]);
+        assert_eq!(time_curve(&read_validations(&dir)), vec![(5.0, 12.0), (10.0, 15.0), (45.0, 18.0), (60.0, 18.3)]);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

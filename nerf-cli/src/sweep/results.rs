@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::Result;
 use serde_json::json;
 
-use crate::sweep::execute::{TaskRecord, read_curve, read_record, rejudge, run_dir};
+use crate::sweep::execute::{TaskRecord, read_record, read_validations, rejudge, run_dir, time_curve};
 use crate::sweep::outcome::Outcome;
 use crate::sweep::suite::{Plan, Task};
 
@@ -61,8 +61,9 @@ pub fn gather(plan: &Plan, out: &Path) -> Vec<TaskResult> {
         .iter()
         .map(|t| {
             // An `error` is shown too (it is not "finished", so a resume reruns it).
-            let record = read_record(out, t).map(|r| rejudge(plan, out, t, r));
-            TaskResult { task: t.clone(), record, curve: read_curve(&run_dir(out, t)) }
+            let validations = read_validations(&run_dir(out, t));
+            let record = read_record(out, t).map(|r| rejudge(plan, out, t, r, &validations));
+            TaskResult { task: t.clone(), record, curve: time_curve(&validations) }
         })
         .collect()
 }
