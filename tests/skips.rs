@@ -10,9 +10,11 @@
 // - `nerf_no_fonts`: DejaVu Sans (the bench charts' font) is absent.
 // - `nerf_no_plyfile`: `python3 -c "import plyfile"` fails (the exports' independent PLY
 //   reader: `pip install plyfile`).
+// - `nerf_no_browser`: neither `chromium-headless-shell` nor `chromium` is on the PATH (the
+//   viewer's browser test: `apt-get install chromium-headless-shell`).
 //
-// `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1`, `NERF_REQUIRE_FONTS=1` and
-// `NERF_REQUIRE_PLYFILE=1` (set by `.ci/run`)
+// `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1`, `NERF_REQUIRE_FONTS=1`,
+// `NERF_REQUIRE_PLYFILE=1` and `NERF_REQUIRE_BROWSER=1` (set by `.ci/run`)
 // never skip: the tests run and fail where the machine lacks what they need. The decision is
 // made when the crate builds; after installing a driver or fetching the data, rebuild with
 // `touch tests/build.rs nerf-cli/build.rs`.
@@ -30,7 +32,7 @@ fn has_json(dir: &str) -> bool {
 }
 
 fn detect_skips(repo_root: &Path) {
-    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile"] {
+    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser"] {
         println!("cargo::rustc-check-cfg=cfg({flag})");
     }
     for var in [
@@ -38,6 +40,7 @@ fn detect_skips(repo_root: &Path) {
         "NERF_REQUIRE_DATA",
         "NERF_REQUIRE_FONTS",
         "NERF_REQUIRE_PLYFILE",
+        "NERF_REQUIRE_BROWSER",
         "VK_ICD_FILENAMES",
         "VK_DRIVER_FILES",
     ] {
@@ -67,5 +70,12 @@ fn detect_skips(repo_root: &Path) {
         .is_ok_and(|s| s.success());
     if !(plyfile || required("NERF_REQUIRE_PLYFILE")) {
         println!("cargo::rustc-cfg=nerf_no_plyfile");
+    }
+    let on_path = |name: &str| {
+        std::env::var_os("PATH").is_some_and(|p| std::env::split_paths(&p).any(|d| d.join(name).is_file()))
+    };
+    let browser = on_path("chromium-headless-shell") || on_path("chromium");
+    if !(browser || required("NERF_REQUIRE_BROWSER")) {
+        println!("cargo::rustc-cfg=nerf_no_browser");
     }
 }

@@ -24,6 +24,9 @@ pub enum Command {
     Eval(crate::commands::eval::EvalArgs),
     /// Render a trained run along a camera path: RGB, depth and opacity images and a GIF.
     Render(crate::commands::render::RenderArgs),
+    /// Serve a web page that renders a trained scene run from a camera you drag (orbit, pan,
+    /// zoom, fly), with its training cameras, curves and validation frames; saves camera paths.
+    View(crate::commands::view::ViewArgs),
     /// Export a trained NeRF or ngp run as a mesh (PLY or OBJ) and a point cloud (PLY), in
     /// the scene's own world coordinates.
     Export(crate::commands::export::ExportArgs),
@@ -62,6 +65,20 @@ pub struct FitArgs {
     /// Do not draw the progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Serve the viewer (as `nerf-cli view`) while training: renders come from a snapshot of
+    /// the weights taken between steps, so training is unchanged. After the last step it keeps
+    /// serving the final weights until Ctrl-C, unless --view-exit.
+    #[arg(long)]
+    pub view: bool,
+    /// The viewer's port (default 7007, or a free one when taken; 0: any free port).
+    #[arg(long, value_name = "PORT", requires = "view")]
+    pub view_port: Option<u16>,
+    /// The viewer's address (default 127.0.0.1: this machine only).
+    #[arg(long, value_name = "HOST", requires = "view")]
+    pub view_host: Option<String>,
+    /// With --view: stop serving when training ends (for scripts).
+    #[arg(long, requires = "view")]
+    pub view_exit: bool,
     /// Refuse a config whose estimated memory exceeds this (default: the memory the machine
     /// has available), e.g. 16GiB.
     #[arg(long, value_name = "SIZE")]
@@ -86,6 +103,7 @@ where
         Command::Inspect(args) => crate::commands::inspect::inspect_command(&args),
         Command::Eval(args) => crate::commands::eval::eval_command(&args),
         Command::Render(args) => crate::commands::render::render_command(&args),
+        Command::View(args) => crate::commands::view::view_command(&args),
         Command::Export(args) => crate::commands::export::export_command(&args),
         Command::Bench(args) => crate::commands::bench::bench_command(&args),
         Command::Sweep(args) => crate::commands::sweep::sweep_command(&args),

@@ -7,6 +7,7 @@
 //! | `commands` | one file per subcommand; commands do not call each other |
 //! | [`run`] | the run directory and what every command reads and writes in it |
 //! | [`sweep`] | seed and grid sweeps: plans, outcomes, results, Slurm |
+//! | [`view`] | the browser viewer: its server, page, camera requests and camera paths |
 //! | `args` | argument value types shared by several commands |
 //! | `charts`, `progress`, `peak_memory` | pictures, the progress bar, peak memory |
 
@@ -20,6 +21,7 @@ mod peak_memory;
 mod progress;
 pub mod run;
 pub mod sweep;
+pub mod view;
 
 pub use cli::{Cli, Command, FitArgs, main_with_args};
 pub use commands::bench::{BenchPoint, Suite, SuiteRun, eval_times, load_suite};

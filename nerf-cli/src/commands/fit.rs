@@ -3,6 +3,7 @@
 
 use std::ops::ControlFlow;
 use std::path::Path;
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -23,12 +24,16 @@ use crate::run::metrics_line::metrics_line;
 use crate::run::run_dir::RunDir;
 use crate::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
 use crate::run::summary::{NgpSummary, Summary};
+use crate::view::server::WeightSource;
+use crate::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 /// A finished fit: the run directory and its summary.
 #[derive(Debug)]
 pub struct FitOutcome {
     pub run_dir: std::path::PathBuf,
     pub summary: Summary,
+    /// The viewer of `fit --view`, still serving the final weights.
+    pub viewer: Option<Viewer>,
 }
 
 /// The memory a fit may use: `--max-memory`, or what the machine has available.
@@ -59,15 +64,20 @@ impl MemoryLimit {
 
 pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
     let limit = MemoryLimit::new(args.max_memory);
+    let view = args.view.then(|| ViewerOptions {
+        host: args.view_host.clone().unwrap_or_else(|| ViewerOptions::default().host),
+        port: args.view_port,
+    });
+    let view = view.as_ref();
     let outcome = match (&args.config, &args.resume) {
-        (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet, &limit)?,
+        (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet, &limit, view)?,
         (Some(config), None) => {
             let loaded = load_config(config, &args.sets)?;
             for w in &loaded.warnings {
                 eprintln!("warning: {w}");
             }
             let stem = config.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "run".into());
-            run_fit(&loaded, args.out.as_deref(), &stem, args.quiet, &limit)?
+            run_fit(&loaded, args.out.as_deref(), &stem, args.quiet, &limit, view)?
         }
         (None, None) => bail!("fit needs --config FILE or --resume RUN_DIR"),
     };
@@ -87,6 +97,14 @@ pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
         s.params,
         outcome.run_dir.display()
     );
+    match outcome.viewer {
+        Some(v) if args.view_exit => v.stop(),
+        Some(v) => {
+            eprintln!("viewer: training done; serving the final weights at {} (Ctrl-C to stop)", v.url());
+            v.wait();
+        }
+        None => {}
+    }
     Ok(())
 }
 
@@ -97,12 +115,16 @@ pub fn run_fit(
     stem: &str,
     quiet: bool,
     limit: &MemoryLimit,
+    view: Option<&ViewerOptions>,
 ) -> Result<FitOutcome> {
     let config = &loaded.config;
     limit.check(&data_memory(config))?;
     if config.model.kind.is_scene() {
         let train = load_split(&config.data, Split::Train)?;
-        return run_scene_fit(config, train, Target::New { out, stem }, None, quiet, limit);
+        return run_scene_fit(config, train, Target::New { out, stem }, None, quiet, limit, view);
+    }
+    if view.is_some() {
+        bail!("--view shows scene (NeRF, NGP, MPI) fits; an image fit's result is its render.png");
     }
     let target = load_image(config)?;
     limit.check(&training_memory(config, None, target.len()))?;
@@ -158,7 +180,7 @@ pub fn run_fit(
         ..Summary::for_run(config)
     };
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
-    Ok(FitOutcome { run_dir: run.path.clone(), summary })
+    Ok(FitOutcome { run_dir: run.path.clone(), summary, viewer: None })
 }
 
 /// A run stopped by the divergence guard leaves `divergence.json` (`step`, `reason`, `lr`) in
@@ -211,6 +233,7 @@ fn run_scene_fit(
     resume: Option<TrainState>,
     quiet: bool,
     limit: &MemoryLimit,
+    view: Option<&ViewerOptions>,
 ) -> Result<FitOutcome> {
     limit.check(&training_memory(config, Some(&train), 0))?;
     let val = load_val_split(&config.data)?;
@@ -249,6 +272,15 @@ fn run_scene_fit(
             eprintln!("{line}");
         }
     }
+    let viewer = match view {
+        Some(options) => {
+            let scene = ViewScene::new(run.path.clone(), config, &train, val.as_ref(), device.clone());
+            let v = Viewer::start(scene, Arc::new(ModelSlot::default()), WeightSource::Live, options)?;
+            eprintln!("viewer: {} (live while training)", v.url());
+            Some(v)
+        }
+        None => None,
+    };
     let progress = Progress::new(config.train.steps, quiet, "rays");
     let mut failure: Option<anyhow::Error> = None;
     // A failed write stops training at once (the last checkpoint on disk stays intact).
@@ -257,6 +289,12 @@ fn run_scene_fit(
             SceneEvent::Step(r) => {
                 progress.update(&r);
                 run.log_metrics(&metrics_line(&r, true))
+            }
+            SceneEvent::Weights { step, model } => {
+                if let Some(v) = &viewer {
+                    v.slot().offer(step, model);
+                }
+                Ok(())
             }
             SceneEvent::Checkpoint(state) => write_scene_checkpoint(&run, config, state)
                 .with_context(|| format!("checkpoint at step {}", state.step)),
@@ -330,7 +368,10 @@ fn run_scene_fit(
         );
     }
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
-    Ok(FitOutcome { run_dir: run.path.clone(), summary })
+    if let Some(v) = &viewer {
+        v.slot().set(fit.state.step, fit.state.model.valid());
+    }
+    Ok(FitOutcome { run_dir: run.path.clone(), summary, viewer })
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
@@ -358,7 +399,14 @@ pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
         .collect()
 }
 
-fn resume(run: &Path, sets: &[String], force: bool, quiet: bool, limit: &MemoryLimit) -> Result<FitOutcome> {
+fn resume(
+    run: &Path,
+    sets: &[String],
+    force: bool,
+    quiet: bool,
+    limit: &MemoryLimit,
+    view: Option<&ViewerOptions>,
+) -> Result<FitOutcome> {
     // The checkpoint carries the config it was trained with; config.toml may already show a
     // later (possibly interrupted) resume's settings.
     let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
@@ -410,7 +458,7 @@ fn resume(run: &Path, sets: &[String], force: bool, quiet: bool, limit: &MemoryL
         state.lr_horizon = new.train.lr_decay_steps;
     }
     truncate_metrics(run, state.step)?;
-    run_scene_fit(&new, train, Target::Existing(run), Some(state), quiet, limit)
+    run_scene_fit(&new, train, Target::Existing(run), Some(state), quiet, limit, view)
 }
 
 /// Drops the lines of `metrics.jsonl` past `step` (a crash after the last checkpoint logged

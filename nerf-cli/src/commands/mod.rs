@@ -8,4 +8,5 @@ pub mod inspect;
 pub mod render;
 pub mod stereo;
 pub mod sweep;
+pub mod view;
 pub mod wild;

@@ -1,11 +1,14 @@
-//! `nerf-cli render --run RUN_DIR [--path orbit|spiral|split:NAME] [--out DIR] [--frames N]`:
-//! RGB, depth and opacity PNGs per camera and an animated GIF of the RGB frames.
+//! `nerf-cli render --run RUN_DIR [--path orbit|spiral|split:NAME|FILE.json] [--out DIR]
+//! [--frames N]`: RGB, depth and opacity PNGs per camera and an animated GIF of the RGB frames
+//! (and `video.mp4` when `ffmpeg` is on the PATH).
 //!
 //! Paths: `orbit` circles the scene-box centre at the training cameras' mean distance and
 //! elevation, "up" being their mean up vector; `spiral` is the LLFF path of the NeRF code
 //! (two turns around the recentred average camera, radii = the 90th percentile of the camera
 //! offsets, looking at the focus depth `1 / (0.25/close + 0.75/inf)`); `split:NAME` renders the
-//! cameras of a split. Depth images map `[near, far]` to white … black. NeRF-W models render
+//! cameras of a split; `FILE.json` is a camera path in nerfstudio's format (as the viewer saves
+//! it: [`crate::view::camera_path`]), rendered at its own size and frame rate. Depth images map
+//! `[near, far]` to white … black. NeRF-W models render
 //! `split:train` with each image's own latents and transient field (also written alone as
 //! `static_*.png` and `transient_*.png`), every other camera with the mean appearance.
 
@@ -18,10 +21,12 @@ use nerf_core::config::load_config;
 use nerf_core::eval::render_batch;
 use nerf_core::models::nerfw::Appearance;
 use nerf_data::vector::{cross, dot, normalize};
-use nerf_data::{Camera, ImageData, SceneSplit, Split, camera_rays, load_split, look_at};
+use nerf_data::{Camera, SceneSplit, Split, camera_rays, load_split, look_at};
 
 use crate::backend;
 use crate::run::scene_checkpoint::load_scene_model;
+use crate::view::camera_path::CameraPath;
+use crate::view::png::grey_map;
 
 /// Arguments of `render`.
 #[derive(Debug, clap::Args)]
@@ -29,7 +34,8 @@ pub struct RenderArgs {
     /// The run directory (config.toml + checkpoint).
     #[arg(long, value_name = "RUN_DIR")]
     pub run: PathBuf,
-    /// `orbit`, `spiral` (forward-facing scenes) or `split:NAME`.
+    /// `orbit`, `spiral` (forward-facing scenes), `split:NAME` or a camera path FILE.json
+    /// (nerfstudio's format, as `nerf-cli view` saves it).
     #[arg(long, default_value = "orbit")]
     pub path: String,
     /// Output folder (default: RUN_DIR/render-<path>).
@@ -104,19 +110,6 @@ fn spiral(train: &SceneSplit, count: usize) -> Result<Vec<Camera>> {
         .collect())
 }
 
-fn grey(values: &[f32], lo: f32, hi: f32, w: usize, h: usize, invert: bool) -> ImageData {
-    let span = (hi - lo).max(1e-6);
-    let pixels = values
-        .iter()
-        .flat_map(|&v| {
-            let x = ((v - lo) / span).clamp(0.0, 1.0);
-            let x = if invert { 1.0 - x } else { x };
-            [x, x, x]
-        })
-        .collect();
-    ImageData::new(w, h, pixels)
-}
-
 pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let config = load_config(&args.run.join("config.toml"), &[])?.config;
     if !config.model.kind.is_scene() {
@@ -129,19 +122,37 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let (model, _) = load_scene_model(&args.run, &device)?;
     let train = load_split(&config.data, Split::Train)?;
     let count = args.frames;
+    let camera_path = if args.path.ends_with(".json") {
+        Some(CameraPath::load(std::path::Path::new(&args.path)).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
     let other_split = match args.path.as_str() {
+        _ if camera_path.is_some() => None,
         "orbit" | "spiral" => None,
         other => match other.strip_prefix("split:").and_then(nerf_data::names::config_value::<Split>) {
             Some(split) => Some(load_split(&config.data, split)?),
-            None => bail!("unknown --path {other}: expected orbit, spiral or split:train|val|test"),
+            None => {
+                bail!("unknown --path {other}: expected orbit, spiral, split:train|val|test or a camera path FILE.json")
+            }
         },
     };
     let (cameras, reference) = match (&other_split, args.path.as_str()) {
         (Some(s), _) => (s.frames.iter().map(|f| f.camera.clone()).collect::<Vec<_>>(), s),
+        (None, _) if camera_path.is_some() => {
+            (camera_path.as_ref().map(CameraPath::cameras).unwrap_or_default(), &train)
+        }
         (None, "spiral") => (spiral(&train, count)?, &train),
         (None, _) => (orbit(&train, count), &train),
     };
-    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("render-{}", args.path.replace(':', "-"))));
+    let label = match &camera_path {
+        Some(_) => {
+            std::path::Path::new(&args.path).file_stem().map_or("path".into(), |s| s.to_string_lossy().into_owned())
+        }
+        None => args.path.replace(':', "-"),
+    };
+    let out = args.out.clone().unwrap_or_else(|| args.run.join(format!("render-{label}")));
+    let frame_ms = camera_path.as_ref().map_or(80.0, |p| 1000.0 / p.fps);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let model = &model;
     let background = reference.background;
@@ -164,11 +175,12 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
             layers.transient_rgb.save_png(&out.join(format!("transient_{i:03}.png")))?;
         }
         r.rgb.save_png(&out.join(format!("rgb_{i:03}.png")))?;
-        grey(&r.depth, near, far, cam.width, cam.height, true).save_png(&out.join(format!("depth_{i:03}.png")))?;
-        grey(&r.opacity, 0.0, 1.0, cam.width, cam.height, false).save_png(&out.join(format!("opacity_{i:03}.png")))?;
+        grey_map(&r.depth, near, far, cam.width, cam.height, true).save_png(&out.join(format!("depth_{i:03}.png")))?;
+        grey_map(&r.opacity, 0.0, 1.0, cam.width, cam.height, false)
+            .save_png(&out.join(format!("opacity_{i:03}.png")))?;
         let rgba: Vec<u8> = r.rgb.to_rgb8().chunks(3).flat_map(|p| [p[0], p[1], p[2], 255]).collect();
         let img = RgbaImage::from_raw(cam.width as u32, cam.height as u32, rgba).context("frame size")?;
-        gif_frames.push(Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(80, 1)));
+        gif_frames.push(Frame::from_parts(img, 0, 0, Delay::from_numer_denom_ms(frame_ms.round().max(1.0) as u32, 1)));
     }
     let mut gif = Vec::new();
     {
@@ -177,11 +189,30 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
         enc.encode_frames(gif_frames).context("cannot encode the GIF")?;
     }
     nerf_data::atomic_write(&out.join("video.gif"), &gif)?;
+    let mp4 = match encode_mp4(&out, 1000.0 / frame_ms) {
+        Ok(()) => ", video.mp4".to_owned(),
+        Err(why) => format!("; no MP4: {why}"),
+    };
     println!(
-        "render: {} cameras ({}) -> {} (rgb_*.png, depth_*.png, opacity_*.png, video.gif)",
+        "render: {} cameras ({}) -> {} (rgb_*.png, depth_*.png, opacity_*.png, video.gif{mp4})",
         cameras.len(),
         args.path,
         out.display()
     );
     Ok(())
+}
+
+/// `video.mp4` from `rgb_*.png` with ffmpeg (H.264, yuv420p, even sizes), when ffmpeg runs.
+fn encode_mp4(out: &std::path::Path, fps: f32) -> Result<(), String> {
+    let result = std::process::Command::new("ffmpeg")
+        .args(["-y", "-loglevel", "error", "-framerate", &format!("{fps}"), "-i"])
+        .arg(out.join("rgb_%03d.png"))
+        .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", "-pix_fmt", "yuv420p"])
+        .arg(out.join("video.mp4"))
+        .output();
+    match result {
+        Err(_) => Err("ffmpeg is not on the PATH".into()),
+        Ok(o) if !o.status.success() => Err(format!("ffmpeg failed: {}", String::from_utf8_lossy(&o.stderr).trim())),
+        Ok(_) => Ok(()),
+    }
 }

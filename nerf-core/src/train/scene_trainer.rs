@@ -72,6 +72,14 @@ impl TrainState {
 #[derive(Debug)]
 pub enum SceneEvent<'a> {
     Step(StepReport),
+    /// The model after each optimizer step (`step` steps done), before validation: for live
+    /// viewers, which may keep a snapshot (`model.valid()` shares the tensors and copies
+    /// nothing). An observer must not change training from here, and cannot: the model is
+    /// borrowed immutably, and the trainer's random stream is not lent out.
+    Weights {
+        step: usize,
+        model: &'a SceneModel,
+    },
     /// A checkpoint is due (every `train.checkpoint_every` steps and at the end).
     Checkpoint(&'a TrainState),
     /// Training went back to the state at `to_step` with a lower learning rate.
@@ -202,6 +210,9 @@ pub fn fit_scene(
         train_seconds += started.elapsed().as_secs_f64();
         rays_done += out_rays;
         let done = state.step;
+        if observer(SceneEvent::Weights { step: done, model: &state.model }).is_break() {
+            return Err(FitError::Stopped { step: done });
+        }
         let last = done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
         if last && done < t.steps {
             stop = StopReason::MaxSeconds;

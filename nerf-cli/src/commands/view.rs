@@ -1,0 +1,59 @@
+//! `nerf-cli view --run RUN_DIR [--port N] [--host H] [--backend B]`: serves the viewer's page
+//! for a trained scene run (see [`crate::view`]) until stopped. The weights are read from the
+//! run's checkpoint, and read again when it changes, so a run that another process is training
+//! (or resuming) is followed as its checkpoints land.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Result, bail};
+use nerf_core::config::load_config;
+use nerf_data::{Split, load_split, load_val_split};
+
+use crate::args::BackendArg;
+use crate::backend;
+use crate::run::scene_checkpoint::load_scene_model;
+use crate::view::server::{Reloader, WeightSource};
+use crate::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
+
+/// Arguments of `view`.
+#[derive(Debug, clap::Args)]
+pub struct ViewArgs {
+    /// The run directory (config.toml + checkpoint) of a scene fit.
+    #[arg(long, value_name = "RUN_DIR")]
+    pub run: PathBuf,
+    /// The port (default 7007, or a free one when 7007 is taken; 0: any free port).
+    #[arg(long)]
+    pub port: Option<u16>,
+    /// The address to listen on. The default is reachable from this machine only; another
+    /// (for example 0.0.0.0) shows the run to anyone who can reach this machine.
+    #[arg(long, default_value = "127.0.0.1")]
+    pub host: String,
+    /// Render on this backend instead of the run's own.
+    #[arg(long, value_enum)]
+    pub backend: Option<BackendArg>,
+}
+
+pub(crate) fn view_command(args: &ViewArgs) -> Result<()> {
+    let config = load_config(&args.run.join("config.toml"), &[])?.config;
+    if !config.model.kind.is_scene() {
+        bail!("view shows scene (NeRF, NGP, MPI) runs; {} is an image fit (see its render.png)", args.run.display());
+    }
+    let device = backend::usable_device(args.backend.map_or(config.backend, Into::into))?;
+    // Fail now on a missing or broken checkpoint rather than on the first frame.
+    let (_, info) = load_scene_model(&args.run, &device)?;
+    let train = load_split(&config.data, Split::Train)?;
+    let val = load_val_split(&config.data)?;
+    let scene = ViewScene::new(args.run.clone(), &config, &train, val.as_ref(), device.clone());
+    drop((train, val));
+    let run = args.run.clone();
+    let reload: Reloader = Box::new(move || {
+        let (model, info) = load_scene_model(&run, &device)?;
+        Ok((info.step, model))
+    });
+    let options = ViewerOptions { host: args.host.clone(), port: args.port };
+    let viewer = Viewer::start(scene, Arc::new(ModelSlot::default()), WeightSource::Checkpoint(reload), &options)?;
+    println!("view: {} (step {}) at {}  (Ctrl-C to stop)", args.run.display(), info.step, viewer.url());
+    viewer.wait();
+    Ok(())
+}
