@@ -125,7 +125,8 @@ fn the_server_renders_the_camera_a_page_asks_for_and_refuses_bad_requests() {
     let rgb = post("/api/render", &render_body(eye, target, up.clone(), fov, 24, 24, "rgb"));
     assert_eq!((rgb.status, rgb.header("Content-Type"), rgb.header("X-Step")), (200, Some("image/png"), Some("40")));
     let frames = scratch("frames");
-    ok(&cli(&["render", "--run", s(run), "--path", "split:train", "--out", s(&frames)]));
+    ok(&cli(&["render", "--run", s(run), "--path", "split:train", "--out", s(&frames), "--frames", "2"]));
+    assert!(frames.join("rgb_001.png").is_file() && !frames.join("rgb_002.png").exists(), "--frames 2 on a split");
     let (ours, theirs) = (decode(&rgb.body), image::open(frames.join("rgb_000.png")).expect("rgb_000").to_rgb8());
     assert_eq!(ours.dimensions(), (24, 24));
     let worst = ours.as_raw().iter().zip(theirs.as_raw()).map(|(a, b)| a.abs_diff(*b)).max();
@@ -328,7 +329,9 @@ const DRAWN_PIXELS: &str = "(() => { const c = document.getElementById('overlay'
 #[test]
 #[cfg_attr(nerf_no_browser, ignore = "no headless Chromium (apt-get install chromium-headless-shell)")]
 fn the_page_in_a_real_browser_renders_orbits_and_shows_depth() {
-    let served = serve(tiny_run());
+    // NERF_VIEWER_RUN shows another run (for the docs' screenshot) instead of the tiny one.
+    let other = std::env::var_os("NERF_VIEWER_RUN").map(PathBuf::from);
+    let served = serve(other.as_deref().unwrap_or_else(|| tiny_run()));
     let mut browser = Browser::open(&format!("{}/", served.url), 1200, 860);
     let long = Duration::from_secs(180);
     let full = "viewer.state.shownLevel === 'full'";

@@ -58,8 +58,14 @@ pub struct EvalReport {
     pub appearance: String,
 }
 
+/// A frame's name as the stem of its render's file: an image extension dropped (LLFF's
+/// `images_8/image008.png` is written as `images_8_image008.png`, not `….png.png`), and
+/// characters other than letters, digits, `-`, `_` and `.` replaced by `_`.
 fn file_name(name: &str) -> String {
-    name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect()
+    let lower = name.to_ascii_lowercase();
+    let stem =
+        [".png", ".jpg", ".jpeg"].iter().find(|e| lower.ends_with(*e)).map_or(name, |e| &name[..name.len() - e.len()]);
+    stem.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.' { c } else { '_' }).collect()
 }
 
 pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
@@ -135,4 +141,17 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     nerf_data::atomic_write(&out, text.as_bytes())?;
     println!("{text}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::file_name;
+
+    #[test]
+    fn render_file_names_drop_the_image_extension() {
+        assert_eq!(file_name("images_8/image008.png"), "images_8_image008");
+        assert_eq!(file_name("frames/IMG_01.JPG"), "frames_IMG_01");
+        assert_eq!(file_name("./val/r_0"), "._val_r_0");
+        assert_eq!(file_name("val_000"), "val_000");
+    }
 }

@@ -41,9 +41,10 @@ pub struct RenderArgs {
     /// Output folder (default: RUN_DIR/render-<path>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Cameras on orbit and spiral paths (at least 1).
-    #[arg(long, default_value_t = 24, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
-    pub frames: usize,
+    /// Cameras on orbit and spiral paths (default 24); with split:NAME, the first N cameras of
+    /// the split (default: all). At least 1.
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    pub frames: Option<usize>,
 }
 
 fn mean(v: impl Iterator<Item = [f32; 3]>) -> [f32; 3] {
@@ -121,7 +122,7 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
     let device = backend::usable_device(config.backend)?;
     let (model, _) = load_scene_model(&args.run, &device)?;
     let train = load_split(&config.data, Split::Train)?;
-    let count = args.frames;
+    let count = args.frames.unwrap_or(24);
     let camera_path = if args.path.ends_with(".json") {
         Some(CameraPath::load(std::path::Path::new(&args.path)).map_err(anyhow::Error::msg)?)
     } else {
@@ -138,7 +139,10 @@ pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
         },
     };
     let (cameras, reference) = match (&other_split, args.path.as_str()) {
-        (Some(s), _) => (s.frames.iter().map(|f| f.camera.clone()).collect::<Vec<_>>(), s),
+        (Some(s), _) => {
+            let take = args.frames.unwrap_or(s.frames.len());
+            (s.frames.iter().take(take).map(|f| f.camera.clone()).collect::<Vec<_>>(), s)
+        }
         (None, _) if camera_path.is_some() => {
             (camera_path.as_ref().map(CameraPath::cameras).unwrap_or_default(), &train)
         }

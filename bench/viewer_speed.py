@@ -1,0 +1,90 @@
+#!/usr/bin/env python3
+"""How fast the viewer answers, per run: serves each run with `nerf-cli view --port 0` and asks
+for frames over HTTP as the page does (POST /api/render), the camera turning a little each
+time. Prints a Markdown table: the time from starting `view` to the first low-resolution frame
+(64 px on the long side, the page's moving frame at its default 256), then the median time and
+frame rate of renders at 64, 128 and 256 px on the long side (3 each, after one warm-up).
+
+    python3 bench/viewer_speed.py target/release/nerf-cli RUN_DIR [RUN_DIR ...]
+"""
+import json
+import math
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+
+SIDES = (64, 128, 256)
+REPEATS = 3
+
+
+def post(url, body):
+    req = urllib.request.Request(url, data=json.dumps(body).encode(), method="POST")
+    with urllib.request.urlopen(req, timeout=600) as r:
+        r.read()
+        return float(r.headers["X-Render-Ms"])
+
+
+def turned(cam, angle):
+    """The page's camera orbited by `angle` radians about +up through the target (Rodrigues)."""
+    e, t, u = cam["eye"], cam["target"], cam["up"]
+    n = math.sqrt(sum(x * x for x in u))
+    k = [x / n for x in u]
+    v = [e[i] - t[i] for i in range(3)]
+    c, s = math.cos(angle), math.sin(angle)
+    kv = sum(k[i] * v[i] for i in range(3))
+    kxv = [k[1] * v[2] - k[2] * v[1], k[2] * v[0] - k[0] * v[2], k[0] * v[1] - k[1] * v[0]]
+    r = [v[i] * c + kxv[i] * s + k[i] * kv * (1 - c) for i in range(3)]
+    return [t[i] + r[i] for i in range(3)]
+
+
+def size(info, side):
+    w, h = info["image"]["width"], info["image"]["height"]
+    a = w / h
+    return (side, max(1, round(side / a))) if a >= 1 else (max(1, round(side * a)), side)
+
+
+def measure(binary, run):
+    started = time.perf_counter()
+    p = subprocess.Popen([binary, "view", "--run", run, "--port", "0"], stdout=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        url = line[line.index("http://"):].split()[0]
+        info = json.load(urllib.request.urlopen(url + "api/info"))
+        cam = info["camera"]
+        w, h = size(info, 64)
+        body = {"eye": cam["eye"], "target": cam["target"], "up": cam["up"], "fov_y": cam["fov_y"],
+                "width": w, "height": h}
+        post(url + "api/render", body)
+        first = time.perf_counter() - started
+        row = {"run": run, "model": info["model"], "first": first, "sides": {}}
+        for side in SIDES:
+            w, h = size(info, side)
+            times = []
+            for i in range(REPEATS + 1):
+                b = dict(body, eye=turned(cam, 0.05 * (i + 1)), width=w, height=h)
+                t0 = time.perf_counter()
+                post(url + "api/render", b)
+                if i:
+                    times.append(time.perf_counter() - t0)
+            row["sides"][side] = (w, h, statistics.median(times))
+        return row
+    finally:
+        p.kill()
+        p.wait()
+
+
+def main():
+    binary, runs = sys.argv[1], sys.argv[2:]
+    rows = [measure(binary, r) for r in runs]
+    head = "| run | model | start → first 64 px frame |" + "".join(f" {s} px |" for s in SIDES)
+    print(head)
+    print("|" + "---|" * (3 + len(SIDES)))
+    for r in rows:
+        cells = "".join(f" {w}×{h}: {t * 1e3:.0f} ms ({1 / t:.1f} fps) |" for w, h, t in r["sides"].values())
+        print(f"| {r['run']} | {r['model']} | {r['first']:.2f} s |{cells}")
+
+
+if __name__ == "__main__":
+    main()
