@@ -1,9 +1,11 @@
 #!/usr/bin/env python3
 """How fast the viewer answers, per run: serves each run with `nerf-cli view --port 0` and asks
 for frames over HTTP as the page does (POST /api/render), the camera turning a little each
-time. Prints a Markdown table: the time from starting `view` to the first low-resolution frame
-(64 px on the long side, the page's moving frame at its default 256), then the median time and
-frame rate of renders at 64, 128 and 256 px on the long side (3 each, after one warm-up).
+time. Prints a Markdown table: the page's own sizes for the run (its default long side, the smallest of
+64, 128, 256, 512 at least the training images' long side up to 256, and the quarter of it that
+it shows while the camera moves), the time from starting `view` to the first such low frame,
+the median time and frame rate of the low and the full frame, then of renders at 64, 128 and
+256 px on the long side (3 each, after one warm-up; times seen by the client, HTTP included).
 
     python3 bench/viewer_speed.py target/release/nerf-cli RUN_DIR [RUN_DIR ...]
 """
@@ -45,6 +47,25 @@ def size(info, side):
     return (side, max(1, round(side / a))) if a >= 1 else (max(1, round(side * a)), side)
 
 
+def page_sides(info):
+    """The page's default long side and its moving (low) frame's, as viewer.js picks them."""
+    long = max(info["image"]["width"], info["image"]["height"])
+    full = next((c for c in (64, 128, 256, 512, 800) if c >= min(long, 256)), 256)
+    return max(8, round(full / 4)), full
+
+
+def timed(url, body, cam, w, h):
+    """Median seconds of REPEATS renders of w×h after one warm-up, the camera turning each time."""
+    times = []
+    for i in range(REPEATS + 1):
+        b = dict(body, eye=turned(cam, 0.05 * (i + 1)), width=w, height=h)
+        t0 = time.perf_counter()
+        post(url + "api/render", b)
+        if i:
+            times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def measure(binary, run):
     started = time.perf_counter()
     p = subprocess.Popen([binary, "view", "--run", run, "--port", "0"], stdout=subprocess.PIPE, text=True)
@@ -53,22 +74,17 @@ def measure(binary, run):
         url = line[line.index("http://"):].split()[0]
         info = json.load(urllib.request.urlopen(url + "api/info"))
         cam = info["camera"]
-        w, h = size(info, 64)
+        low, full = page_sides(info)
+        w, h = size(info, low)
         body = {"eye": cam["eye"], "target": cam["target"], "up": cam["up"], "fov_y": cam["fov_y"],
                 "width": w, "height": h}
         post(url + "api/render", body)
         first = time.perf_counter() - started
-        row = {"run": run, "model": info["model"], "first": first, "sides": {}}
-        for side in SIDES:
+        step = json.load(urllib.request.urlopen(url + "api/info"))["step"]
+        row = {"run": run, "model": info["model"], "step": step, "first": first, "sides": {}}
+        for key, side in (("low", low), ("full", full)) + tuple((s, s) for s in SIDES):
             w, h = size(info, side)
-            times = []
-            for i in range(REPEATS + 1):
-                b = dict(body, eye=turned(cam, 0.05 * (i + 1)), width=w, height=h)
-                t0 = time.perf_counter()
-                post(url + "api/render", b)
-                if i:
-                    times.append(time.perf_counter() - t0)
-            row["sides"][side] = (w, h, statistics.median(times))
+            row["sides"][key] = (w, h, timed(url, body, cam, w, h))
         return row
     finally:
         p.kill()
@@ -78,12 +94,12 @@ def measure(binary, run):
 def main():
     binary, runs = sys.argv[1], sys.argv[2:]
     rows = [measure(binary, r) for r in runs]
-    head = "| run | model | start → first 64 px frame |" + "".join(f" {s} px |" for s in SIDES)
-    print(head)
-    print("|" + "---|" * (3 + len(SIDES)))
+    head = "| run | model | step | start → first low frame | page, moving | page, at rest |"
+    print(head + "".join(f" {s} px |" for s in SIDES))
+    print("|" + "---|" * (6 + len(SIDES)))
     for r in rows:
         cells = "".join(f" {w}×{h}: {t * 1e3:.0f} ms ({1 / t:.1f} fps) |" for w, h, t in r["sides"].values())
-        print(f"| {r['run']} | {r['model']} | {r['first']:.2f} s |{cells}")
+        print(f"| {r['run']} | {r['model']} | {r['step']} | {r['first']:.2f} s |{cells}")
 
 
 if __name__ == "__main__":

@@ -328,13 +328,14 @@ impl State {
         let _one_at_a_time = self.render_lock.lock().unwrap_or_else(|p| p.into_inner());
         let started = Instant::now();
         let s = &self.scene;
-        let rays = camera_rays(camera, s.near, s.far, s.ndc.as_ref(), s.background);
+        let (near, far) = s.sampling_range(camera.centre());
+        let rays = camera_rays(camera, near, far, s.ndc.as_ref(), s.background);
         let r =
             render_batch(&snapshot.model, &rays, camera.width, camera.height, s.chunk, &s.device, &Appearance::Mean);
         let (w, h) = (camera.width, camera.height);
         let image = match view {
             ViewKind::Rgb => r.rgb,
-            ViewKind::Depth => grey_map(&r.depth, s.near, s.far, w, h, true),
+            ViewKind::Depth => grey_map(&r.depth, near, far, w, h, true),
             ViewKind::Opacity => grey_map(&r.opacity, 0.0, 1.0, w, h, false),
         };
         self.renders.fetch_add(1, Ordering::Relaxed);

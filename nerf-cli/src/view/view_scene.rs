@@ -48,6 +48,8 @@ pub struct ViewScene {
     pub initial: PageCamera,
     /// Depth of the drawn frusta: a tenth of the first camera's distance to its target.
     pub frustum_depth: f32,
+    /// The first training camera's distance to the scene box's centre (see [`Self::sampling_range`]).
+    pub home_distance: f32,
 }
 
 impl ViewScene {
@@ -93,6 +95,7 @@ impl ViewScene {
             val,
             initial,
             frustum_depth: 0.1 * distance,
+            home_distance: distance3(initial.eye, box_centre(&train.scene_box)),
         }
     }
 
@@ -113,6 +116,20 @@ impl ViewScene {
         })
     }
 
+    /// The `[near, far]` a ray from `eye` is sampled over: the training range in NDC scenes;
+    /// in bounded scenes the training range moved by how much farther `eye` is from the scene
+    /// box's centre than the first training camera, so that zooming out does not push the
+    /// scene past `far` (nor zooming in put it before `near`). At a training camera's distance
+    /// it is the training range exactly.
+    pub fn sampling_range(&self, eye: [f32; 3]) -> (f32, f32) {
+        if self.ndc.is_some() {
+            return (self.near, self.far);
+        }
+        let b = &self.scene_box;
+        let radius = distance3(b.min, b.max) / 2.0;
+        shifted_range(self.near, self.far, self.home_distance, distance3(eye, box_centre(b)), radius)
+    }
+
     /// The training cameras (`GET /api/cameras`): pose rows and intrinsics.
     pub fn cameras_json(&self) -> Value {
         Value::Array(
@@ -125,6 +142,26 @@ impl ViewScene {
                 .collect(),
         )
     }
+}
+
+fn box_centre(b: &Aabb) -> [f32; 3] {
+    [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0)
+}
+
+fn distance3(a: [f32; 3], b: [f32; 3]) -> f32 {
+    (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt()
+}
+
+/// `[near, far]` moved by `distance − home`; `near` kept above 0.1 % of the range, and `far`
+/// reaching at least the far side of a sphere of `radius` about the centre.
+fn shifted_range(near: f32, far: f32, home: f32, distance: f32, radius: f32) -> (f32, f32) {
+    if distance == home {
+        return (near, far);
+    }
+    let offset = distance - home;
+    let lo = (near + offset).max(1e-3 * (far - near));
+    let hi = (far + offset).max(distance + radius).max(lo + 1e-3 * (far - near));
+    (lo, hi)
 }
 
 /// The first training camera's view: its eye and field of view, looking along its axis at the
@@ -157,4 +194,21 @@ fn first_view(train: &SceneSplit) -> PageCamera {
     let target = [0, 1, 2].map(|k| eye[k] + forward[k] * depth);
     let fov_y = 2.0 * (c.height as f32 / 2.0 / c.fy).atan().to_degrees();
     PageCamera { eye, target, up, fov_y }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shifted_range;
+
+    #[test]
+    fn the_sampling_range_follows_the_camera_away_from_the_scene_and_stays_positive() {
+        // At the training distance: the training range, bit for bit.
+        assert_eq!(shifted_range(2.0, 6.0, 4.0, 4.0, 2.6), (2.0, 6.0));
+        // Twice as far: moved by 4, and far out to the far side of the scene's sphere.
+        assert_eq!(shifted_range(2.0, 6.0, 4.0, 8.0, 2.6), (6.0, 10.6));
+        assert_eq!(shifted_range(2.0, 6.0, 4.0, 8.0, 1.0), (6.0, 10.0));
+        // Inside the box: near stays above 0 and far reaches the box's far side.
+        let (lo, hi) = shifted_range(2.0, 6.0, 4.0, 0.5, 2.6);
+        assert!((lo - 0.004).abs() < 1e-6 && (hi - 3.1).abs() < 1e-6, "{lo} {hi}");
+    }
 }

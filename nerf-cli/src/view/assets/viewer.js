@@ -396,6 +396,7 @@ async function start() {
   state.info.val_frames.forEach((name, i) => $("val-index").add(new Option(name, String(i))));
   $("val-panel").hidden = !state.info.val_frames.length;
   const long = Math.max(state.info.image.width, state.info.image.height);
+  document.documentElement.style.setProperty("--aspect", String(state.info.image.width / state.info.image.height));
   const choice = [64, 128, 256, 512, 800].find((s) => s >= Math.min(long, 256)) ?? 256;
   $("resolution").value = String(choice);
   state.maxSide = choice;
