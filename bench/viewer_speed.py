@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
-"""How fast the viewer answers, per run: serves each run with `nerf-cli view --port 0` and asks
-for frames over HTTP as the page does (POST /api/render), the camera turning a little each
-time. Prints a Markdown table: the page's own sizes for the run (its default long side, the smallest of
-64, 128, 256, 512 at least the training images' long side up to 256, and the quarter of it that
-it shows while the camera moves), the time from starting `view` to the first such low frame,
-the median time and frame rate of the low and the full frame, then of renders at 64, 128 and
-256 px on the long side (3 each, after one warm-up; times seen by the client, HTTP included).
+"""How fast the viewer answers, per run: serves each run with `nerf-cli view --port 0` and asks for
+frames over HTTP as the page does (POST /api/render), the camera turning a little each time.
+Prints a Markdown table: the page's own sizes for the run (its default long side, the smallest
+of 64, 128, 256, 512 at least the training images' long side up to 256, and the frame it shows
+while the camera moves: a quarter of that, or what renders in 100 ms where that is smaller, as
+the page adapts it from the full frame's speed), the time from starting `view` to the first low
+frame (a quarter: nothing is measured yet), the median time and frame rate of the low and the
+full frame, then of renders at 64, 128 and 256 px on the long side (3 each, after one warm-up;
+times seen by the client, HTTP included).
 
     python3 bench/viewer_speed.py target/release/nerf-cli RUN_DIR [RUN_DIR ...]
 """
@@ -55,15 +57,25 @@ def page_sides(info):
 
 
 def timed(url, body, cam, w, h):
-    """Median seconds of REPEATS renders of w×h after one warm-up, the camera turning each time."""
-    times = []
+    """Median seconds of REPEATS renders of w×h after one warm-up, the camera turning each time,
+    as the client sees them and as the server reports them (X-Render-Ms)."""
+    times, server = [], []
     for i in range(REPEATS + 1):
         b = dict(body, eye=turned(cam, 0.05 * (i + 1)), width=w, height=h)
         t0 = time.perf_counter()
-        post(url + "api/render", b)
+        ms = post(url + "api/render", b)
         if i:
             times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+            server.append(ms)
+    return statistics.median(times), statistics.median(server)
+
+
+def moving_side(info, quarter, w, h, server_ms):
+    """The page's moving frame once it has measured a w×h frame in server_ms (viewer.js lowSide:
+    what renders in 100 ms, at most the quarter of the full frame, at least 8 px)."""
+    a = info["image"]["width"] / info["image"]["height"]
+    fits = math.sqrt(w * h / server_ms * 100 * max(a, 1 / a))
+    return max(8, min(quarter, round(fits)))
 
 
 def measure(binary, run):
@@ -82,9 +94,14 @@ def measure(binary, run):
         first = time.perf_counter() - started
         step = json.load(urllib.request.urlopen(url + "api/info"))["step"]
         row = {"run": run, "model": info["model"], "step": step, "first": first, "sides": {}}
-        for key, side in (("low", low), ("full", full)) + tuple((s, s) for s in SIDES):
+        w, h = size(info, full)
+        full_times = timed(url, body, cam, w, h)
+        w, h = size(info, moving_side(info, low, w, h, full_times[1]))
+        row["sides"]["low"] = (w, h, timed(url, body, cam, w, h)[0])
+        row["sides"]["full"] = (*size(info, full), full_times[0])
+        for side in SIDES:
             w, h = size(info, side)
-            row["sides"][key] = (w, h, timed(url, body, cam, w, h))
+            row["sides"][side] = (w, h, timed(url, body, cam, w, h)[0])
         return row
     finally:
         p.kill()

@@ -365,6 +365,18 @@ fn the_page_in_a_real_browser_renders_orbits_and_shows_depth() {
         "no low-resolution frame while moving"
     );
 
+    // The moving frame is a quarter of the full one (the tiny model renders that fast), and
+    // shrinks to what renders in 100 ms on a slow model: at 4 pixels/ms and a 4:3 aspect,
+    // √(4 · 100 · 4/3) = 23 px on the long side.
+    let quarter = browser.eval("Math.max(8, Math.round(viewer.state.maxSide / 4))");
+    assert_eq!(browser.eval("viewer.state.lowSide"), quarter, "the moving frame's side");
+    let slow = browser.eval(
+        "(() => { const s = viewer.state, was = [s.pixelsPerMs, s.maxSide]; s.maxSide = 256; s.pixelsPerMs = 4; \
+         const side = [viewer.lowSide(4 / 3), viewer.lowSide(3 / 4)]; s.pixelsPerMs = 1e6; \
+         side.push(viewer.lowSide(4 / 3)); [s.pixelsPerMs, s.maxSide] = was; return side; })()",
+    );
+    assert_eq!(slow, json!([23, 23, 64]), "the moving frame on a slow and a fast model");
+
     // The depth view of the same camera is another image.
     browser.click("#view-depth");
     browser.wait_for(&format!("viewer.state.shownView === 'depth' && {full}"), long, "the depth view");

@@ -1,8 +1,9 @@
-// The nerf-cli viewer's page: a camera the user drags, rendered by the server (POST
-// /api/render), progressively (a quarter-resolution image while the camera moves, the full one
-// once it rests); training cameras drawn as frusta; the run's curves; validation frames; camera
-// paths in nerfstudio's format. Plain ES module, no library, no network beyond this server.
-// `window.viewer` exposes the state for tests (frames shown, the hash of the image shown).
+// The nerf-cli viewer's page: a camera the user drags, rendered by the server (POST /api/render),
+// progressively (a quarter-resolution image while the camera moves, smaller where the model
+// renders slowly, the full one once it rests); training cameras drawn as frusta; the run's curves;
+// validation frames; camera paths in nerfstudio's format. Plain ES module, no library, no network
+// beyond this server. `window.viewer` exposes the state for tests (frames shown, the hash of the
+// image shown).
 
 const $ = (id) => document.getElementById(id);
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
@@ -39,15 +40,28 @@ const state = {
   info: null, cameras: [], cam: null, mode: "orbit", view: "rgb", maxSide: 256,
   inflight: false, dirty: true, lastMove: 0, shownLevel: null, shownView: null, framesShown: 0, lowFrames: 0,
   hash: "", lastStep: null, metrics: [], keyframes: [], playing: false, frameTimes: [],
-  firstFrameMs: null, lastRenderMs: null, staleSince: 0, error: null,
+  firstFrameMs: null, lastRenderMs: null, staleSince: 0, error: null, pixelsPerMs: null, lowSide: null,
 };
-window.viewer = { state };
+window.viewer = { state, lowSide };
 
 const img = $("frame"), overlay = $("overlay");
 
+// How long a frame shown while the camera moves may take to render: its size is a quarter of the
+// full frame's, or less where the model renders too slowly for that (measured on every frame).
+const MOVING_FRAME_MS = 100;
+
+// The moving frame's long side: the quarter of the full one (at least 8 px), shrunk to what
+// renders in MOVING_FRAME_MS at the measured speed.
+function lowSide(aspect) {
+  const quarter = Math.max(8, Math.round(state.maxSide / 4));
+  if (!state.pixelsPerMs) return quarter;
+  const fits = Math.sqrt(state.pixelsPerMs * MOVING_FRAME_MS * Math.max(aspect, 1 / aspect));
+  return Math.max(8, Math.min(quarter, Math.round(fits)));
+}
+
 function imageSize(level) {
   const a = state.info.image.width / state.info.image.height;
-  const long = level === "low" ? Math.max(8, Math.round(state.maxSide / 4)) : state.maxSide;
+  const long = level === "low" ? lowSide(a) : state.maxSide;
   const w = a >= 1 ? long : Math.max(1, Math.round(long * a));
   const h = a >= 1 ? Math.max(1, Math.round(long / a)) : long;
   return [w, h];
@@ -80,14 +94,22 @@ async function render(level, camera = state.cam) {
     state.frameTimes.push(performance.now());
     state.frameTimes = state.frameTimes.slice(-10);
     state.framesShown += 1;
-    if (level === "low") state.lowFrames += 1;
+    if (level === "low") {
+      state.lowFrames += 1;
+      state.lowSide = Math.max(width, height);
+    }
+    const serverMs = Number(r.headers.get("X-Render-Ms"));
+    if (serverMs > 0) {
+      const rate = (width * height) / serverMs;
+      state.pixelsPerMs = state.pixelsPerMs ? 0.5 * state.pixelsPerMs + 0.5 * rate : rate;
+    }
     state.hash = fnv1a(bytes);
     state.shownLevel = level;
     state.shownView = body.view;
     state.error = null;
     const step = r.headers.get("X-Step");
     state.shownStep = step === null ? null : Number(step);
-    status(width, height, level, Number(r.headers.get("X-Render-Ms")));
+    status(width, height, level, serverMs);
   } catch (e) {
     $("status").textContent = `no answer from the server: ${e}`;
     await new Promise((ok) => setTimeout(ok, 1000));
