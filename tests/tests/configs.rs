@@ -92,6 +92,17 @@ fn ngp_values_are_checked_naming_the_key() {
 }
 
 #[test]
+fn the_scene_contraction_is_refused_in_ndc_and_named_when_unknown() {
+    let llff = "[data]\nkind = \"llff\"\npath = \"x\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n\
+                [model.ngp]\ncontraction = \"mipnerf360\"\n";
+    assert_invalid(llff, &[("", "`model.ngp.contraction`", "set data.ndc = false")]);
+    let ok = load_config_str(llff, "c.toml", &["data.ndc=false".into()]).expect("LLFF in world space");
+    assert_eq!(ok.config.model.ngp.contraction, nerf_core::config::ngp::Contraction::Mipnerf360);
+    let e = load_config_str(&llff.replace("mipnerf360", "sphere"), "c.toml", &[]).expect_err("unknown");
+    assert!(matches!(e, ConfigError::WrongType { .. }) && e.to_string().contains("`mipnerf360`"), "{e}");
+}
+
+#[test]
 fn a_scene_model_without_a_batch_size_says_why_it_needs_one() {
     // The default 0 means "every pixel", which is right for an image fit and meaningless for
     // a scene: the error says so instead of "0 must be at least 1".

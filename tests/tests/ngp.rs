@@ -245,6 +245,37 @@ fn the_ngp_model_fits_the_procedural_scene() {
     assert!(fit.final_psnr > 20.0, "val PSNR {}", fit.final_psnr);
 }
 
+#[test]
+fn the_contracted_ngp_model_fits_the_procedural_scene_beyond_its_box() {
+    // The box doubled: its inner half is the scene's ±1 box, the world beyond it the shell.
+    let sets = [
+        "train.steps=150",
+        "eval.every=0",
+        "model.ngp.aabb=[-2, -2, -2, 2, 2, 2]",
+        "model.ngp.contraction=\"mipnerf360\"",
+    ];
+    let loaded =
+        load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets.map(String::from)).expect("preset");
+    let config = loaded.config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
+    let device = Device::flex();
+    let fit = fit_scene(&config, &train, Some(&val), &device, None, &mut |_: SceneEvent<'_>| {
+        std::ops::ControlFlow::Continue(())
+    })
+    .expect("fit");
+    let ngp = fit.state.model.ngp().expect("an NGP model");
+    assert!(ngp.contraction().is_some());
+    // A world point inside the inner box is its own field position; one far away is inside the box.
+    assert_eq!(ngp.field_position([0.25, -0.5, 0.75]), [0.25, -0.5, 0.75]);
+    assert!(ngp.field_position([1e4, 0.0, 0.0])[0] < 2.0);
+    eprintln!("contracted ngp: val PSNR {:.2} dB, {:.1} samples per ray", fit.final_psnr, fit.samples_per_ray);
+    // Measured (seed 0): 17.48 dB on 2 val views at 12.2 samples per ray, and 17.51 dB with the
+    // same ±2 box and no contraction (the box's inner half has half the cells: the bounded test
+    // above reaches 21.96 on ±1). A constant image scores 10.95. The bar leaves 2 dB.
+    assert!(fit.final_psnr > 15.5, "val PSNR {}", fit.final_psnr);
+}
+
 /// The NGP model's forward colours and table gradient for fixed rays on `backend`.
 fn ngp_probe(backend: Backend) -> (Vec<f32>, Vec<f32>) {
     let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &[]).expect("preset").config;

@@ -51,6 +51,21 @@ pub struct NgpSection {
     /// Samples per training batch: rays are added (up to `train.batch_size`) until it is
     /// reached. 0 = always `train.batch_size` rays.
     pub sample_budget: usize,
+    /// Unbounded scenes: `"mipnerf360"` contracts the world beyond the inner half of `aabb`
+    /// into its outer half (`models/ngp/contraction.rs`); `"none"` keeps to the box.
+    pub contraction: Contraction,
+}
+
+/// `model.ngp.contraction`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Contraction {
+    /// Rays are clipped to the box (bounded scenes).
+    #[default]
+    None,
+    /// mip-NeRF 360's contraction (L∞ form): the inner half of the box is the world as it is,
+    /// everything beyond it is mapped into the outer half.
+    Mipnerf360,
 }
 
 impl Default for NgpSection {
@@ -79,6 +94,7 @@ impl Default for NgpSection {
             max_samples: 1024,
             early_stop: 1e-4,
             sample_budget: 65536,
+            contraction: Contraction::None,
         }
     }
 }

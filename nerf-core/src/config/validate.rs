@@ -7,6 +7,7 @@ use crate::config::encoding::EncodingKind;
 use crate::config::error::ConfigError;
 use crate::config::eval::EvalAppearance;
 use crate::config::model::ModelKind;
+use crate::config::ngp::Contraction;
 use crate::config::run::RunConfig;
 
 /// The finest hash grid a config may ask for (cells per axis); the vertex coordinates are
@@ -137,6 +138,14 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         }
         if !(0.0..1.0).contains(&n.early_stop) {
             return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
+        }
+        if n.contraction == Contraction::Mipnerf360 && c.data.kind == DataKind::Llff && c.data.ndc {
+            return Err(bad(
+                "model.ngp.contraction",
+                "\"mipnerf360\" contracts world space, and LLFF with data.ndc = true is already bounded \
+                 (NDC): set data.ndc = false"
+                    .to_owned(),
+            ));
         }
     }
     if c.model.kind == ModelKind::Mpi {

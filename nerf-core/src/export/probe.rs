@@ -56,7 +56,8 @@ impl FieldProbe for ModelProbe<'_> {
             return self.model.density_at(points, &self.device).unwrap_or_default();
         };
         // Only the points in occupied cells go through the field.
-        let occupied: Vec<bool> = points.chunks_exact(3).map(|p| ngp.grid.is_occupied([p[0], p[1], p[2]])).collect();
+        let occupied: Vec<bool> =
+            points.chunks_exact(3).map(|p| ngp.grid.is_occupied(ngp.field_position([p[0], p[1], p[2]]))).collect();
         let kept: Vec<f32> =
             points.chunks_exact(3).zip(&occupied).filter(|(_, o)| **o).flat_map(|(p, _)| p.iter().copied()).collect();
         let mut sigma = ngp.density_at(&kept).into_iter();

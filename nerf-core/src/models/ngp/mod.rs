@@ -1,6 +1,8 @@
-//! instant-ngp (Müller et al. 2022): the hash-grid field, the occupancy grid, the ray marcher,
-//! the model with its `"auto"` sizing and its usage report.
+//! instant-ngp (Müller et al. 2022): the hash-grid field, the occupancy grid, the ray marcher
+//! (with mip-NeRF 360's scene contraction for unbounded scenes), the model with its `"auto"`
+//! sizing and its usage report.
 
+pub mod contraction;
 pub mod field;
 pub mod model;
 pub mod occupancy_grid;
@@ -8,6 +10,7 @@ pub mod ray_marcher;
 pub mod sizing;
 pub mod usage;
 
+pub use contraction::SceneContraction;
 pub use field::{NgpField, NgpFieldConfig};
 pub use model::{NgpModel, NgpModelConfig, NgpOutput};
 pub use occupancy_grid::{GridQuery, OccupancyGrid};

@@ -9,12 +9,14 @@ use nerf_data::{Aabb, RayBatchCpu, Rng};
 use serde::{Deserialize, Serialize};
 
 use crate::config::RunConfig;
+use crate::config::ngp::Contraction;
 use crate::encoding::spherical_harmonics_rows;
 use crate::models::forward_options::ForwardOptions;
 use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
 use crate::models::nerfw::composite::render_packed_nerfw;
 use crate::models::nerfw::transient_render::TransientRender;
+use crate::models::ngp::contraction::SceneContraction;
 use crate::models::ngp::field::{NgpField, NgpFieldConfig};
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
 use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
@@ -41,6 +43,9 @@ pub struct NgpModelConfig {
     pub step: f32,
     pub max_samples: usize,
     pub early_stop: f32,
+    /// Unbounded scenes: the box is contracted space (checkpoints written before it lack it).
+    #[serde(default)]
+    pub contraction: Contraction,
     /// What the `"auto"` sizing saw and chose (`from_run` fills it; checkpoints written
     /// before it was stored lack it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -96,8 +101,30 @@ pub struct NgpModel {
 pub(crate) const DENSITY_CHUNK: usize = 1 << 16;
 
 impl NgpModel {
-    /// Densities at `points` `[n · 3]`, without gradients, in chunks.
+    /// The contraction of an unbounded model (`None`: a bounded one).
+    pub fn contraction(&self) -> Option<SceneContraction> {
+        (self.config.contraction == Contraction::Mipnerf360).then(|| SceneContraction::new(&self.grid.aabb))
+    }
+
+    /// Where the field (and the occupancy grid) sees world point `p`: `p` itself, or its
+    /// contracted position.
+    pub fn field_position(&self, p: [f32; 3]) -> [f32; 3] {
+        self.contraction().map_or(p, |c| c.contract(p))
+    }
+
+    /// Densities at world points `points` `[n · 3]`, without gradients, in chunks.
     pub fn density_at(&self, points: &[f32]) -> Vec<f32> {
+        match self.contraction() {
+            None => self.density_at_field(points),
+            Some(c) => {
+                let inside: Vec<f32> = points.chunks_exact(3).flat_map(|p| c.contract([p[0], p[1], p[2]])).collect();
+                self.density_at_field(&inside)
+            }
+        }
+    }
+
+    /// Densities at field positions `points` `[n · 3]` (contracted ones in an unbounded model).
+    fn density_at_field(&self, points: &[f32]) -> Vec<f32> {
         let field = self.field.valid();
         let mut out = Vec::with_capacity(points.len() / 3);
         for chunk in points.chunks(DENSITY_CHUNK * 3) {
@@ -111,13 +138,18 @@ impl NgpModel {
     /// One occupancy grid update (see `OccupancyGrid::query`).
     pub fn update_occupancy(&mut self, rng: &mut Rng, warmup: usize, fraction: f64) {
         let query = self.grid.query(rng, warmup, fraction);
-        let sigma = self.density_at(&query.points);
+        let sigma = self.density_at_field(&query.points);
         self.grid.apply(&query, &sigma);
     }
 
     /// Marches the rays; `rng = Some` jitters the first step (training).
     pub fn march(&self, rays: &RayBatchCpu, sample_budget: usize, rng: Option<&mut Rng>) -> PackedSamples {
-        let options = MarchOptions { step: self.config.step, max_samples: self.config.max_samples, sample_budget };
+        let options = MarchOptions {
+            step: self.config.step,
+            max_samples: self.config.max_samples,
+            sample_budget,
+            contraction: self.contraction(),
+        };
         march(rays, &self.grid.aabb, Some(&self.grid), options, rng)
     }
 
@@ -184,7 +216,7 @@ impl NgpModel {
         let packed = if early_stop && self.config.early_stop > 0.0 && !marched.is_empty() {
             // Gradient-free and chunked, so memory stays bounded however many samples survive
             // the grid (early in training almost all of them).
-            let sigma = self.density_at(&marched.positions);
+            let sigma = self.density_at_field(&marched.positions);
             let keep = transmittance_mask(&marched, &sigma, self.config.early_stop);
             marched.filter(&keep)
         } else {

@@ -7,12 +7,18 @@
 //! only where the occupancy grid (if any) says the cell is occupied, and at most `max_samples`
 //! are kept per ray.
 //!
+//! With a [`SceneContraction`] (unbounded scenes) rays are not clipped to the box: they run
+//! from `near` outwards in steps uniform in contracted space (world length `step · max(1, ‖y‖∞²)`,
+//! see `contraction.rs`) until their contracted point nears the box's boundary, `far` unused;
+//! the positions are then contracted ones (the field's inputs), `t` and `δ` stay in the world.
+//!
 //! The result is **packed** ("compacted"): the kept samples of all rays one after another,
 //! with `ray_start[r]..ray_start[r + 1]` the samples of ray `r`. Rays with no samples are
 //! allowed (they render as background).
 
 use nerf_data::{Aabb, RayBatchCpu};
 
+use crate::models::ngp::contraction::SceneContraction;
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
 use nerf_data::Rng;
 
@@ -27,6 +33,8 @@ pub struct MarchOptions {
     /// `0` = no budget. The training batch's sample budget (instant-ngp keeps samples per
     /// batch fixed, not rays).
     pub sample_budget: usize,
+    /// Unbounded scenes: march in the contracted space of this contraction (see the module doc).
+    pub contraction: Option<SceneContraction>,
 }
 
 /// Packed samples of a ray batch.
@@ -119,7 +127,9 @@ pub fn march(
         let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
         let u = d.map(|v| v / norm);
         let jitter = rng.as_deref_mut().map_or(0.0, |g| g.uniform() as f32);
-        if let Some((b0, b1)) = box_interval(o, u, aabb) {
+        if let Some(c) = &options.contraction {
+            march_contracted(&mut out, r, o, u, rays.near[r] * norm, norm, jitter, c, grid, options);
+        } else if let Some((b0, b1)) = box_interval(o, u, aabb) {
             let s0 = b0.max(rays.near[r] * norm);
             let s1 = b1.min(rays.far[r] * norm);
             let mut kept = 0;
@@ -140,6 +150,44 @@ pub fn march(
         out.ray_start.push(out.len());
     }
     out
+}
+
+/// One ray of [`march`] in contracted space, from world distance `s0` along unit direction `u`.
+#[allow(clippy::too_many_arguments)]
+fn march_contracted(
+    out: &mut PackedSamples,
+    r: usize,
+    o: [f32; 3],
+    u: [f32; 3],
+    s0: f32,
+    norm: f32,
+    jitter: f32,
+    c: &SceneContraction,
+    grid: Option<&OccupancyGrid>,
+    options: MarchOptions,
+) {
+    let step = options.step.max(1e-6);
+    let end = c.end_norm(step);
+    let at = |s: f32| [o[0] + s * u[0], o[1] + s * u[1], o[2] + s * u[2]];
+    let mut s = s0 + jitter * c.world_step(at(s0), step);
+    let mut kept = 0;
+    while kept < options.max_samples {
+        let dt = c.world_step(at(s), step);
+        let mid = s + 0.5 * dt;
+        let p = at(mid);
+        if c.norm(p) >= end {
+            break;
+        }
+        let q = c.contract(p);
+        if grid.is_none_or(|g| g.is_occupied(q)) {
+            out.positions.extend_from_slice(&q);
+            out.t.push(mid / norm);
+            out.delta.push(dt);
+            out.ray.push(r);
+            kept += 1;
+        }
+        s += dt;
+    }
 }
 
 /// Keeps each ray's samples up to (and including) the first whose transmittance *before* it
@@ -183,8 +231,13 @@ mod tests {
     fn steps_cover_the_box_interval_only() {
         // A ray along +x from x = −3 with |d| = 2 crosses [−1, 1]³ for world s ∈ [2, 4].
         let rays = one_ray([-3.0, 0.1, 0.2], [2.0, 0.0, 0.0], 0.0, 10.0);
-        let p =
-            march(&rays, &Aabb::cube(1.0), None, MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 }, None);
+        let p = march(
+            &rays,
+            &Aabb::cube(1.0),
+            None,
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
+            None,
+        );
         assert_eq!(p.len(), 8);
         assert_eq!(p.ray_start, vec![0, 8]);
         for (i, t) in p.t.iter().enumerate() {
@@ -198,7 +251,7 @@ mod tests {
             &one_ray([-3.0, 0.1, 0.2], [2.0, 0.0, 0.0], 1.25, 1.5),
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 },
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
             None,
         );
         assert_eq!(clipped.len(), 2);
@@ -207,7 +260,7 @@ mod tests {
             &one_ray([-3.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 10.0),
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0 },
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
             None,
         );
         assert_eq!(miss.ray_start, vec![0, 0]);
@@ -237,7 +290,7 @@ mod tests {
             rays.near.push(0.5);
             rays.far.push(6.0);
         }
-        let opts = MarchOptions { step: 0.05, max_samples: 1000, sample_budget: 0 };
+        let opts = MarchOptions { step: 0.05, max_samples: 1000, sample_budget: 0, contraction: None };
         let dense = march(&rays, &aabb, None, opts, None);
         let sparse = march(&rays, &aabb, Some(&grid), opts, None);
         let want: Vec<bool> = dense.positions.chunks_exact(3).map(|p| grid.is_occupied([p[0], p[1], p[2]])).collect();
@@ -254,8 +307,13 @@ mod tests {
             rays.near.push(0.0);
             rays.far.push(10.0);
         }
-        let p =
-            march(&rays, &Aabb::cube(1.0), None, MarchOptions { step: 0.1, max_samples: 7, sample_budget: 20 }, None);
+        let p = march(
+            &rays,
+            &Aabb::cube(1.0),
+            None,
+            MarchOptions { step: 0.1, max_samples: 7, sample_budget: 20, contraction: None },
+            None,
+        );
         assert_eq!(p.rays(), 3, "rays stop once 20 samples are packed");
         assert_eq!(p.max_per_ray(), 7);
     }
@@ -273,5 +331,31 @@ mod tests {
         let keep = transmittance_mask(&p, &[1.0, 10.0, 1.0, 1.0, 0.0, 0.0], 1e-4);
         assert_eq!(keep, vec![true, true, false, false, true, true]);
         assert!(transmittance_mask(&p, &[1.0, 10.0, 1.0, 1.0, 0.0, 0.0], 0.0).iter().all(|k| *k));
+    }
+
+    #[test]
+    fn contracted_rays_leave_the_box_and_step_evenly_in_contracted_space() {
+        // Outer box [−4, 4]³: inner box [−2, 2]³. A ray from the centre along +x, |d| = 2.
+        let outer = Aabb::cube(4.0);
+        let c = SceneContraction::new(&outer);
+        let opts = MarchOptions { step: 0.1, max_samples: 10_000, sample_budget: 0, contraction: Some(c) };
+        let p = march(&one_ray([0.0, 0.3, -0.2], [2.0, 0.0, 0.0], 0.0, 1.0), &outer, None, opts, None);
+        // Inside the inner box: world steps of 0.1 (20 of them to x = 2), positions unchanged.
+        assert!((p.delta[0] - 0.1).abs() < 1e-6 && (p.positions[0] - 0.05).abs() < 1e-6);
+        assert!((p.t[0] * 2.0 - 0.05).abs() < 1e-6, "t is the world parameter of the unscaled d");
+        // Beyond it the world steps grow and the contracted ones stay at most one step (0.1) apart.
+        let xs: Vec<f32> = p.positions.chunks_exact(3).map(|q| q[0]).collect();
+        assert!(p.delta.windows(2).all(|w| w[1] >= w[0] - 1e-6), "world steps never shrink");
+        assert!(p.delta.last().copied().unwrap_or(0.0) > 10.0, "far samples are long: {:?}", p.delta.last());
+        assert!(xs.windows(2).all(|w| w[1] > w[0] && w[1] - w[0] < 0.11), "contracted steps ≤ one step");
+        // The ray ends one contracted step from the boundary (‖y‖∞ = h/step = 20), far unused.
+        let last = *xs.last().expect("samples");
+        assert!(last < 4.0 && last > 4.0 - 2.0 * 0.1 * 2.0, "{last}");
+        // y and z are contracted by the same factor as x.
+        let q = &p.positions[p.positions.len() - 3..];
+        assert!((q[1] / q[0] - 0.3 / (p.t[p.t.len() - 1] * 2.0)).abs() < 1e-3);
+        // Samples cover both halves: about 20 inner and 20 outer steps (1/step contracted steps
+        // across each half, in units of h).
+        assert!((35..=45).contains(&p.len()), "{}", p.len());
     }
 }

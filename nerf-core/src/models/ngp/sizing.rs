@@ -130,6 +130,7 @@ impl NgpModelConfig {
             step,
             max_samples: n.max_samples,
             early_stop: n.early_stop,
+            contraction: n.contraction,
             sizing: Some(NgpSizing {
                 box_pixels: pixels,
                 levels,

@@ -1,0 +1,96 @@
+//! Scene contraction for unbounded scenes (mip-NeRF 360, Barron et al. 2022, eq. 10), in the
+//! L∞ form nerfstudio's nerfacto uses, so that the contracted space is a box the hash grid and
+//! the occupancy grid cover cell for cell.
+//!
+//! With `y = (x − c) / h` the world point in units of the inner box (centre `c`, half extents
+//! `h`, per axis), `contract(y) = y` where `‖y‖∞ ≤ 1`, else `(2 − 1/‖y‖∞) · y/‖y‖∞`: the inner box
+//! is kept as it is and all of the world beyond it is mapped into the shell
+//! `1 < ‖y‖∞ < 2`. Field positions are `c + h · contract(y)`, so the model's box (the
+//! `model.ngp.aabb`, the scene's box by default) is the contracted space and its inner half, by
+//! extent, is the world unchanged.
+//!
+//! The marcher steps uniformly in contracted space: a world step `step · max(1, ‖y‖∞²)`
+//! (along the radius, `d contract / d‖y‖ = 1/‖y‖²`), which is mip-NeRF 360's sampling linear in
+//! disparity beyond the inner box; a ray ends where its contracted point is within one step of
+//! the outer boundary, `‖y‖∞ ≥ h_min / step`.
+
+use nerf_data::Aabb;
+
+/// The contraction of a model whose box (the contracted space) is `outer`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneContraction {
+    /// Centre of the boxes.
+    pub centre: [f32; 3],
+    /// Half extents of the inner box (half of the outer box's).
+    pub half: [f32; 3],
+}
+
+impl SceneContraction {
+    /// The contraction into `outer`: the inner box is its centre half.
+    pub fn new(outer: &Aabb) -> Self {
+        let centre = std::array::from_fn(|a| 0.5 * (outer.min[a] + outer.max[a]));
+        let half = std::array::from_fn(|a| (0.25 * (outer.max[a] - outer.min[a])).max(1e-6));
+        Self { centre, half }
+    }
+
+    /// `‖y‖∞` of world point `p`: ≤ 1 inside the inner box.
+    pub fn norm(&self, p: [f32; 3]) -> f32 {
+        (0..3).map(|a| ((p[a] - self.centre[a]) / self.half[a]).abs()).fold(0.0, f32::max)
+    }
+
+    /// The field position (in the outer box) of world point `p`.
+    pub fn contract(&self, p: [f32; 3]) -> [f32; 3] {
+        let n = self.norm(p);
+        let scale = if n <= 1.0 { 1.0 } else { (2.0 - 1.0 / n) / n };
+        std::array::from_fn(|a| self.centre[a] + (p[a] - self.centre[a]) * scale)
+    }
+
+    /// The world step at `p` for a contracted step of `step` (see the module doc).
+    pub fn world_step(&self, p: [f32; 3], step: f32) -> f32 {
+        step * self.norm(p).max(1.0).powi(2)
+    }
+
+    /// `‖y‖∞` past which a ray stops: one contracted step from the outer boundary.
+    pub fn end_norm(&self, step: f32) -> f32 {
+        let h = self.half.iter().copied().fold(f32::INFINITY, f32::min);
+        (h / step.max(1e-6)).max(2.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn c() -> SceneContraction {
+        SceneContraction::new(&Aabb { min: [-4.0, -2.0, 0.0], max: [4.0, 2.0, 4.0] })
+    }
+
+    #[test]
+    fn the_inner_box_is_kept_and_the_world_beyond_it_fills_the_outer_shell() {
+        let c = c();
+        assert_eq!((c.centre, c.half), ([0.0, 0.0, 2.0], [2.0, 1.0, 1.0]));
+        // Inside the inner box (‖y‖∞ ≤ 1): the identity, bit for bit.
+        for p in [[0.3, -0.9, 2.5], [2.0, 1.0, 3.0], [-1.0, 0.2, 1.0]] {
+            assert_eq!(c.contract(p), p);
+        }
+        // Beyond it: (2 − 1/n)·y/n. y = (4, 0.5, 0) has n = 4: scale 1.75/4.
+        let q = c.contract([8.0, 0.5, 2.0]);
+        for (got, want) in q.iter().zip([8.0 * 1.75 / 4.0, 0.5 * 1.75 / 4.0, 2.0]) {
+            assert!((got - want).abs() < 1e-6, "{q:?}");
+        }
+        // Far away: just inside the outer box, never past it; continuous at the inner boundary.
+        let far = c.contract([1e7, -3e6, 2.0]);
+        assert!(far[0] < 4.0 && far[0] > 3.999 && far[1] > -2.0, "{far:?}");
+        let (a, b) = (c.contract([2.0, 0.0, 2.0]), c.contract([2.0 + 1e-4, 0.0, 2.0]));
+        assert!((a[0] - b[0]).abs() < 2e-4);
+    }
+
+    #[test]
+    fn steps_grow_with_the_square_of_the_distance_and_end_near_the_boundary() {
+        let c = c();
+        assert_eq!(c.world_step([0.5, 0.0, 2.0], 0.01), 0.01);
+        assert!((c.world_step([6.0, 0.0, 2.0], 0.01) - 0.09).abs() < 1e-6);
+        // Half extents ≥ 1, step 0.01: rays end at ‖y‖∞ = 100, contracted 2 − 1/100.
+        assert_eq!(c.end_norm(0.01), 100.0);
+    }
+}
