@@ -7,7 +7,7 @@ use burn::prelude::*;
 use nerf_core::config::{Backend, load_config};
 use nerf_core::encoding::{HashEncoding, HashEncodingConfig};
 use nerf_core::render::render_packed;
-use nerf_core::train::{SceneEvent, fit_scene};
+use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::Rng;
 use nerf_tests::{repo_root, require_wgpu, tensor_values};
 
@@ -219,21 +219,21 @@ fn packed_rendering_agrees_on_wgpu() {
     }
 }
 
-#[test]
-fn the_ngp_model_fits_the_procedural_scene() {
-    let loaded = load_config(
-        &repo_root().join("configs/quickstart-ngp.toml"),
-        &["train.steps=150".into(), "eval.every=0".into()],
-    )
-    .expect("preset");
-    let config = loaded.config;
+/// A 150-step fit of `configs/quickstart-ngp.toml` with `sets` on flex, validated at the end.
+fn fit_quickstart_ngp(sets: &[&str]) -> SceneFit {
+    let sets: Vec<String> = ["train.steps=150", "eval.every=0"].iter().chain(sets).map(|s| s.to_string()).collect();
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
     let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
     let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
-    let device = Device::flex();
-    let fit = fit_scene(&config, &train, Some(&val), &device, None, &mut |_: SceneEvent<'_>| {
+    fit_scene(&config, &train, Some(&val), &Device::flex(), None, &mut |_: SceneEvent<'_>| {
         std::ops::ControlFlow::Continue(())
     })
-    .expect("fit");
+    .expect("fit")
+}
+
+#[test]
+fn the_ngp_model_fits_the_procedural_scene() {
+    let fit = fit_quickstart_ngp(&[]);
     let ngp = fit.state.model.ngp().expect("an NGP model");
     let usage = ngp.usage();
     // The spheres fill a small part of the box: the grid must have found the empty space.
@@ -248,22 +248,7 @@ fn the_ngp_model_fits_the_procedural_scene() {
 #[test]
 fn the_contracted_ngp_model_fits_the_procedural_scene_beyond_its_box() {
     // The box doubled: its inner half is the scene's ±1 box, the world beyond it the shell.
-    let sets = [
-        "train.steps=150",
-        "eval.every=0",
-        "model.ngp.aabb=[-2, -2, -2, 2, 2, 2]",
-        "model.ngp.contraction=\"mipnerf360\"",
-    ];
-    let loaded =
-        load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets.map(String::from)).expect("preset");
-    let config = loaded.config;
-    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
-    let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
-    let device = Device::flex();
-    let fit = fit_scene(&config, &train, Some(&val), &device, None, &mut |_: SceneEvent<'_>| {
-        std::ops::ControlFlow::Continue(())
-    })
-    .expect("fit");
+    let fit = fit_quickstart_ngp(&["model.ngp.aabb=[-2, -2, -2, 2, 2, 2]", "model.ngp.contraction=\"mipnerf360\""]);
     let ngp = fit.state.model.ngp().expect("an NGP model");
     assert!(ngp.contraction().is_some());
     // A world point inside the inner box is its own field position; one far away is inside the box.
