@@ -92,8 +92,7 @@ def measure(binary, run):
                 "width": w, "height": h}
         post(url + "api/render", body)
         first = time.perf_counter() - started
-        step = json.load(urllib.request.urlopen(url + "api/info"))["step"]
-        row = {"run": run, "model": info["model"], "step": step, "first": first, "sides": {}}
+        row = {"run": run, "model": info["model"], "step": info["step"], "first": first, "sides": {}}
         w, h = size(info, full)
         full_times = timed(url, body, cam, w, h)
         w, h = size(info, moving_side(info, low, w, h, full_times[1]))

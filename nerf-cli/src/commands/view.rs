@@ -40,8 +40,13 @@ pub(crate) fn view_command(args: &ViewArgs) -> Result<()> {
         bail!("view shows scene (NeRF, NGP, MPI) runs; {} is an image fit (see its render.png)", args.run.display());
     }
     let device = backend::usable_device(args.backend.map_or(config.backend, Into::into))?;
-    // Fail now on a missing or broken checkpoint rather than on the first frame.
-    let (_, info) = load_scene_model(&args.run, &device)?;
+    // Fail now on a missing or broken checkpoint rather than on the first frame; the weights read
+    // here are the first ones served (the time is taken first, so a checkpoint that lands
+    // while they are read is read again).
+    let read_at = std::fs::metadata(args.run.join("checkpoint.json")).and_then(|m| m.modified()).ok();
+    let (model, info) = load_scene_model(&args.run, &device)?;
+    let slot = Arc::new(ModelSlot::default());
+    slot.set(info.step, model);
     let train = load_split(&config.data, Split::Train)?;
     let val = load_val_split(&config.data)?;
     let scene = ViewScene::new(args.run.clone(), &config, &train, val.as_ref(), device.clone());
@@ -52,7 +57,7 @@ pub(crate) fn view_command(args: &ViewArgs) -> Result<()> {
         Ok((info.step, model))
     });
     let options = ViewerOptions { host: args.host.clone(), port: args.port };
-    let viewer = Viewer::start(scene, Arc::new(ModelSlot::default()), WeightSource::Checkpoint(reload), &options)?;
+    let viewer = Viewer::start(scene, slot, WeightSource::Checkpoint { reload, read_at }, &options)?;
     println!("view: {} (step {}) at {}  (Ctrl-C to stop)", args.run.display(), info.step, viewer.url());
     viewer.wait();
     Ok(())

@@ -73,8 +73,9 @@ pub type Reloader = Box<dyn Fn() -> Result<(usize, SceneModel)> + Send + Sync>;
 pub enum WeightSource {
     /// A training loop hands snapshots over ([`ModelSlot::offer`]).
     Live,
-    /// The run's checkpoint, read again when `checkpoint.json` changes.
-    Checkpoint(Reloader),
+    /// The run's checkpoint, read again when `checkpoint.json` changes: `read_at` is its
+    /// modification time when the weights already in the slot (if any) were read.
+    Checkpoint { reload: Reloader, read_at: Option<SystemTime> },
 }
 
 struct State {
@@ -127,11 +128,15 @@ impl Viewer {
         let host = if options.host.contains(':') { format!("[{}]", options.host) } else { options.host.clone() };
         let url = format!("http://{host}:{port}/");
         let stop = Arc::new(AtomicBool::new(false));
+        let read_at = match &source {
+            WeightSource::Checkpoint { read_at, .. } => *read_at,
+            WeightSource::Live => None,
+        };
         let state = Arc::new(State {
             scene,
             slot: slot.clone(),
             source,
-            loaded: Mutex::new(None),
+            loaded: Mutex::new(read_at),
             render_lock: Mutex::new(()),
             stop: stop.clone(),
             renders: AtomicUsize::new(0),
@@ -298,7 +303,7 @@ impl State {
     fn weights(&self) -> Result<Arc<Snapshot>, Answer> {
         match &self.source {
             WeightSource::Live => self.slot.want_fresh(),
-            WeightSource::Checkpoint(reload) => {
+            WeightSource::Checkpoint { reload, .. } => {
                 let file = self.scene.run_dir.join("checkpoint.json");
                 let modified = std::fs::metadata(&file).and_then(|m| m.modified()).ok();
                 let mut loaded = self.loaded.lock().unwrap_or_else(|p| p.into_inner());
