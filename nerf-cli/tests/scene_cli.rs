@@ -109,6 +109,14 @@ fn a_short_fit_on_the_procedural_scene_learns_it() {
         .round_trip_8bit();
     let p = nerf_core::eval::metrics::psnr(&saved.pixels, &target.pixels);
     assert!((p - images[0]["psnr"].as_f64().expect("psnr")).abs() < 1e-6);
+    // --targets writes that target beside the renders, and scores the same.
+    assert!(!run.join("eval-val/targets").exists(), "targets only when asked");
+    let again = ok(&cli(&["eval", "--run", run.to_str().expect("utf8"), "--split", "val", "--targets"]));
+    let again: serde_json::Value = serde_json::from_str(&again).expect("eval json");
+    assert_eq!(again["psnr"], report["psnr"]);
+    let written = nerf_data::ImageData::load(&run.join("eval-val/targets/val_000.png")).expect("target saved");
+    assert_eq!(written.pixels, target.pixels, "the target as scored");
+    assert!(run.join("eval-val/targets/val_001.png").exists());
 
     // render: an orbit of 4 cameras.
     let out = dir.join("orbit");

@@ -39,6 +39,9 @@ pub struct DataSection {
     /// Procedural scene: training views (val/test get `val_views`).
     pub views: usize,
     pub val_views: usize,
+    /// Procedural scene: put it under a far, opaque, textured sky (a sphere of radius 25 about
+    /// the spheres' `[−1, 1]³`): the unbounded variant, for models that reach past their box.
+    pub sky: bool,
     /// `[data.wild]`: a seeded "wild" transform of the training images (NeRF in the Wild
     /// experiments).
     pub wild: WildOptions,
@@ -62,6 +65,7 @@ impl Default for DataSection {
             ndc: true,
             views: 24,
             val_views: 8,
+            sky: false,
             wild: WildOptions::default(),
             colmap: ColmapOptions::default(),
         }

@@ -7,7 +7,7 @@
 //! |---|---|
 //! | `data_section`, `data_kind`, `background`, `wild` | the `[data]` and `[data.wild]` tables, read by every loader |
 //! | [`formats`] | one file per scene format (Blender, instant-ngp, LLFF, COLMAP, `.npy`) and [`formats::load_split`] |
-//! | `procedural` | the embedded image and the three-sphere scene |
+//! | `procedural` | the embedded image and the three-sphere scene (and its unbounded variant under a sky) |
 //! | `camera`, `ray_sampler`, `scene` | cameras and rays, seeded ray batches, posed splits |
 //! | `image_data`, `byte_image`, `atomic_file` | float and 8-bit images, atomic writes |
 //! | `rng`, `vector`, `names`, `error` | the seeded generator, 3-vector helpers, config spellings, errors |
@@ -45,6 +45,7 @@ pub use image_data::ImageData;
 pub use paths::join_inside;
 pub use procedural::image::procedural_image;
 pub use procedural::scene::{CAMERA_RADIUS, FOV_X, ProceduralScene, Sphere};
+pub use procedural::sky::{SKY_RADIUS, Sky};
 pub use ray_sampler::{BatchOptions, RayBatchCpu, camera_pixel_rays, camera_rays};
 pub use rng::Rng;
 pub use scene::{Aabb, Frame, NdcSpace, SceneSplit, SourceTransform, Split};

@@ -179,6 +179,15 @@ fn mpi_values_are_checked_naming_the_key() {
             && e.to_string().contains("for LLFF scenes"),
         "{e}"
     );
+    let e = load_config_str(mpi, "m.toml", &["data.kind=\"llff\"".into(), "data.sky=true".into()])
+        .expect_err("a sky around a capture");
+    assert!(
+        matches!(e, ConfigError::Invalid { .. })
+            && e.to_string().contains("`data.sky`")
+            && e.to_string().contains("data.kind is \"llff\""),
+        "{e}"
+    );
+    load_config_str(mpi, "m.toml", &["data.sky=true".into()]).expect("the sky around the procedural scene");
     let e = load_config_str(&format!("{mpi}[model.mpi]\ncompositing = \"under\"\n"), "m.toml", &[])
         .expect_err("unknown compositing");
     assert!(e.to_string().contains("model.mpi.compositing"), "{e}");
@@ -258,7 +267,7 @@ fn every_sweep_suite_expands_into_runs_that_resolve() {
     names.sort();
     assert_eq!(
         names,
-        ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_collapse", "ngp_lego_100", "wild_lego_100"]
+        ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_collapse", "ngp_lego_100", "sky_ngp", "wild_lego_100"]
     );
 }
 

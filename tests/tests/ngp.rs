@@ -221,14 +221,29 @@ fn packed_rendering_agrees_on_wgpu() {
 
 /// A 150-step fit of `configs/quickstart-ngp.toml` with `sets` on flex, validated at the end.
 fn fit_quickstart_ngp(sets: &[&str]) -> SceneFit {
-    let sets: Vec<String> = ["train.steps=150", "eval.every=0"].iter().chain(sets).map(|s| s.to_string()).collect();
-    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
+    fit_preset("configs/quickstart-ngp.toml", &[&["train.steps=150"], sets].concat())
+}
+
+/// A fit of the preset `preset` (relative to the repository) with `sets` on flex, validated
+/// at the end only.
+fn fit_preset(preset: &str, sets: &[&str]) -> SceneFit {
+    let sets: Vec<String> = ["eval.every=0"].iter().chain(sets).map(|s| s.to_string()).collect();
+    let config = load_config(&repo_root().join(preset), &sets).expect("preset").config;
     let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
     let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
     fit_scene(&config, &train, Some(&val), &Device::flex(), None, &mut |_: SceneEvent<'_>| {
         std::ops::ControlFlow::Continue(())
     })
     .expect("fit")
+}
+
+/// Distance from `p` to the union of the procedural scene's spheres (negative inside).
+fn sphere_union_distance(p: [f32; 3]) -> f32 {
+    nerf_data::ProceduralScene::default()
+        .spheres
+        .iter()
+        .map(|s| (0..3).map(|k| (p[k] - s.centre[k]).powi(2)).sum::<f32>().sqrt() - s.radius)
+        .fold(f32::INFINITY, f32::min)
 }
 
 #[test]
@@ -259,6 +274,76 @@ fn the_contracted_ngp_model_fits_the_procedural_scene_beyond_its_box() {
     // same ±2 box and no contraction (the box's inner half has half the cells: the bounded test
     // above reaches 21.96 on ±1). A constant image scores 10.95. The bar leaves 2 dB.
     assert!(fit.final_psnr > 15.5, "val PSNR {}", fit.final_psnr);
+}
+
+#[test]
+fn exports_of_a_contracted_model_read_its_field_at_contracted_world_points() {
+    use nerf_core::export::{FieldProbe, MeshOptions, ModelProbe, mesh_box, mesh_field};
+    let fit = fit_quickstart_ngp(&["model.ngp.aabb=[-2, -2, -2, 2, 2, 2]", "model.ngp.contraction=\"mipnerf360\""]);
+    let ngp = fit.state.model.ngp().expect("an NGP model");
+    let probe = ModelProbe::new(&fit.state.model, &Device::flex(), 4096).expect("a probe");
+    // World points inside the inner box, in the shell and far beyond it: the probe's density
+    // is the field's at each point's contracted position, 0 where the grid is empty there.
+    let world: Vec<[f32; 3]> = (0..64)
+        .map(|i| {
+            let r = [0.2, 0.9, 1.5, 3.0, 8.0, 40.0, 1e3, 1e5][i % 8];
+            let (a, b) = (i as f32 * 0.7, i as f32 * 1.3);
+            [r * a.cos() * b.cos(), r * a.sin() * b.cos(), r * b.sin()]
+        })
+        .collect();
+    let flat: Vec<f32> = world.iter().flatten().copied().collect();
+    let field: Vec<f32> = world.iter().flat_map(|&p| ngp.field_position(p)).collect();
+    let sigma = ngp.density_at_field(&field);
+    let got = probe.density(&flat);
+    let mut occupied = 0;
+    for (i, p) in world.iter().enumerate() {
+        let want = if ngp.grid.is_occupied(ngp.field_position(*p)) { sigma[i] } else { 0.0 };
+        occupied += usize::from(want != 0.0);
+        assert!((got[i] - want).abs() <= 1e-4 * want.abs().max(1.0), "{p:?}: {} vs {want}", got[i]);
+    }
+    assert!(occupied > 0, "every probe point fell in empty cells");
+    // The mesh is taken over the world box the grid spans (±2): its largest piece is the
+    // spheres, not the shell beyond them.
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &[]).expect("preset").config;
+    let val = nerf_data::load_split(&config.data, nerf_data::Split::Val).expect("val");
+    let b = mesh_box(&fit.state.model, &val);
+    assert_eq!((b.min, b.max), ([-2.0; 3], [2.0; 3]));
+    let options = MeshOptions { resolution: 48, smooth: 0, largest: 1, colors: false };
+    let (mesh, report) = mesh_field(&probe, b, 10.0, &options).expect("a surface");
+    let distances: Vec<f32> = mesh.vertices.iter().map(|&v| sphere_union_distance(v).abs()).collect();
+    let near = distances.iter().filter(|d| **d < 0.15).count() as f64 / distances.len() as f64;
+    eprintln!(
+        "contracted export: {} vertices, {:.1} % within 0.15 of the spheres, {report:?}",
+        mesh.vertices.len(),
+        100.0 * near
+    );
+    assert!(mesh.vertices.iter().all(|v| v.iter().all(|c| c.abs() <= 2.0)));
+    // Measured (seed 0): 1 116 vertices, 65.2 % of them within 0.15 of the spheres.
+    assert!(near > 0.5, "{:.1} % of the mesh lies on the spheres", 100.0 * near);
+}
+
+#[test]
+fn on_an_unbounded_scene_the_contraction_models_the_sky_that_a_box_smears() {
+    // quickstart-sky as it is (400 steps): the spheres under a textured sky 25 units out. The
+    // box (cameras inside it) can only paint the sky at the wrong depth; the contraction puts
+    // it where it is.
+    let contracted = fit_preset("configs/quickstart-sky.toml", &["eval.val_images=8"]);
+    let boxed = fit_preset("configs/quickstart-sky.toml", &["eval.val_images=8", "model.ngp.contraction=\"none\""]);
+    let constant = contracted.baseline_psnr.expect("a val split");
+    eprintln!(
+        "under the sky: contracted {:.2} dB, box {:.2} dB, constant image {constant:.2} dB",
+        contracted.final_psnr, boxed.final_psnr
+    );
+    // Measured (seed 0): contracted 24.43 dB on the 8 val views, the ±2 box 14.97 dB (its
+    // training PSNR is 27: it fits the training views with sky painted at the wrong depth),
+    // the best constant image 16.28 dB; configs/sweeps/sky_ngp.toml has 8 seeds of each.
+    assert!(contracted.final_psnr > constant + 4.0, "contracted {} vs constant {constant}", contracted.final_psnr);
+    assert!(
+        contracted.final_psnr > boxed.final_psnr + 5.0,
+        "contracted {} vs box {}",
+        contracted.final_psnr,
+        boxed.final_psnr
+    );
 }
 
 /// The NGP model's forward colours and table gradient for fixed rays on `backend`.

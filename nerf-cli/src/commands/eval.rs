@@ -34,6 +34,10 @@ pub struct EvalArgs {
     /// eval.appearance).
     #[arg(long, value_enum)]
     pub appearance: Option<AppearanceArg>,
+    /// Also write each image's target, as it is scored (composited on the scene's background,
+    /// 8-bit), to eval-<split>/targets/, under the render's file name.
+    #[arg(long)]
+    pub targets: bool,
 }
 
 /// One image's scores.
@@ -101,6 +105,10 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
             let render = render_image(&model, target.width, target.height, &device);
             let (psnr, ssim) = image_quality(&render, &target);
             render.save_png(&out_dir.join("image.png"))?;
+            if args.targets {
+                create(&out_dir.join("targets"))?;
+                target.save_png(&out_dir.join("targets").join("image.png"))?;
+            }
             images.push(ImageScore { name: "image".into(), psnr, ssim });
         }
         ModelKind::Nerf | ModelKind::Ngp | ModelKind::Mpi => {
@@ -113,9 +121,16 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
             let (model, _) = load_scene_model(&args.run, &model_device)?;
             let scene = load_split(&config.data, split)?;
             create(&out_dir)?;
+            if args.targets {
+                create(&out_dir.join("targets"))?;
+            }
             for (i, frame) in scene.frames.iter().enumerate() {
                 let score = score_frame(&model, &scene, i, &config.eval, &device);
-                score.render.rgb.save_png(&out_dir.join(format!("{}.png", file_name(&frame.name))))?;
+                let file = format!("{}.png", file_name(&frame.name));
+                score.render.rgb.save_png(&out_dir.join(&file))?;
+                if args.targets {
+                    frame.image.composite(scene.background).save_png(&out_dir.join("targets").join(&file))?;
+                }
                 images.push(ImageScore { name: frame.name.clone(), psnr: score.psnr, ssim: score.ssim });
             }
         }

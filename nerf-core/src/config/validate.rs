@@ -49,6 +49,12 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             format!("the outer-camera split is for LLFF scenes (data.kind is \"{}\")", c.data.kind),
         ));
     }
+    if c.data.sky && c.data.kind != DataKind::Procedural {
+        return Err(bad(
+            "data.sky",
+            format!("the sky surrounds the procedural scene (data.kind is \"{}\")", c.data.kind),
+        ));
+    }
     at_least("data.views", c.data.views, 1)?;
     at_least("data.val_views", c.data.val_views, 1)?;
     if let Background::Color(rgb) = c.data.background

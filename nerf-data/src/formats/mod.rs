@@ -15,6 +15,7 @@ use crate::data_kind::DataKind;
 use crate::data_section::DataSection;
 use crate::error::DataError;
 use crate::procedural::scene::ProceduralScene;
+use crate::procedural::sky::Sky;
 use crate::scene::{SceneSplit, Split};
 use crate::wild::make_wild;
 
@@ -67,7 +68,12 @@ pub fn load_scene(path: &Path, kind: DataKind, split: Split, data: &DataSection)
         DataKind::Colmap => colmap::load_colmap(path, split, data),
         DataKind::Procedural => {
             let views = if split == Split::Train { data.views } else { data.val_views };
-            Ok(ProceduralScene::default().split(split, views, data.image_size, data.background_color()))
+            let scene = ProceduralScene::default();
+            Ok(if data.sky {
+                scene.split_under_sky(split, views, data.image_size, &Sky::default())
+            } else {
+                scene.split(split, views, data.image_size, data.background_color())
+            })
         }
         DataKind::Image => Err(DataError::BadKey {
             path: path.to_path_buf(),

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 
 use crate::byte_image::ByteImage;
 use crate::camera::{Camera, look_at};
+use crate::procedural::sky::Sky;
 use crate::scene::{Aabb, Frame, SceneSplit, SourceTransform, Split};
 
 /// A ball of constant density and colour.
@@ -150,7 +151,26 @@ impl ProceduralScene {
     /// Renders a split: `count` views of `size × size` pixels, straight-alpha RGBA (so any
     /// background can be composited later), `near = 1`, `far = 5`, scene box `[−1, 1]³`.
     pub fn split(&self, split: Split, count: usize, size: usize, background: [f32; 3]) -> SceneSplit {
-        let (near, far) = (CAMERA_RADIUS - 2.0, CAMERA_RADIUS + 2.0);
+        self.render_split(split, count, size, background, None)
+    }
+
+    /// [`split`](Self::split) under `sky`: every pixel is opaque (the spheres composited on
+    /// the sky each ray sees), and `far` is the sky's radius, so samplers that honour it reach
+    /// the sky. The scene box stays the spheres' `[−1, 1]³`: what lies beyond it is the point.
+    pub fn split_under_sky(&self, split: Split, count: usize, size: usize, sky: &Sky) -> SceneSplit {
+        self.render_split(split, count, size, [1.0; 3], Some(sky))
+    }
+
+    fn render_split(
+        &self,
+        split: Split,
+        count: usize,
+        size: usize,
+        background: [f32; 3],
+        sky: Option<&Sky>,
+    ) -> SceneSplit {
+        let near = CAMERA_RADIUS - 2.0;
+        let far = sky.map_or(CAMERA_RADIUS + 2.0, |s| s.radius);
         let frames = Self::poses(split, count)
             .into_iter()
             .enumerate()
@@ -160,6 +180,13 @@ impl ProceduralScene {
                 for row in 0..size {
                     for col in 0..size {
                         let (o, d) = camera.pixel_ray(row, col);
+                        if let Some(sky) = sky {
+                            // Opaque: the spheres (all well inside the sky) over the sky's colour.
+                            let (rgb, _) = self.render_ray(o, d, near, far, sky.ray_color(o, d));
+                            data.extend(rgb.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8));
+                            data.push(255);
+                            continue;
+                        }
                         // Render on black: the result is colour premultiplied by alpha.
                         let (rgb, a) = self.render_ray(o, d, near, far, [0.0; 3]);
                         let straight = |v: f32| if a > 0.0 { (v / a).clamp(0.0, 1.0) } else { 0.0 };
@@ -175,7 +202,7 @@ impl ProceduralScene {
             })
             .collect();
         SceneSplit {
-            source: PathBuf::from("(procedural scene)"),
+            source: PathBuf::from(if sky.is_some() { "(procedural scene under a sky)" } else { "(procedural scene)" }),
             split,
             frames,
             near,
@@ -241,5 +268,24 @@ mod tests {
         }
         // The centre pixels see the spheres: opaque.
         assert!(a.frames.iter().all(|f| f.image.alpha(8 * 16 + 8) > 0.5));
+    }
+
+    #[test]
+    fn under_the_sky_every_pixel_is_opaque_and_the_background_is_the_sky() {
+        let scene = ProceduralScene::default();
+        let sky = Sky::default();
+        let split = scene.split_under_sky(Split::Val, 2, 16, &sky);
+        assert_eq!(split.far, sky.radius);
+        let f = &split.frames[0];
+        assert!((0..16 * 16).all(|i| f.image.alpha(i) == 1.0));
+        // A corner pixel misses the spheres: its colour is the sky's along that ray.
+        let (o, d) = f.camera.pixel_ray(0, 0);
+        assert_eq!(scene.render_ray(o, d, split.near, split.far, [0.0; 3]).1, 0.0, "the corner misses the spheres");
+        let want = sky.ray_color(o, d).map(|v| (v * 255.0).round() as u8);
+        assert_eq!(&f.image.data[..3], &want);
+        // The centre pixel sees the spheres, as without the sky.
+        let plain = scene.split(Split::Val, 2, 16, [1.0; 3]);
+        assert!(plain.frames[0].image.alpha(8 * 16 + 8) > 0.99);
+        assert_eq!(f.image.data[(8 * 16 + 8) * 4..][..3], plain.frames[0].image.data[(8 * 16 + 8) * 4..][..3]);
     }
 }

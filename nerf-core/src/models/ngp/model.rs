@@ -124,7 +124,7 @@ impl NgpModel {
     }
 
     /// Densities at field positions `points` `[n · 3]` (contracted ones in an unbounded model).
-    fn density_at_field(&self, points: &[f32]) -> Vec<f32> {
+    pub fn density_at_field(&self, points: &[f32]) -> Vec<f32> {
         let field = self.field.valid();
         let mut out = Vec::with_capacity(points.len() / 3);
         for chunk in points.chunks(DENSITY_CHUNK * 3) {
