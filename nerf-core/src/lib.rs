@@ -13,12 +13,14 @@
 //! | [`eval`] | metrics, frame rendering and scoring, the test-time appearance fit |
 //! | [`export`] | meshes and point clouds from a trained field, PLY and OBJ |
 //! | [`ops`] | tensor operations Burn lacks as needed (chunked `select`) |
+//! | [`kernels`] | fused ops as Burn backend extensions with hand-written backwards (the hash encoding) |
 
 pub mod config;
 pub mod encoding;
 pub mod eval;
 pub mod export;
 pub mod field;
+pub mod kernels;
 pub mod models;
 pub mod ops;
 pub mod render;

@@ -258,6 +258,17 @@ fn the_ngp_model_fits_the_procedural_scene() {
     // samples per ray, with 562 of 4096 cells occupied. The bar leaves 2 dB.
     eprintln!("ngp model: val PSNR {:.2} dB, {:.1} samples per ray, {usage:?}", fit.final_psnr, fit.samples_per_ray);
     assert!(fit.final_psnr > 20.0, "val PSNR {}", fit.final_psnr);
+    // The same fit with the tensor-op hash encoding (the fused kernel's oracle) lands within
+    // 0.3 dB: the two differ only in float summation order. Measured: 21.95 fused, 21.96 tensor.
+    assert_eq!(ngp.field.position_encoding.kernels(), nerf_core::kernels::Kernels::Fused);
+    let tensor = fit_quickstart_ngp(&["model.ngp.kernels=\"tensor\""]);
+    eprintln!("ngp model, tensor kernels: val PSNR {:.2} dB", tensor.final_psnr);
+    assert!(
+        (fit.final_psnr - tensor.final_psnr).abs() < 0.3,
+        "fused {} vs tensor {}",
+        fit.final_psnr,
+        tensor.final_psnr
+    );
 }
 
 #[test]

@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::auto::Auto;
 use crate::field::activation::DensityActivation;
+use crate::kernels::Kernels;
 
 /// `[model.ngp]`: the instant-ngp model (used with `model.kind = "ngp"`). `"auto"` values follow
 /// from the scene box and the training images' resolution (see `NgpModelConfig::from_run`).
@@ -54,6 +55,10 @@ pub struct NgpSection {
     /// Unbounded scenes: `"mipnerf360"` contracts the world beyond the inner half of `aabb`
     /// into its outer half (`models/ngp/contraction.rs`); `"none"` keeps to the box.
     pub contraction: Contraction,
+    /// The hash encoding's implementation: `"fused"` (one backend-extension op with a
+    /// hand-written backward, `kernels/hash_encode.rs`) or `"tensor"` (Burn tensor ops: the
+    /// oracle).
+    pub kernels: Kernels,
 }
 
 /// `model.ngp.contraction`.
@@ -95,6 +100,7 @@ impl Default for NgpSection {
             early_stop: 1e-4,
             sample_budget: 65536,
             contraction: Contraction::None,
+            kernels: Kernels::Fused,
         }
     }
 }

@@ -13,10 +13,13 @@
 //! concatenates the levels, level-major: `[f_0 (F values), f_1, …]`, dimension `L·F`.
 //!
 //! Indices and trilinear weights depend only on the positions, which never need gradients in
-//! NeRF, so they are computed on the CPU ([`HashEncoding::lookup`], plain Rust, identical on every
-//! backend) and the table is read with `select` (in chunks, see `chunked_select`); its backward
-//! (a scatter-add into the table) is the backend's autodiff.
+//! NeRF. Two implementations (`kernels`): **fused** (the default), one backend-extension op
+//! from device positions to features with a hand-written backward ([`crate::kernels::hash_encode`]);
+//! and **tensor**, the oracle: indices and weights computed on the CPU ([`HashEncoding::lookup`],
+//! plain Rust, identical on every backend), the table read with `select` (in chunks, see
+//! `chunked_select`), its backward (a scatter-add into the table) the backend's autodiff.
 
+use crate::kernels::{Kernels, hash_encode};
 use crate::ops::chunked_select::select_rows;
 use burn::module::Param;
 use burn::prelude::*;
@@ -54,6 +57,9 @@ pub struct HashEncodingConfig {
     /// Seed of the CPU draw of the table.
     #[config(default = 0)]
     pub seed: u64,
+    /// The fused kernel ([`crate::kernels::hash_encode`]) or the tensor-op path.
+    #[config(default = "Kernels::Fused")]
+    pub kernels: Kernels,
 }
 
 /// One level's geometry.
@@ -114,6 +120,7 @@ impl HashEncodingConfig {
             dense: layout.iter().map(|l| l.dense).collect(),
             aabb_min: self.aabb_min.to_vec(),
             aabb_max: self.aabb_max.to_vec(),
+            kernels: self.kernels,
         }
     }
 }
@@ -130,6 +137,80 @@ pub struct HashLookup {
     pub weights: Vec<f32>,
 }
 
+/// The encoding's geometry without its table: what a lookup needs (and what the fused kernel,
+/// [`crate::kernels::hash_encode`], takes along).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HashGeometry {
+    /// Features per level `F`.
+    pub features: usize,
+    /// Per level: cells per axis, rows, first row in the stacked table, dense or hashed.
+    pub levels: Vec<HashLevel>,
+    pub aabb_min: [f32; 3],
+    pub aabb_max: [f32; 3],
+}
+
+impl HashGeometry {
+    /// Rows of the stacked table.
+    pub fn table_rows(&self) -> usize {
+        self.levels.iter().map(|l| l.rows).sum()
+    }
+
+    /// The unit-cube coordinate of a point (clamped into `[0, 1]`).
+    pub fn normalise(&self, p: [f32; 3]) -> [f32; 3] {
+        std::array::from_fn(|a| ((p[a] - self.aabb_min[a]) / (self.aabb_max[a] - self.aabb_min[a])).clamp(0.0, 1.0))
+    }
+
+    /// Row of vertex `v` of level `level` in the stacked table: the dense index or the spatial
+    /// hash, plus the level's offset.
+    pub fn vertex_row(&self, level: usize, v: [u32; 3]) -> usize {
+        let lv = &self.levels[level];
+        let n = lv.resolution as u32 + 1;
+        let local = if lv.dense {
+            (v[0] + n * (v[1] + n * v[2])) as usize
+        } else {
+            let h =
+                (v[0].wrapping_mul(PRIMES[0]) ^ v[1].wrapping_mul(PRIMES[1]) ^ v[2].wrapping_mul(PRIMES[2])) as usize;
+            // Hashed levels hold 2^T rows: the modulo is a mask (a division costs more than the
+            // rest of the hash).
+            if lv.rows.is_power_of_two() { h & (lv.rows - 1) } else { h % lv.rows }
+        };
+        lv.offset + local
+    }
+
+    /// The 8 corner rows of level `level` around the unit-cube point `u`, and their trilinear
+    /// weights (corner bit `a` set: `+1` along axis `a`, weight `frac`, else `1 − frac`).
+    #[inline]
+    pub fn corners(&self, level: usize, u: [f32; 3]) -> ([usize; 8], [f32; 8]) {
+        let res = self.levels[level].resolution;
+        let mut base = [0u32; 3];
+        let mut frac = [0f32; 3];
+        for a in 0..3 {
+            let x = u[a] * res as f32;
+            // `x ≥ 0`: the cast truncates, which is the floor.
+            let i = (x as usize).min(res - 1);
+            base[a] = i as u32;
+            frac[a] = x - i as f32;
+        }
+        let mut rows = [0usize; 8];
+        let mut weights = [0f32; 8];
+        for corner in 0..8u32 {
+            let mut w = 1.0f32;
+            let mut v = base;
+            for a in 0..3 {
+                if corner >> a & 1 == 1 {
+                    v[a] += 1;
+                    w *= frac[a];
+                } else {
+                    w *= 1.0 - frac[a];
+                }
+            }
+            rows[corner as usize] = self.vertex_row(level, v);
+            weights[corner as usize] = w;
+        }
+        (rows, weights)
+    }
+}
+
 /// The multiresolution hash encoding: a table `[rows, F]` as a trainable parameter.
 #[derive(Module, Debug)]
 pub struct HashEncoding {
@@ -142,6 +223,34 @@ pub struct HashEncoding {
     dense: Vec<bool>,
     aabb_min: Vec<f32>,
     aabb_max: Vec<f32>,
+    #[module(skip)]
+    kernels: Kernels,
+}
+
+/// Points ready for [`HashEncoding::forward_points`]: looked up on the host (tensor kernels) or
+/// uploaded as positions (the fused kernel).
+#[derive(Debug, Clone)]
+pub enum HashPoints {
+    Lookup(HashLookup),
+    /// `positions`: `[count, 3]` on the table's device.
+    Positions {
+        count: usize,
+        positions: Box<Tensor<2>>,
+    },
+}
+
+impl HashPoints {
+    /// Points held.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::Lookup(l) => l.points,
+            Self::Positions { count, .. } => *count,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 impl HashEncoding {
@@ -167,16 +276,19 @@ impl HashEncoding {
             .collect()
     }
 
+    /// The encoding's geometry (everything but the table).
+    pub fn geometry(&self) -> HashGeometry {
+        HashGeometry {
+            features: self.features,
+            levels: self.level_layout(),
+            aabb_min: [self.aabb_min[0], self.aabb_min[1], self.aabb_min[2]],
+            aabb_max: [self.aabb_max[0], self.aabb_max[1], self.aabb_max[2]],
+        }
+    }
+
     /// Row of vertex `v` in level `level` (dense index or spatial hash), plus the level's offset.
     pub fn vertex_row(&self, level: usize, v: [u32; 3]) -> usize {
-        let n = self.resolutions[level] as u32 + 1;
-        let local = if self.dense[level] {
-            (v[0] + n * (v[1] + n * v[2])) as usize
-        } else {
-            let h = v[0].wrapping_mul(PRIMES[0]) ^ v[1].wrapping_mul(PRIMES[1]) ^ v[2].wrapping_mul(PRIMES[2]);
-            h as usize % self.rows[level]
-        };
-        self.offsets[level] + local
+        self.geometry().vertex_row(level, v)
     }
 
     /// The unit-cube coordinate of a point (clamped into `[0, 1]`).
@@ -186,39 +298,52 @@ impl HashEncoding {
 
     /// Rows and trilinear weights of `points` `[n · 3]` (CPU, backend-independent).
     pub fn lookup(&self, points: &[f32]) -> HashLookup {
+        let geometry = self.geometry();
         let n = points.len() / 3;
         let l = self.levels();
         let mut rows = Vec::with_capacity(n * l * 8);
         let mut weights = Vec::with_capacity(n * l * 8);
         for p in points.chunks_exact(3) {
-            let u = self.normalise([p[0], p[1], p[2]]);
+            let u = geometry.normalise([p[0], p[1], p[2]]);
             for level in 0..l {
-                let res = self.resolutions[level];
-                let mut base = [0u32; 3];
-                let mut frac = [0f32; 3];
-                for a in 0..3 {
-                    let x = u[a] * res as f32;
-                    let i = (x.floor() as usize).min(res - 1);
-                    base[a] = i as u32;
-                    frac[a] = x - i as f32;
-                }
-                for corner in 0..8u32 {
-                    let mut w = 1.0f32;
-                    let mut v = base;
-                    for a in 0..3 {
-                        if corner >> a & 1 == 1 {
-                            v[a] += 1;
-                            w *= frac[a];
-                        } else {
-                            w *= 1.0 - frac[a];
-                        }
-                    }
-                    rows.push(self.vertex_row(level, v) as i32);
-                    weights.push(w);
-                }
+                let (r, w) = geometry.corners(level, u);
+                rows.extend(r.iter().map(|r| *r as i32));
+                weights.extend_from_slice(&w);
             }
         }
         HashLookup { points: n, rows, weights }
+    }
+
+    /// Which implementation [`forward_points`](Self::forward_points) runs.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    /// Readies `points` `[n · 3]` for [`forward_points`](Self::forward_points): the host lookup
+    /// for the tensor path, an upload of the positions for the fused kernel.
+    pub fn prepare(&self, points: &[f32]) -> HashPoints {
+        match self.kernels {
+            Kernels::Tensor => HashPoints::Lookup(self.lookup(points)),
+            Kernels::Fused => {
+                let count = points.len() / 3;
+                let data = TensorData::new(points[..count * 3].to_vec(), [count, 3]);
+                HashPoints::Positions { count, positions: Box::new(Tensor::from_data(data, &self.table.device())) }
+            }
+        }
+    }
+
+    /// Encodes prepared points.
+    ///
+    /// # Shapes
+    /// - returns `[points.len(), L·F]`
+    pub fn forward_points(&self, points: &HashPoints) -> Tensor<2> {
+        match points {
+            HashPoints::Lookup(lookup) => self.forward_lookup(lookup),
+            HashPoints::Positions { count: 0, .. } => Tensor::zeros([0, self.output_dim()], &self.table.device()),
+            HashPoints::Positions { positions, .. } => {
+                hash_encode(self.table.val(), (**positions).clone(), &self.geometry())
+            }
+        }
     }
 
     /// Encodes looked-up points.
@@ -236,12 +361,12 @@ impl HashEncoding {
         corners.reshape([n * l, 8, f]).sum_dim(1).reshape([n, l * f])
     }
 
-    /// Encodes points `[n · 3]` (CPU positions).
+    /// Encodes points `[n · 3]` (CPU positions) with the configured kernels.
     ///
     /// # Shapes
     /// - returns `[n, L·F]`
     pub fn forward(&self, points: &[f32]) -> Tensor<2> {
-        self.forward_lookup(&self.lookup(points))
+        self.forward_points(&self.prepare(points))
     }
 
     /// Rows per level that `lookups` touched (the table entries a scene actually uses).

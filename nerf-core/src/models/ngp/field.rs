@@ -13,7 +13,7 @@
 use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::encoding::{HashEncoding, HashEncodingConfig, HashLookup, SH_COEFFICIENTS};
+use crate::encoding::{HashEncoding, HashEncodingConfig, HashPoints, SH_COEFFICIENTS};
 use crate::field::activation::{Activation, DensityActivation, FieldOutput, OutputActivation};
 use crate::field::mlp::{Mlp, MlpConfig};
 use crate::models::nerfw::appearance::Appearance;
@@ -116,12 +116,13 @@ pub struct NgpField {
 }
 
 impl NgpField {
-    /// Densities and the density MLP's outputs of looked-up points.
+    /// Densities and the density MLP's outputs of prepared points
+    /// ([`HashEncoding::prepare`]).
     ///
     /// # Shapes
     /// - returns `([n], [n, 1 + geo_features])`
-    pub fn density(&self, lookup: &HashLookup) -> (Tensor<1>, Tensor<2>) {
-        self.density_of(self.position_encoding.forward_lookup(lookup))
+    pub fn density(&self, points: &HashPoints) -> (Tensor<1>, Tensor<2>) {
+        self.density_of(self.position_encoding.forward_points(points))
     }
 
     /// [`density`](Self::density) from the hash features `h` `[n, L·F]`.
@@ -136,8 +137,8 @@ impl NgpField {
     ///
     /// # Shapes
     /// - `sh`: `[n, 16]` spherical harmonics of the unit view directions
-    pub fn forward(&self, lookup: &HashLookup, sh: Tensor<2>) -> FieldOutput {
-        self.forward_nerfw(lookup, sh, &Appearance::Mean, &[]).0
+    pub fn forward(&self, points: &HashPoints, sh: Tensor<2>) -> FieldOutput {
+        self.forward_nerfw(points, sh, &Appearance::Mean, &[]).0
     }
 
     /// The static field under `appearance`, and the transient field when `appearance` is
@@ -148,13 +149,13 @@ impl NgpField {
     /// - `sh`: `[n, 16]`; `images`: `n` indices below the number of training images
     pub fn forward_nerfw(
         &self,
-        lookup: &HashLookup,
+        points: &HashPoints,
         sh: Tensor<2>,
         appearance: &Appearance,
         images: &[i32],
     ) -> (FieldOutput, Option<TransientSamples>) {
-        let n = lookup.points;
-        let h = self.position_encoding.forward_lookup(lookup); // [n, L·F]
+        let n = points.len();
+        let h = self.position_encoding.forward_points(points); // [n, L·F]
         let (sigma, out) = self.density_of(h.clone()); // [n], [n, 1 + geo]
         let mut color_in = vec![out, sh];
         if let Some(table) = &self.appearance {

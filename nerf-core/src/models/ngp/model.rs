@@ -128,8 +128,8 @@ impl NgpModel {
         let field = self.field.valid();
         let mut out = Vec::with_capacity(points.len() / 3);
         for chunk in points.chunks(DENSITY_CHUNK * 3) {
-            let lookup = field.position_encoding.lookup(chunk);
-            let (sigma, _) = field.density(&lookup);
+            let points = field.position_encoding.prepare(chunk);
+            let (sigma, _) = field.density(&points);
             out.extend(sigma.into_data().convert::<f32>().iter::<f32>());
         }
         out
@@ -222,7 +222,7 @@ impl NgpModel {
         } else {
             marched
         };
-        let lookup = self.field.position_encoding.lookup(&packed.positions);
+        let points = self.field.position_encoding.prepare(&packed.positions);
         let background =
             Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
         if packed.is_empty() {
@@ -245,7 +245,7 @@ impl NgpModel {
             }
             _ => Vec::new(),
         };
-        let (out, transient) = self.field.forward_nerfw(&lookup, sh, appearance, &images);
+        let (out, transient) = self.field.forward_nerfw(&points, sh, appearance, &images);
         match transient {
             None => {
                 let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);

@@ -96,7 +96,8 @@ impl NgpModelConfig {
             .with_base_resolution(base)
             .with_finest_resolution(finest)
             .with_aabb_min(aabb.min)
-            .with_aabb_max(aabb.max);
+            .with_aabb_max(aabb.max)
+            .with_kernels(n.kernels);
         let field = NgpFieldConfig {
             hash,
             geo_features: n.geo_features,

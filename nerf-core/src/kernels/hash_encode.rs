@@ -1,0 +1,327 @@
+//! The multiresolution hash encoding (Müller et al. 2022, eq. 1–3 of `encoding/hash_encoding.rs`)
+//! fused into one pass: positions `[N, 3]` on the device and the table `[rows, F]` give the
+//! features `[N, L·F]` directly, each the trilinear blend of its level's 8 corner rows. The
+//! tensor path ([`HashEncoding::lookup`](crate::encoding::HashEncoding::lookup) on the host, an
+//! upload of `N·L·8` rows and weights, a `select`, a product and a sum, and their autodiff) is
+//! its oracle.
+//!
+//! Backward: only the table has a gradient (positions are sample points, never trained),
+//! `∂L/∂table[r] = Σ_{points, corners with row r} w · ∂L/∂features`, a scatter-add. On the CPU
+//! it runs level by level: the levels own disjoint row ranges of the table, so threads write
+//! without atomics or private copies of the table, and each level's sum runs in point order, so
+//! the result does not depend on the thread count.
+//!
+//! | backend | implementation |
+//! |---|---|
+//! | `Flex` | plain Rust on the tensors' memory in place, multithreaded (points forward, levels backward) |
+//! | `NdArray` | the same, on a copy of the tensors' data |
+//! | `Cube` (wgpu, CUDA) | the same host code, on data read back (correct; not yet a GPU kernel) |
+//! | `Autodiff` | the hand-written backward above, through the inner backend's `hash_encode_backward` |
+
+// `NdArray` is deprecated upstream but still one of the project's backends; the macro's
+// generated dispatch names it outside any item an attribute could cover.
+#![allow(deprecated)]
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata, backend_extension};
+use burn::prelude::*;
+use burn::tensor::DType;
+use rayon::prelude::*;
+
+use crate::encoding::HashGeometry;
+use crate::kernels::host::{dims2, read_f32, write_f32};
+
+/// Points per task of the forward pass.
+const POINTS_PER_TASK: usize = 1024;
+
+/// The fused hash encoding as a backend extension.
+#[backend_extension(Flex, NdArray, Cube, Autodiff)]
+pub trait HashEncodeOps: Backend {
+    /// Features `[N, L·F]` of `positions` `[N, 3]` (world units, the geometry's box) from
+    /// `table` `[rows, F]`.
+    fn hash_encode(table: FloatTensor<Self>, positions: FloatTensor<Self>, geometry: HashGeometry)
+    -> FloatTensor<Self>;
+
+    /// The table's gradient `[rows, F]` from the features' gradient `grad` `[N, L·F]`.
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self>;
+}
+
+/// Encodes `positions` `[N, 3]` with `table` `[rows, F]` (see the module doc); differentiable
+/// in the table on an autodiff device.
+///
+/// # Shapes
+/// - returns `[N, L·F]`
+pub fn hash_encode(table: Tensor<2>, positions: Tensor<2>, geometry: &HashGeometry) -> Tensor<2> {
+    Tensor::from_dispatch(Dispatch::hash_encode(table.into_dispatch(), positions.into_dispatch(), geometry.clone()))
+}
+
+/// Forward on the host: `table` `[rows · F]`, `positions` `[N · 3]` → `[N · L·F]`.
+pub fn encode_host(geometry: &HashGeometry, table: &[f32], positions: &[f32]) -> Vec<f32> {
+    // The common feature counts get fixed-size inner loops (unrolled, no bounds checks).
+    match geometry.features {
+        1 => encode_fixed::<1>(geometry, table, positions),
+        2 => encode_fixed::<2>(geometry, table, positions),
+        4 => encode_fixed::<4>(geometry, table, positions),
+        8 => encode_fixed::<8>(geometry, table, positions),
+        _ => encode_any(geometry, table, positions),
+    }
+}
+
+fn encode_fixed<const F: usize>(geometry: &HashGeometry, table: &[f32], positions: &[f32]) -> Vec<f32> {
+    let levels = geometry.levels.len();
+    let width = levels * F;
+    let n = positions.len() / 3;
+    let (rows, _) = table.as_chunks::<F>();
+    let mut out = vec![0f32; n * width];
+    out.par_chunks_mut(POINTS_PER_TASK * width).zip(positions.par_chunks(POINTS_PER_TASK * 3)).for_each(
+        |(out, positions)| {
+            for (dst, p) in out.chunks_exact_mut(width).zip(positions.chunks_exact(3)) {
+                let u = geometry.normalise([p[0], p[1], p[2]]);
+                let (dst, _) = dst.as_chunks_mut::<F>();
+                for (level, dst) in dst.iter_mut().enumerate() {
+                    let (corners, weights) = geometry.corners(level, u);
+                    let mut acc = [0f32; F];
+                    for (row, w) in corners.iter().zip(weights) {
+                        let src = &rows[*row];
+                        for k in 0..F {
+                            acc[k] += w * src[k];
+                        }
+                    }
+                    *dst = acc;
+                }
+            }
+        },
+    );
+    out
+}
+
+fn encode_any(geometry: &HashGeometry, table: &[f32], positions: &[f32]) -> Vec<f32> {
+    let (levels, f) = (geometry.levels.len(), geometry.features);
+    let width = levels * f;
+    let n = positions.len() / 3;
+    let mut out = vec![0f32; n * width];
+    out.par_chunks_mut(POINTS_PER_TASK * width).zip(positions.par_chunks(POINTS_PER_TASK * 3)).for_each(
+        |(out, positions)| {
+            for (dst, p) in out.chunks_exact_mut(width).zip(positions.chunks_exact(3)) {
+                let u = geometry.normalise([p[0], p[1], p[2]]);
+                for level in 0..levels {
+                    let (rows, weights) = geometry.corners(level, u);
+                    let dst = &mut dst[level * f..(level + 1) * f];
+                    for (row, w) in rows.iter().zip(weights) {
+                        let src = &table[row * f..(row + 1) * f];
+                        for k in 0..f {
+                            dst[k] += w * src[k];
+                        }
+                    }
+                }
+            }
+        },
+    );
+    out
+}
+
+/// Backward on the host: `grad` `[N · L·F]` → the table's gradient `[rows · F]`.
+pub fn encode_backward_host(geometry: &HashGeometry, positions: &[f32], grad: &[f32]) -> Vec<f32> {
+    match geometry.features {
+        1 => encode_backward_fixed::<1>(geometry, positions, grad),
+        2 => encode_backward_fixed::<2>(geometry, positions, grad),
+        4 => encode_backward_fixed::<4>(geometry, positions, grad),
+        8 => encode_backward_fixed::<8>(geometry, positions, grad),
+        _ => encode_backward_any(geometry, positions, grad),
+    }
+}
+
+/// One disjoint slice of the table per level.
+fn level_slices<'a>(geometry: &HashGeometry, out: &'a mut [f32]) -> Vec<&'a mut [f32]> {
+    let mut slices = Vec::with_capacity(geometry.levels.len());
+    let mut rest = out;
+    for lv in &geometry.levels {
+        let (head, tail) = rest.split_at_mut(lv.rows * geometry.features);
+        slices.push(head);
+        rest = tail;
+    }
+    slices
+}
+
+fn encode_backward_fixed<const F: usize>(geometry: &HashGeometry, positions: &[f32], grad: &[f32]) -> Vec<f32> {
+    let width = geometry.levels.len() * F;
+    let mut out = vec![0f32; geometry.table_rows() * F];
+    level_slices(geometry, &mut out).into_par_iter().enumerate().for_each(|(level, dst)| {
+        let offset = geometry.levels[level].offset;
+        let (dst, _) = dst.as_chunks_mut::<F>();
+        for (p, g) in positions.chunks_exact(3).zip(grad.chunks_exact(width)) {
+            let u = geometry.normalise([p[0], p[1], p[2]]);
+            let (corners, weights) = geometry.corners(level, u);
+            let g: [f32; F] = std::array::from_fn(|k| g[level * F + k]);
+            for (row, w) in corners.iter().zip(weights) {
+                let d = &mut dst[row - offset];
+                for k in 0..F {
+                    d[k] += w * g[k];
+                }
+            }
+        }
+    });
+    out
+}
+
+fn encode_backward_any(geometry: &HashGeometry, positions: &[f32], grad: &[f32]) -> Vec<f32> {
+    let (levels, f) = (geometry.levels.len(), geometry.features);
+    let width = levels * f;
+    let mut out = vec![0f32; geometry.table_rows() * f];
+    level_slices(geometry, &mut out).into_par_iter().enumerate().for_each(|(level, dst)| {
+        let offset = geometry.levels[level].offset;
+        for (p, g) in positions.chunks_exact(3).zip(grad.chunks_exact(width)) {
+            let u = geometry.normalise([p[0], p[1], p[2]]);
+            let (rows, weights) = geometry.corners(level, u);
+            let g = &g[level * f..(level + 1) * f];
+            for (row, w) in rows.iter().zip(weights) {
+                let at = (row - offset) * f;
+                for k in 0..f {
+                    dst[at + k] += w * g[k];
+                }
+            }
+        }
+    });
+    out
+}
+
+/// The host implementation on any backend: read back, compute, upload.
+fn encode_on<B: Backend>(table: FloatTensor<B>, positions: FloatTensor<B>, geometry: &HashGeometry) -> FloatTensor<B> {
+    let device = table.device();
+    let n = dims2::<B>(&positions)[0];
+    let out = encode_host(geometry, &read_f32::<B>(table), &read_f32::<B>(positions));
+    write_f32::<B>(out, [n, geometry.levels.len() * geometry.features], &device)
+}
+
+fn encode_backward_on<B: Backend>(
+    positions: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    geometry: &HashGeometry,
+) -> FloatTensor<B> {
+    let device = grad.device();
+    let out = encode_backward_host(geometry, &read_f32::<B>(positions), &read_f32::<B>(grad));
+    write_f32::<B>(out, [geometry.table_rows(), geometry.features], &device)
+}
+
+impl HashEncodeOps for burn::backend::Flex {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        // Flex keeps its tensors in host memory: read the table in place (it is the largest
+        // input, and a parameter, so reading it back would copy it every step).
+        let width = geometry.levels.len() * geometry.features;
+        match (flex_f32(&table), flex_f32(&positions)) {
+            (Some(t), Some(p)) => {
+                let out = encode_host(&geometry, t, p);
+                FlexTensor::from_data(TensorData::new(out, [p.len() / 3, width]))
+            }
+            _ => encode_on::<Self>(table, positions, &geometry),
+        }
+    }
+
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        match (flex_f32(&positions), flex_f32(&grad)) {
+            (Some(p), Some(g)) => {
+                let out = encode_backward_host(&geometry, p, g);
+                FlexTensor::from_data(TensorData::new(out, [geometry.table_rows(), geometry.features]))
+            }
+            _ => encode_backward_on::<Self>(positions, grad, &geometry),
+        }
+    }
+}
+
+/// A Flex tensor's values in place, when it holds contiguous `f32`s.
+fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
+    (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
+}
+
+impl HashEncodeOps for burn::backend::NdArray {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        encode_on::<Self>(table, positions, &geometry)
+    }
+
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        encode_backward_on::<Self>(positions, grad, &geometry)
+    }
+}
+
+impl HashEncodeOps for burn::backend::Cube {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        encode_on::<Self>(table, positions, &geometry)
+    }
+
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        encode_backward_on::<Self>(positions, grad, &geometry)
+    }
+}
+
+/// The backward step: the table's gradient from the output's.
+#[derive(Debug)]
+struct HashEncodeBackward;
+
+impl<B: HashEncodeOps> Backward<B, 1> for HashEncodeBackward {
+    /// The positions and the geometry.
+    type State = (FloatTensor<B>, HashGeometry);
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let (positions, geometry) = ops.state;
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| B::hash_encode_backward(positions, grad, geometry));
+    }
+}
+
+impl<B: HashEncodeOps, C: CheckpointStrategy> HashEncodeOps for Autodiff<B, C> {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        let positions = <Self as AutodiffBackend>::inner(positions);
+        match HashEncodeBackward.prepare::<C>([table.node()]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let out = B::hash_encode(table.into_primitive(), positions.clone(), geometry.clone());
+                prep.finish((positions, geometry), out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::hash_encode(table.into_primitive(), positions, geometry)),
+        }
+    }
+
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        let (positions, grad) = (<Self as AutodiffBackend>::inner(positions), <Self as AutodiffBackend>::inner(grad));
+        <Self as AutodiffBackend>::from_inner(B::hash_encode_backward(positions, grad, geometry))
+    }
+}

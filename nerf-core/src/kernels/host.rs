@@ -1,0 +1,39 @@
+//! Plain-Rust access to backend tensors, for the CPU implementations of the fused ops.
+
+use std::future::Future;
+use std::pin::pin;
+use std::task::{Context, Poll, Waker};
+
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Backend, TensorMetadata};
+use burn::tensor::TensorData;
+
+/// Drives a backend's read future to completion on this thread (the CPU backends' futures are
+/// ready at once; a GPU backend's when its queue has run).
+pub(crate) fn block_on<F: Future>(future: F) -> F::Output {
+    let mut future = pin!(future);
+    let mut context = Context::from_waker(Waker::noop());
+    loop {
+        if let Poll::Ready(value) = future.as_mut().poll(&mut context) {
+            return value;
+        }
+        std::thread::yield_now();
+    }
+}
+
+/// The values of a float tensor, as `f32`, in row-major order.
+pub(crate) fn read_f32<B: Backend>(tensor: FloatTensor<B>) -> Vec<f32> {
+    let data = block_on(B::float_into_data(tensor)).expect("a tensor the backend can read back");
+    data.convert::<f32>().try_into_vec::<f32>().expect("f32 values")
+}
+
+/// A float tensor of `shape` holding `values` on `device`.
+pub(crate) fn write_f32<B: Backend>(values: Vec<f32>, shape: [usize; 2], device: &B::Device) -> FloatTensor<B> {
+    B::float_from_data(TensorData::new(values, shape), device)
+}
+
+/// The dimensions of a 2D float tensor.
+pub(crate) fn dims2<B: Backend>(tensor: &FloatTensor<B>) -> [usize; 2] {
+    let shape = tensor.shape();
+    [shape[0], shape[1]]
+}

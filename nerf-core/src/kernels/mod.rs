@@ -1,0 +1,38 @@
+//! Fused operations as Burn backend extensions (`#[backend_extension]`, Burn's `extension`
+//! feature): one trait per op, implemented for each backend the dispatch can select, with a
+//! hand-written backward on `Autodiff`.
+//!
+//! | op | what |
+//! |---|---|
+//! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
+//! | `host` | reading and writing backend tensors from plain Rust, for the CPU implementations |
+//!
+//! The tensor-op paths stay beside them as their oracle and fallback (`model.ngp.kernels =
+//! "tensor"`); the tests compare the two in values and gradients on every backend.
+
+pub mod hash_encode;
+pub(crate) mod host;
+
+pub use hash_encode::{HashEncodeOps, hash_encode};
+
+use serde::{Deserialize, Serialize};
+
+/// `model.ngp.kernels`: which implementation runs the ops that have a fused one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Kernels {
+    /// The fused ops of this module.
+    #[default]
+    Fused,
+    /// Chains of Burn tensor ops and their autodiff: the oracle.
+    Tensor,
+}
+
+impl std::fmt::Display for Kernels {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Fused => "fused",
+            Self::Tensor => "tensor",
+        })
+    }
+}
