@@ -259,7 +259,7 @@ fn the_ngp_model_fits_the_procedural_scene() {
     eprintln!("ngp model: val PSNR {:.2} dB, {:.1} samples per ray, {usage:?}", fit.final_psnr, fit.samples_per_ray);
     assert!(fit.final_psnr > 20.0, "val PSNR {}", fit.final_psnr);
     // The same fit with the tensor-op hash encoding (the fused kernel's oracle) lands within
-    // 0.3 dB: the two differ only in float summation order. Measured: 21.95 fused, 21.96 tensor.
+    // 0.3 dB: the two differ only in float summation order. Measured: 21.96 dB with either.
     assert_eq!(ngp.field.position_encoding.kernels(), nerf_core::kernels::Kernels::Fused);
     let tensor = fit_quickstart_ngp(&["model.ngp.kernels=\"tensor\""]);
     eprintln!("ngp model, tensor kernels: val PSNR {:.2} dB", tensor.final_psnr);
@@ -345,7 +345,7 @@ fn on_an_unbounded_scene_the_contraction_models_the_sky_that_a_box_smears() {
         "under the sky: contracted {:.2} dB, box {:.2} dB, constant image {constant:.2} dB",
         contracted.final_psnr, boxed.final_psnr
     );
-    // Measured (seed 0): contracted 24.43 dB on the 8 val views, the ±2 box 14.97 dB (its
+    // Measured (seed 0): contracted 24.45 dB on the 8 val views, the ±2 box 14.97 dB (its
     // training PSNR is 27: it fits the training views with sky painted at the wrong depth),
     // the best constant image 16.28 dB; configs/sweeps/sky_ngp.toml has 8 seeds of each.
     assert!(contracted.final_psnr > constant + 4.0, "contracted {} vs constant {constant}", contracted.final_psnr);

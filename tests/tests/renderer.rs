@@ -81,13 +81,13 @@ fn extreme_densities_and_degenerate_intervals_stay_finite() {
         let tt = Tensor::<2>::from_data(TensorData::new(t.clone(), [1, S]), &device);
         let out =
             render_rays(sig.clone(), col.clone(), tt, Tensor::ones([1, 1], &device), Tensor::ones([1, 3], &device));
-        let loss =
-            out.rgb.clone().sum() + out.depth.clone().sum() + out.opacity.clone().sum() + out.weights.clone().sum();
+        let weights = out.weights.clone().expect("render_rays lays out its weights");
+        let loss = out.rgb.clone().sum() + out.depth.clone().sum() + out.opacity.clone().sum() + weights.clone().sum();
         let grads = loss.backward();
         let mut all = tensor_values(out.rgb.clone());
         all.extend(tensor_values(out.depth.clone()));
         all.extend(tensor_values(out.opacity.clone()));
-        all.extend(tensor_values(out.weights.clone()));
+        all.extend(tensor_values(weights));
         all.extend(tensor_values(sig.grad(&grads).expect("dσ")));
         all.extend(tensor_values(col.grad(&grads).expect("dc")));
         assert!(all.iter().all(|v| v.is_finite()), "σ {sigma:?} t {t:?}: {all:?}");

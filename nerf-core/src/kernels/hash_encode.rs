@@ -250,41 +250,31 @@ fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
     (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
 }
 
-impl HashEncodeOps for burn::backend::NdArray {
-    fn hash_encode(
-        table: FloatTensor<Self>,
-        positions: FloatTensor<Self>,
-        geometry: HashGeometry,
-    ) -> FloatTensor<Self> {
-        encode_on::<Self>(table, positions, &geometry)
-    }
+/// `NdArray` and `Cube`: the host code on data read back.
+macro_rules! encode_on_host {
+    ($backend:ty) => {
+        impl HashEncodeOps for $backend {
+            fn hash_encode(
+                table: FloatTensor<Self>,
+                positions: FloatTensor<Self>,
+                geometry: HashGeometry,
+            ) -> FloatTensor<Self> {
+                encode_on::<Self>(table, positions, &geometry)
+            }
 
-    fn hash_encode_backward(
-        positions: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
-        geometry: HashGeometry,
-    ) -> FloatTensor<Self> {
-        encode_backward_on::<Self>(positions, grad, &geometry)
-    }
+            fn hash_encode_backward(
+                positions: FloatTensor<Self>,
+                grad: FloatTensor<Self>,
+                geometry: HashGeometry,
+            ) -> FloatTensor<Self> {
+                encode_backward_on::<Self>(positions, grad, &geometry)
+            }
+        }
+    };
 }
 
-impl HashEncodeOps for burn::backend::Cube {
-    fn hash_encode(
-        table: FloatTensor<Self>,
-        positions: FloatTensor<Self>,
-        geometry: HashGeometry,
-    ) -> FloatTensor<Self> {
-        encode_on::<Self>(table, positions, &geometry)
-    }
-
-    fn hash_encode_backward(
-        positions: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
-        geometry: HashGeometry,
-    ) -> FloatTensor<Self> {
-        encode_backward_on::<Self>(positions, grad, &geometry)
-    }
-}
+encode_on_host!(burn::backend::NdArray);
+encode_on_host!(burn::backend::Cube);
 
 /// The backward step: the table's gradient from the output's.
 #[derive(Debug)]

@@ -5,6 +5,7 @@
 //! | op | what |
 //! |---|---|
 //! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
+//! | [`packed_composite`] | volume rendering of packed samples, one pass per ray; its backward a reverse scan |
 //! | `host` | reading and writing backend tensors from plain Rust, for the CPU implementations |
 //!
 //! The tensor-op paths stay beside them as their oracle and fallback (`model.ngp.kernels =
@@ -12,8 +13,10 @@
 
 pub mod hash_encode;
 pub(crate) mod host;
+pub mod packed_composite;
 
 pub use hash_encode::{HashEncodeOps, hash_encode};
+pub use packed_composite::{PackedCompositeOps, PackedLayout, PackedRender, packed_composite};
 
 use serde::{Deserialize, Serialize};
 

@@ -28,8 +28,9 @@ pub struct RenderOutput {
     pub depth: Tensor<1>,
     /// `[rays]` accumulated opacity `Σ wᵢ`.
     pub opacity: Tensor<1>,
-    /// `[rays, samples]`
-    pub weights: Tensor<2>,
+    /// `[rays, samples]` the compositing weights `wᵢ` in the renderer's padded layout; `None`
+    /// from the fused packed composite (`kernels::packed_composite`), which never lays them out.
+    pub weights: Option<Tensor<2>>,
 }
 
 /// Interval lengths along the ray parameter: `[rays, samples]`, the last one `LAST_DELTA`.
@@ -86,7 +87,7 @@ pub(crate) fn composite(weights: Tensor<2>, rgb: Tensor<3>, t: Tensor<2>, backgr
     let opacity = weights.clone().sum_dim(1); // [rays, 1]
     let rgb = color + (-opacity.clone() + 1.0) * background;
     let depth = (weights.clone() * t).sum_dim(1).reshape([rays]);
-    RenderOutput { rgb, depth, opacity: opacity.reshape([rays]), weights }
+    RenderOutput { rgb, depth, opacity: opacity.reshape([rays]), weights: Some(weights) }
 }
 
 #[cfg(test)]
@@ -119,7 +120,7 @@ mod tests {
         let want = 1.0 - (-sigma * (far - near)).exp();
         assert!((opacity - want).abs() < 1e-5, "{opacity} vs {want}");
         // Transmittance at each sample is exp(−σ(t − near)).
-        let w = vals(out.weights);
+        let w = vals(out.weights.expect("padded weights"));
         let dt = (far - near) / (s - 1) as f32;
         let alpha = 1.0 - (-sigma * dt).exp();
         for i in 0..s - 1 {
@@ -163,7 +164,7 @@ mod tests {
         let rgb = Tensor::<3>::zeros([r, s, 3], &dev());
         let out =
             render_rays(t2(sigma, [r, s]), rgb, t2(t, [r, s]), t2(vec![1.0; r], [r, 1]), Tensor::zeros([r, 3], &dev()));
-        let w = vals(out.weights.sum_dim(1));
+        let w = vals(out.weights.expect("padded weights").sum_dim(1));
         let o = vals(out.opacity);
         for (a, b) in w.iter().zip(&o) {
             assert!((a - b).abs() < 1e-6 && *b <= 1.0 + 1e-6 && *b >= 0.0);

@@ -56,7 +56,7 @@ pub fn over_composite(rgb: Tensor<3>, alpha: Tensor<2>, t: Tensor<2>, background
         through = through * (-a(k) + 1.0);
     }
     let weights = if planes == 0 { Tensor::zeros([rays, 0], &device) } else { Tensor::cat(weights, 1) };
-    RenderOutput { rgb: color, depth: depth.reshape([rays]), opacity: opacity.reshape([rays]), weights }
+    RenderOutput { rgb: color, depth: depth.reshape([rays]), opacity: opacity.reshape([rays]), weights: Some(weights) }
 }
 
 /// The same planes as samples of a density field through [`render_rays`].

@@ -175,7 +175,8 @@ impl NerfModel {
         let s = self.coarse_samples;
         // Bins between coarse midpoints, weighted by the interior coarse weights (NeRF).
         let mids = (coarse_t.clone().narrow(1, 1, s - 1) + coarse_t.clone().narrow(1, 0, s - 1)) * 0.5; // [n, s-1]
-        let interior = coarse.weights.clone().narrow(1, 1, s - 2); // [n, s-2]
+        let weights = coarse.weights.clone().expect("render_rays lays out its weights");
+        let interior = weights.narrow(1, 1, s - 2); // [n, s-2]
         let extra = sample_pdf(mids, interior, self.fine_samples, rng.as_deref_mut());
         let fine_t = Tensor::cat(vec![coarse_t.clone().detach(), extra], 1).sort(1);
         let fine = self.render_pass(fine_field, rays, fine_t.clone(), background, rng);

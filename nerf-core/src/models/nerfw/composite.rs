@@ -93,5 +93,10 @@ pub fn render_packed_nerfw(
     let depth = (weights.clone() * layout.t).sum_dim(1).reshape([rays]);
     let opacity = (-through + 1.0).reshape([rays]);
     let beta = (w_t * beta).sum_dim(1).reshape([rays]) + beta_min;
-    NerfwRender { full: RenderOutput { rgb, depth, opacity, weights }, beta, static_only, transient_only }
+    NerfwRender {
+        full: RenderOutput { rgb, depth, opacity, weights: Some(weights) },
+        beta,
+        static_only,
+        transient_only,
+    }
 }

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::RunConfig;
 use crate::config::ngp::Contraction;
 use crate::encoding::spherical_harmonics_rows;
+use crate::kernels::{Kernels, PackedLayout, packed_composite};
 use crate::models::forward_options::ForwardOptions;
 use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
@@ -247,6 +248,16 @@ impl NgpModel {
         };
         let (out, transient) = self.field.forward_nerfw(&points, sh, appearance, &images);
         match transient {
+            None if self.field.position_encoding.kernels() == Kernels::Fused => {
+                let layout = PackedLayout {
+                    ray_start: packed.ray_start.clone(),
+                    t: packed.t.clone(),
+                    delta: packed.delta.clone(),
+                };
+                let r = packed_composite(out.sigma, out.rgb, background, &layout);
+                let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }
+            }
             None => {
                 let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);
                 NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }

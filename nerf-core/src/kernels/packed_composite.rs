@@ -1,0 +1,363 @@
+//! Volume rendering of **packed** samples (`render/packed.rs`) fused into one pass per ray:
+//! `τᵢ = min(max(σᵢ, 0)·δᵢ, MAX_OPTICAL_DEPTH)`, `Tᵢ = exp(−Σ_{j<i} τⱼ)`, `wᵢ = Tᵢ(1 − e^{−τᵢ})`
+//! (Max 1995; NeRF eq. 3), and per ray `rgb = Σ wᵢcᵢ + (1 − Σ wᵢ)·background`,
+//! `depth = Σ wᵢtᵢ`, `opacity = Σ wᵢ`. No padded layout: each ray reads its own
+//! `ray_start[r]..ray_start[r+1]`, empty rays included.
+//!
+//! Backward, as a reverse scan over each ray (as instant-ngp and nerfacc do). With the
+//! output gradients `g_c` (colour), `g_d` (depth) and `g_a` (opacity), every weight enters
+//! the loss through `sᵢ = g_c·(cᵢ − background) + g_d·tᵢ + g_a`, and
+//! `∂L/∂τᵢ = T_{i+1}·sᵢ − Σ_{k>i} wₖsₖ` (raising `τᵢ` adds to `wᵢ` what it takes from every
+//! later weight), so `∂L/∂σᵢ = δᵢ·∂L/∂τᵢ` where neither clamp is active, and
+//! `∂L/∂cᵢ = wᵢ·g_c`. The background gets no gradient (it is data: white, or a random colour
+//! per ray).
+//!
+//! | backend | implementation |
+//! |---|---|
+//! | `Flex` | plain Rust on the tensors' memory in place, rays split across threads |
+//! | `NdArray`, `Cube` | the same host code, on data read back (on a GPU: not yet a kernel) |
+//! | `Autodiff` | the reverse scan above, through the inner backend's `packed_composite_backward` |
+
+// `NdArray` is deprecated upstream but still one of the project's backends; the macro's
+// generated dispatch names it outside any item an attribute could cover.
+#![allow(deprecated)]
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata, backend_extension};
+use burn::prelude::*;
+use burn::tensor::DType;
+use rayon::prelude::*;
+
+use crate::kernels::host::read_f32;
+use crate::render::MAX_OPTICAL_DEPTH;
+
+/// Rays per task.
+const RAYS_PER_TASK: usize = 256;
+
+/// The packed layout: ray `r`'s samples are `ray_start[r]..ray_start[r+1]`, at ray parameters
+/// `t` with interval lengths `delta` (world units).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackedLayout {
+    pub ray_start: Vec<usize>,
+    pub t: Vec<f32>,
+    pub delta: Vec<f32>,
+}
+
+impl PackedLayout {
+    pub fn rays(&self) -> usize {
+        self.ray_start.len().saturating_sub(1)
+    }
+
+    pub fn samples(&self) -> usize {
+        self.t.len()
+    }
+}
+
+/// The fused packed composite as a backend extension.
+#[backend_extension(Flex, NdArray, Cube, Autodiff)]
+pub trait PackedCompositeOps: Backend {
+    /// `sigma` `[S]`, `rgb` `[S, 3]`, `background` `[R, 3]` → `[R, 5]`: colour, depth, opacity.
+    fn packed_composite(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> FloatTensor<Self>;
+
+    /// The gradients of `sigma` `[S]` and `rgb` `[S, 3]` from the output's, `grad` `[R, 5]`.
+    fn packed_composite_backward(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>);
+}
+
+/// What [`packed_composite`] returns.
+#[derive(Debug, Clone)]
+pub struct PackedRender {
+    /// `[rays, 3]`
+    pub rgb: Tensor<2>,
+    /// `[rays]` `Σ wᵢtᵢ`
+    pub depth: Tensor<1>,
+    /// `[rays]` `Σ wᵢ`
+    pub opacity: Tensor<1>,
+}
+
+/// Composites packed samples (see the module doc); differentiable in `sigma` and `rgb` on an
+/// autodiff device.
+///
+/// # Shapes
+/// - `sigma`: `[S]`, `rgb`: `[S, 3]`, `background`: `[R, 3]`, `layout`: `R + 1` starts, `S` samples
+pub fn packed_composite(
+    sigma: Tensor<1>,
+    rgb: Tensor<2>,
+    background: Tensor<2>,
+    layout: &PackedLayout,
+) -> PackedRender {
+    let rays = layout.rays();
+    let out: Tensor<2> = Tensor::from_dispatch(Dispatch::packed_composite(
+        sigma.into_dispatch(),
+        rgb.into_dispatch(),
+        background.into_dispatch(),
+        layout.clone(),
+    ));
+    PackedRender {
+        rgb: out.clone().narrow(1, 0, 3),
+        depth: out.clone().narrow(1, 3, 1).reshape([rays]),
+        opacity: out.narrow(1, 4, 1).reshape([rays]),
+    }
+}
+
+/// `τ = min(max(σ, 0)·δ, MAX_OPTICAL_DEPTH)`, and whether `σ` passes its gradient through.
+#[inline]
+fn optical_depth(sigma: f32, delta: f32) -> (f32, bool) {
+    let tau = sigma.max(0.0) * delta;
+    if tau > MAX_OPTICAL_DEPTH { (MAX_OPTICAL_DEPTH, false) } else { (tau, sigma > 0.0) }
+}
+
+/// Forward on the host: `[R · 5]`.
+pub fn composite_host(sigma: &[f32], rgb: &[f32], background: &[f32], layout: &PackedLayout) -> Vec<f32> {
+    let rays = layout.rays();
+    let mut out = vec![0f32; rays * 5];
+    out.par_chunks_mut(RAYS_PER_TASK * 5).enumerate().for_each(|(task, out)| {
+        for (j, o) in out.chunks_exact_mut(5).enumerate() {
+            let r = task * RAYS_PER_TASK + j;
+            let (mut optical, mut c, mut depth, mut opacity) = (0f32, [0f32; 3], 0f32, 0f32);
+            for i in layout.ray_start[r]..layout.ray_start[r + 1] {
+                let (tau, _) = optical_depth(sigma[i], layout.delta[i]);
+                let w = (-optical).exp() * (1.0 - (-tau).exp());
+                optical += tau;
+                for k in 0..3 {
+                    c[k] += w * rgb[i * 3 + k];
+                }
+                depth += w * layout.t[i];
+                opacity += w;
+            }
+            for k in 0..3 {
+                o[k] = c[k] + (1.0 - opacity) * background[r * 3 + k];
+            }
+            o[3] = depth;
+            o[4] = opacity;
+        }
+    });
+    out
+}
+
+/// Backward on the host: `(dσ [S], drgb [S · 3])` from `grad` `[R · 5]`.
+pub fn composite_backward_host(
+    sigma: &[f32],
+    rgb: &[f32],
+    background: &[f32],
+    grad: &[f32],
+    layout: &PackedLayout,
+) -> (Vec<f32>, Vec<f32>) {
+    let rays = layout.rays();
+    let samples = layout.samples();
+    let (mut d_sigma, mut d_rgb) = (vec![0f32; samples], vec![0f32; samples * 3]);
+    // Split the packed outputs at the tasks' ray boundaries, so each task owns its samples.
+    let mut tasks = Vec::new();
+    let (mut ds_rest, mut dc_rest) = (d_sigma.as_mut_slice(), d_rgb.as_mut_slice());
+    for first in (0..rays).step_by(RAYS_PER_TASK) {
+        let last = (first + RAYS_PER_TASK).min(rays);
+        let n = layout.ray_start[last] - layout.ray_start[first];
+        let (ds, rest) = ds_rest.split_at_mut(n);
+        ds_rest = rest;
+        let (dc, rest) = dc_rest.split_at_mut(n * 3);
+        dc_rest = rest;
+        tasks.push((first..last, ds, dc));
+    }
+    tasks.into_par_iter().for_each(|(range, ds, dc)| {
+        let base = layout.ray_start[range.start];
+        let mut w = Vec::new();
+        let mut kept = Vec::new();
+        for r in range {
+            let g = &grad[r * 5..r * 5 + 5];
+            let bg = &background[r * 3..r * 3 + 3];
+            let (start, end) = (layout.ray_start[r], layout.ray_start[r + 1]);
+            // Forward again: the weights and each sample's transmittance after it.
+            w.clear();
+            kept.clear();
+            let mut optical = 0f32;
+            for i in start..end {
+                let (tau, passes) = optical_depth(sigma[i], layout.delta[i]);
+                w.push((-optical).exp() * (1.0 - (-tau).exp()));
+                optical += tau;
+                kept.push(((-optical).exp(), passes));
+            }
+            // Reverse scan: `after` = Σ_{k>i} wₖsₖ.
+            let mut after = 0f32;
+            for (j, i) in (start..end).enumerate().rev() {
+                let c = &rgb[i * 3..i * 3 + 3];
+                let s = (0..3).map(|k| g[k] * (c[k] - bg[k])).sum::<f32>() + g[3] * layout.t[i] + g[4];
+                let (t_next, passes) = kept[j];
+                if passes {
+                    ds[i - base] = layout.delta[i] * (t_next * s - after);
+                }
+                for k in 0..3 {
+                    dc[(i - base) * 3 + k] = w[j] * g[k];
+                }
+                after += w[j] * s;
+            }
+        }
+    });
+    (d_sigma, d_rgb)
+}
+
+/// A tensor's values as `f32`: in place on Flex when it holds contiguous `f32`s.
+fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
+    (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
+}
+
+fn composite_on<B: Backend>(
+    sigma: FloatTensor<B>,
+    rgb: FloatTensor<B>,
+    background: FloatTensor<B>,
+    layout: &PackedLayout,
+) -> FloatTensor<B> {
+    let device = background.device();
+    let out = composite_host(&read_f32::<B>(sigma), &read_f32::<B>(rgb), &read_f32::<B>(background), layout);
+    B::float_from_data(TensorData::new(out, [layout.rays(), 5]), &device)
+}
+
+fn composite_backward_on<B: Backend>(
+    sigma: FloatTensor<B>,
+    rgb: FloatTensor<B>,
+    background: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    layout: &PackedLayout,
+) -> (FloatTensor<B>, FloatTensor<B>) {
+    let device = grad.device();
+    let (ds, dc) = composite_backward_host(
+        &read_f32::<B>(sigma),
+        &read_f32::<B>(rgb),
+        &read_f32::<B>(background),
+        &read_f32::<B>(grad),
+        layout,
+    );
+    let s = layout.samples();
+    (B::float_from_data(TensorData::new(ds, [s]), &device), B::float_from_data(TensorData::new(dc, [s, 3]), &device))
+}
+
+impl PackedCompositeOps for burn::backend::Flex {
+    fn packed_composite(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> FloatTensor<Self> {
+        match (flex_f32(&sigma), flex_f32(&rgb), flex_f32(&background)) {
+            (Some(s), Some(c), Some(b)) => {
+                FlexTensor::from_data(TensorData::new(composite_host(s, c, b, &layout), [layout.rays(), 5]))
+            }
+            _ => composite_on::<Self>(sigma, rgb, background, &layout),
+        }
+    }
+
+    fn packed_composite_backward(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        match (flex_f32(&sigma), flex_f32(&rgb), flex_f32(&background), flex_f32(&grad)) {
+            (Some(s), Some(c), Some(b), Some(g)) => {
+                let (ds, dc) = composite_backward_host(s, c, b, g, &layout);
+                let n = layout.samples();
+                (FlexTensor::from_data(TensorData::new(ds, [n])), FlexTensor::from_data(TensorData::new(dc, [n, 3])))
+            }
+            _ => composite_backward_on::<Self>(sigma, rgb, background, grad, &layout),
+        }
+    }
+}
+
+/// `NdArray` and `Cube`: the host code on data read back.
+macro_rules! composite_on_host {
+    ($backend:ty) => {
+        impl PackedCompositeOps for $backend {
+            fn packed_composite(
+                sigma: FloatTensor<Self>,
+                rgb: FloatTensor<Self>,
+                background: FloatTensor<Self>,
+                layout: PackedLayout,
+            ) -> FloatTensor<Self> {
+                composite_on::<Self>(sigma, rgb, background, &layout)
+            }
+
+            fn packed_composite_backward(
+                sigma: FloatTensor<Self>,
+                rgb: FloatTensor<Self>,
+                background: FloatTensor<Self>,
+                grad: FloatTensor<Self>,
+                layout: PackedLayout,
+            ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+                composite_backward_on::<Self>(sigma, rgb, background, grad, &layout)
+            }
+        }
+    };
+}
+
+composite_on_host!(burn::backend::NdArray);
+composite_on_host!(burn::backend::Cube);
+
+/// The backward step: σ's and the colours' gradients from the output's.
+#[derive(Debug)]
+struct PackedCompositeBackward;
+
+impl<B: PackedCompositeOps> Backward<B, 2> for PackedCompositeBackward {
+    /// σ, the colours, the background and the layout.
+    type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, PackedLayout);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let (sigma, rgb, background, layout) = ops.state;
+        let grad = grads.consume::<B>(&ops.node);
+        let (d_sigma, d_rgb) = B::packed_composite_backward(sigma, rgb, background, grad, layout);
+        let [sigma_node, rgb_node] = ops.parents;
+        if let Some(node) = sigma_node {
+            grads.register::<B>(node.id, d_sigma);
+        }
+        if let Some(node) = rgb_node {
+            grads.register::<B>(node.id, d_rgb);
+        }
+    }
+}
+
+impl<B: PackedCompositeOps, C: CheckpointStrategy> PackedCompositeOps for Autodiff<B, C> {
+    fn packed_composite(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> FloatTensor<Self> {
+        let background = <Self as AutodiffBackend>::inner(background);
+        match PackedCompositeBackward.prepare::<C>([sigma.node(), rgb.node()]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let (s, c) = (sigma.into_primitive(), rgb.into_primitive());
+                let out = B::packed_composite(s.clone(), c.clone(), background.clone(), layout.clone());
+                prep.finish((s, c, background, layout), out)
+            }
+            OpsKind::UnTracked(prep) => {
+                prep.finish(B::packed_composite(sigma.into_primitive(), rgb.into_primitive(), background, layout))
+            }
+        }
+    }
+
+    fn packed_composite_backward(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        let inner = <Self as AutodiffBackend>::inner;
+        let (ds, dc) = B::packed_composite_backward(inner(sigma), inner(rgb), inner(background), inner(grad), layout);
+        (<Self as AutodiffBackend>::from_inner(ds), <Self as AutodiffBackend>::from_inner(dc))
+    }
+}
