@@ -2,12 +2,12 @@
 //! encoding's values (1e-5) and table gradients (1e-4) on layouts with hashed levels whose rows
 //! many points share, points outside the box, more than 65 535 gathered rows and no points at
 //! all; the packed composite's outputs and gradients on ragged rays (empty, one sample, up to
-//! 70, densities past the optical-depth clamp); and both backwards against finite differences.
+//! 70, densities past the optical-depth clamp); and the composite's backward against finite
+//! differences (the hash encoding's, for both implementations, is in `ngp.rs`).
 
-use burn::module::Param;
 use burn::prelude::*;
 use nerf_core::config::Backend;
-use nerf_core::encoding::{HashEncoding, HashEncodingConfig};
+use nerf_core::encoding::HashEncodingConfig;
 use nerf_core::kernels::{Kernels, PackedLayout, hash_encode, packed_composite};
 use nerf_core::render::render_packed;
 use nerf_data::Rng;
@@ -126,61 +126,6 @@ fn the_fused_hash_encoding_of_no_points_is_empty_and_one_point_is_exact() {
         for f in 0..2 {
             let want: f32 = (0..8).map(|c| w[c] * table[rows[c] * 2 + f]).sum();
             assert!((got[level * 2 + f] - want).abs() < 1e-6, "level {level} feature {f}");
-        }
-    }
-}
-
-fn set_table(enc: &mut HashEncoding, values: Vec<f32>, device: &Device) {
-    let rows = values.len() / 2;
-    enc.table = Param::from_tensor(Tensor::from_data(TensorData::new(values, [rows, 2]), device));
-}
-
-#[test]
-fn the_fused_backward_matches_finite_differences() {
-    // L = Σ_p Σ_c sin(3·h_c(p) + c) over 64 points, through the fused op, on flex.
-    // A coarsest level of 2 cells a side (27 rows), so that rows are shared by many corners.
-    let device = Device::flex().autodiff();
-    let config = config(Kernels::Fused).with_base_resolution(2);
-    let enc = config.init(&device);
-    let pts = points(64);
-    let loss_of = |enc: &HashEncoding| -> Tensor<1> {
-        let h = enc.forward(&pts); // [64, 8]
-        let offsets = Tensor::<2>::from_data(
-            TensorData::new((0..8).map(|c| c as f32).collect::<Vec<f32>>(), [1, 8]),
-            &enc.table.device(),
-        );
-        (h * 3.0 + offsets).sin().sum()
-    };
-    let grads = loss_of(&enc).backward();
-    let analytic = tensor_values(enc.table.val().grad(&grads).expect("table gradient"));
-    let base = tensor_values(enc.table.val().inner());
-    // The rows the points use most (shared by many corners) and a few unused ones.
-    let lookup = enc.lookup(&pts);
-    let mut counts = vec![0usize; base.len() / 2];
-    lookup.rows.iter().for_each(|r| counts[*r as usize] += 1);
-    let mut order: Vec<usize> = (0..counts.len()).collect();
-    order.sort_by_key(|r| std::cmp::Reverse(counts[*r]));
-    let mut checked = order[..12].to_vec();
-    checked.extend(order.iter().rev().take(3));
-    assert!(counts[order[0]] > 8, "the check must include rows shared by many corners");
-    let inner = Device::flex();
-    let eps = 1e-2f32;
-    for &row in &checked {
-        for f in 0..2 {
-            let value = |delta: f32| {
-                let mut v = base.clone();
-                v[row * 2 + f] += delta;
-                let mut e = config.init(&inner);
-                set_table(&mut e, v, &inner);
-                f64::from(loss_of(&e).into_scalar::<f32>())
-            };
-            let fd = (value(eps) - value(-eps)) / (2.0 * f64::from(eps));
-            let a = f64::from(analytic[row * 2 + f]);
-            assert!(
-                (fd - a).abs() < 2e-3 * (1.0 + a.abs()),
-                "row {row} (used {}×) feature {f}: analytic {a}, fd {fd}",
-                counts[row]
-            );
         }
     }
 }

@@ -6,6 +6,7 @@ use burn::module::Param;
 use burn::prelude::*;
 use nerf_core::config::{Backend, load_config};
 use nerf_core::encoding::{HashEncoding, HashEncodingConfig};
+use nerf_core::kernels::Kernels;
 use nerf_core::render::render_packed;
 use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::Rng;
@@ -67,10 +68,18 @@ fn a_dense_level_is_exact_trilinear_interpolation() {
 
 #[test]
 fn encoding_gradients_match_finite_differences() {
+    // Both implementations: the tensor-op path and the fused kernel (its own backward).
+    for kernels in [Kernels::Tensor, Kernels::Fused] {
+        encoding_gradients_match_finite_differences_with(kernels);
+    }
+}
+
+fn encoding_gradients_match_finite_differences_with(kernels: Kernels) {
     // Three levels, the finest two hashed into 2^9 rows (collisions included), and a nonlinear
     // loss L = Σ_p Σ_c sin(3·h_c(p) + c) over the encodings h of a fixed set of points.
     let device = Device::flex().autodiff();
     let config = HashEncodingConfig::new()
+        .with_kernels(kernels)
         .with_levels(3)
         .with_features(2)
         .with_base_resolution(4)
@@ -84,7 +93,7 @@ fn encoding_gradients_match_finite_differences() {
     let points: Vec<f32> = (0..3 * 64).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect();
     let lookup = enc.lookup(&points);
     let loss_of = |enc: &HashEncoding| -> Tensor<1> {
-        let h = enc.forward_lookup(&lookup); // [64, 6]
+        let h = enc.forward(&points); // [64, 6]
         let offsets = Tensor::<2>::from_data(
             TensorData::new((0..6).map(|c| c as f32).collect::<Vec<f32>>(), [1, 6]),
             &enc.table.device(),
@@ -119,7 +128,7 @@ fn encoding_gradients_match_finite_differences() {
             let a = f64::from(analytic[row * 2 + f]);
             assert!(
                 (fd - a).abs() < 2e-3 * (1.0 + a.abs()),
-                "row {row} (used {}×) feature {f}: analytic {a}, fd {fd}",
+                "{kernels}: row {row} (used {}×) feature {f}: analytic {a}, fd {fd}",
                 counts[row]
             );
         }
@@ -260,7 +269,7 @@ fn the_ngp_model_fits_the_procedural_scene() {
     assert!(fit.final_psnr > 20.0, "val PSNR {}", fit.final_psnr);
     // The same fit with the tensor-op hash encoding (the fused kernel's oracle) lands within
     // 0.3 dB: the two differ only in float summation order. Measured: 21.96 dB with either.
-    assert_eq!(ngp.field.position_encoding.kernels(), nerf_core::kernels::Kernels::Fused);
+    assert_eq!(ngp.field.position_encoding.kernels(), Kernels::Fused);
     let tensor = fit_quickstart_ngp(&["model.ngp.kernels=\"tensor\""]);
     eprintln!("ngp model, tensor kernels: val PSNR {:.2} dB", tensor.final_psnr);
     assert!(

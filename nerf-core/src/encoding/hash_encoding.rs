@@ -293,7 +293,7 @@ impl HashEncoding {
 
     /// The unit-cube coordinate of a point (clamped into `[0, 1]`).
     pub fn normalise(&self, p: [f32; 3]) -> [f32; 3] {
-        std::array::from_fn(|a| ((p[a] - self.aabb_min[a]) / (self.aabb_max[a] - self.aabb_min[a])).clamp(0.0, 1.0))
+        self.geometry().normalise(p)
     }
 
     /// Rows and trilinear weights of `points` `[n · 3]` (CPU, backend-independent).
