@@ -70,7 +70,7 @@ pub fn load_scene(path: &Path, kind: DataKind, split: Split, data: &DataSection)
             let views = if split == Split::Train { data.views } else { data.val_views };
             let scene = ProceduralScene::default();
             Ok(if data.sky {
-                scene.split_under_sky(split, views, data.image_size, &Sky::default())
+                scene.split_under_sky(split, views, data.image_size, &Sky::default(), data.background_color())
             } else {
                 scene.split(split, views, data.image_size, data.background_color())
             })

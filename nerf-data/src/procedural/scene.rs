@@ -157,8 +157,16 @@ impl ProceduralScene {
     /// [`split`](Self::split) under `sky`: every pixel is opaque (the spheres composited on
     /// the sky each ray sees), and `far` is the sky's radius, so samplers that honour it reach
     /// the sky. The scene box stays the spheres' `[−1, 1]³`: what lies beyond it is the point.
-    pub fn split_under_sky(&self, split: Split, count: usize, size: usize, sky: &Sky) -> SceneSplit {
-        self.render_split(split, count, size, [1.0; 3], Some(sky))
+    /// `background` is only what a model shows where its rays end empty.
+    pub fn split_under_sky(
+        &self,
+        split: Split,
+        count: usize,
+        size: usize,
+        sky: &Sky,
+        background: [f32; 3],
+    ) -> SceneSplit {
+        self.render_split(split, count, size, background, Some(sky))
     }
 
     fn render_split(
@@ -274,7 +282,7 @@ mod tests {
     fn under_the_sky_every_pixel_is_opaque_and_the_background_is_the_sky() {
         let scene = ProceduralScene::default();
         let sky = Sky::default();
-        let split = scene.split_under_sky(Split::Val, 2, 16, &sky);
+        let split = scene.split_under_sky(Split::Val, 2, 16, &sky, [1.0; 3]);
         assert_eq!(split.far, sky.radius);
         let f = &split.frames[0];
         assert!((0..16 * 16).all(|i| f.image.alpha(i) == 1.0));
