@@ -5,11 +5,13 @@
 //! taken from the loader) to make the keypoints and tracks.
 
 use std::collections::BTreeMap;
+use std::path::Path;
 
-use nerf_data::Camera;
+use nerf_data::formats::blender::load_blender;
 use nerf_data::formats::colmap::model::{
     CameraModel, ColmapCamera, ColmapImage, ColmapModel, ColmapPoint, matrix_to_quaternion,
 };
+use nerf_data::{Camera, DataError, DataSection, Split};
 
 /// World-to-camera `(R, t)` in OpenCV axes of an OpenGL camera-to-world pose.
 pub fn world_to_camera(c2w: &[[f32; 4]; 3]) -> ([[f64; 3]; 3], [f64; 3]) {
@@ -116,4 +118,20 @@ pub fn add_points(model: &mut ColmapModel, poses: &[[[f32; 4]; 3]], points: &[[f
         model.points.push(ColmapPoint { id: point_id, xyz: *x, rgb: [200, 120, 40], error: 0.5, track });
         point_id += 1;
     }
+}
+
+/// The COLMAP image name of a Blender frame (`./train/r_0` → `train/r_0.png`).
+pub fn colmap_name(blender: &str) -> String {
+    format!("{}.png", blender.trim_start_matches("./"))
+}
+
+/// A Blender scene's frames as `(COLMAP image name, camera)`, train then val.
+pub fn blender_frames(root: &Path) -> Result<Vec<(String, Camera)>, DataError> {
+    let mut out = Vec::new();
+    for split in [Split::Train, Split::Val] {
+        for f in load_blender(root, split, &DataSection::default())?.frames {
+            out.push((colmap_name(&f.name), f.camera));
+        }
+    }
+    Ok(out)
 }

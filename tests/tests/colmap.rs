@@ -10,7 +10,7 @@ use nerf_data::formats::colmap::model::{CameraModel, ColmapModel};
 use nerf_data::formats::colmap::{find_model, read_model, write_model};
 use nerf_data::formats::llff::load_llff;
 use nerf_data::{Camera, ColmapOptions, DataKind, DataSection, Split, detect_kind, load_split};
-use nerf_tests::colmap_writer::{add_points, colmap_model};
+use nerf_tests::colmap_writer::{add_points, blender_frames, colmap_model, colmap_name};
 use nerf_tests::shared_data;
 
 fn scratch(name: &str) -> PathBuf {
@@ -45,20 +45,9 @@ fn unit(v: [f32; 3]) -> [f32; 3] {
     v.map(|x| x / n)
 }
 
-/// The COLMAP image name of a Blender frame (`./train/r_0` → `train/r_0.png`).
-fn colmap_name(blender: &str) -> String {
-    format!("{}.png", blender.trim_start_matches("./"))
-}
-
 /// The Blender scene's frames as `(COLMAP image name, camera)`, train then val.
 fn lego_frames(root: &Path) -> Vec<(String, Camera)> {
-    let mut out = Vec::new();
-    for split in [Split::Train, Split::Val] {
-        for f in load_blender(root, split, &DataSection::default()).expect("lego").frames {
-            out.push((colmap_name(&f.name), f.camera));
-        }
-    }
-    out
+    blender_frames(root).expect("lego")
 }
 
 /// Writes `model` as `<dir>/text/sparse/0` and `<dir>/binary/sparse/0`; returns the two roots.
