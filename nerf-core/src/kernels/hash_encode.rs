@@ -30,11 +30,10 @@ use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata, backend_extension};
 use burn::prelude::*;
-use burn::tensor::DType;
 use rayon::prelude::*;
 
 use crate::encoding::HashGeometry;
-use crate::kernels::host::{dims2, read_f32, write_f32};
+use crate::kernels::host::{dims2, flex_f32, read_f32, write_f32};
 
 /// Points per task of the forward pass.
 const POINTS_PER_TASK: usize = 1024;
@@ -243,11 +242,6 @@ impl HashEncodeOps for burn::backend::Flex {
             _ => encode_backward_on::<Self>(positions, grad, &geometry),
         }
     }
-}
-
-/// A Flex tensor's values in place, when it holds contiguous `f32`s.
-fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
-    (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
 }
 
 /// `NdArray` and `Cube`: the host code on data read back.

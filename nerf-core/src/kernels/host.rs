@@ -4,9 +4,10 @@ use std::future::Future;
 use std::pin::pin;
 use std::task::{Context, Poll, Waker};
 
+use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, TensorMetadata};
-use burn::tensor::TensorData;
+use burn::tensor::{DType, TensorData};
 
 /// Drives a backend's read future to completion on this thread (the CPU backends' futures are
 /// ready at once; a GPU backend's when its queue has run).
@@ -36,4 +37,10 @@ pub(crate) fn write_f32<B: Backend>(values: Vec<f32>, shape: [usize; 2], device:
 pub(crate) fn dims2<B: Backend>(tensor: &FloatTensor<B>) -> [usize; 2] {
     let shape = tensor.shape();
     [shape[0], shape[1]]
+}
+
+/// A Flex tensor's values in place, when it holds contiguous `f32`s (Flex keeps its tensors in
+/// host memory, so the CPU implementations read them without a copy).
+pub(crate) fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
+    (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
 }

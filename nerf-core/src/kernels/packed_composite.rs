@@ -30,10 +30,9 @@ use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata, backend_extension};
 use burn::prelude::*;
-use burn::tensor::DType;
 use rayon::prelude::*;
 
-use crate::kernels::host::read_f32;
+use crate::kernels::host::{flex_f32, read_f32, write_f32};
 use crate::render::MAX_OPTICAL_DEPTH;
 
 /// Rays per task.
@@ -210,11 +209,6 @@ pub fn composite_backward_host(
     (d_sigma, d_rgb)
 }
 
-/// A tensor's values as `f32`: in place on Flex when it holds contiguous `f32`s.
-fn flex_f32(tensor: &FlexTensor) -> Option<&[f32]> {
-    (tensor.dtype() == DType::F32).then(|| tensor.as_slice::<f32>()).flatten()
-}
-
 fn composite_on<B: Backend>(
     sigma: FloatTensor<B>,
     rgb: FloatTensor<B>,
@@ -223,7 +217,7 @@ fn composite_on<B: Backend>(
 ) -> FloatTensor<B> {
     let device = background.device();
     let out = composite_host(&read_f32::<B>(sigma), &read_f32::<B>(rgb), &read_f32::<B>(background), layout);
-    B::float_from_data(TensorData::new(out, [layout.rays(), 5]), &device)
+    write_f32::<B>(out, [layout.rays(), 5], &device)
 }
 
 fn composite_backward_on<B: Backend>(

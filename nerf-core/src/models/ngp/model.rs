@@ -249,14 +249,12 @@ impl NgpModel {
         let (out, transient) = self.field.forward_nerfw(&points, sh, appearance, &images);
         match transient {
             None if self.field.position_encoding.kernels() == Kernels::Fused => {
-                let layout = PackedLayout {
-                    ray_start: packed.ray_start.clone(),
-                    t: packed.t.clone(),
-                    delta: packed.delta.clone(),
-                };
+                let samples = packed.len();
+                // The packed samples are not needed after this: their layout moves into the op.
+                let layout = PackedLayout { ray_start: packed.ray_start, t: packed.t, delta: packed.delta };
                 let r = packed_composite(out.sigma, out.rgb, background, &layout);
                 let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
-                NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples, transient: None }
             }
             None => {
                 let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);
