@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One command for a machine with a GPU: builds nerf-cli for it, fits lego_400 with instant-ngp
-# (lego-ngp.toml, the fused hash encoding) on wgpu for a time budget, scores the val split,
+# (lego-ngp.toml, the fused kernels: CubeCL on the GPU) on wgpu for a time budget, scores the val split,
 # and prints the card, rays/s, steps and val PSNR. About 8 minutes on a GPU machine with 16
 # cores, most of it the build.
 #
@@ -14,8 +14,8 @@
 #   KERNELS   model.ngp.kernels, "fused" or "tensor" [fused]
 #   VAL       val images scored at the end, evenly spaced through the split [20]
 #   PROFILE   cargo profile [gpu: the GPU stack fully optimised]; FEATURES [gpu: Burn's
-#             kernel fusion and autotuning]. PROFILE=release FEATURES= reuses a CPU build (a
-#             smoke test through lavapipe).
+#             autotuning]. PROFILE=release FEATURES= reuses a CPU build (a smoke test
+#             through lavapipe).
 #   OUT       run directory [runs/gpu-lego400]; replaced if it exists
 #
 # CUDA: Burn's `cuda` feature downloads a prebuilt LLVM when it builds, which a machine

@@ -3,12 +3,17 @@
 //! many points share, points outside the box, more than 65 535 gathered rows and no points at
 //! all; the packed composite's outputs and gradients on ragged rays (empty, one sample, up to
 //! 70, densities past the optical-depth clamp); and the composite's backward against finite
-//! differences (the hash encoding's, for both implementations, is in `ngp.rs`).
+//! differences (the hash encoding's, for both implementations, is in `ngp.rs`); the GPU
+//! scatter-add in both of its modes and a launch past 65 535 workgroups; NeRF's positional
+//! encoding against its tensor path on every backend and its backward against finite
+//! differences.
 
 use burn::prelude::*;
 use nerf_core::config::Backend;
-use nerf_core::encoding::HashEncodingConfig;
-use nerf_core::kernels::{Kernels, PackedLayout, hash_encode, packed_composite};
+use nerf_core::encoding::{FrequencyEncodingConfig, HashEncodingConfig};
+use nerf_core::kernels::{
+    AtomicAdd, FrequencyLayout, Kernels, PackedLayout, cube, hash_encode, hash_encode_table_grad, packed_composite,
+};
 use nerf_core::render::render_packed;
 use nerf_data::Rng;
 use nerf_tests::{require_wgpu, tensor_values};
@@ -102,7 +107,72 @@ fn the_fused_hash_encoding_equals_the_tensor_path_on_the_cpu_backends() {
 #[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
 fn the_fused_hash_encoding_equals_the_tensor_path_on_wgpu() {
     require_wgpu("the_fused_hash_encoding_equals_the_tensor_path_on_wgpu");
+    // The CubeCL kernels: F = 2 and F = 3 are separate compilations (F is a kernel constant).
     assert_fused_equals_tensor(Backend::Wgpu, 2, 9000);
+    assert_fused_equals_tensor(Backend::Wgpu, 3, 9000);
+}
+
+/// The table gradient of `grad` at `positions` on `device` with the scatter-add `mode`.
+fn table_grad_on(device: &Device, features: usize, positions: &[f32], grad: &[f32], mode: AtomicAdd) -> Vec<f32> {
+    let enc = config(Kernels::Fused).with_features(features).init(device);
+    let n = positions.len() / 3;
+    let p = Tensor::<2>::from_data(TensorData::new(positions.to_vec(), [n, 3]), device);
+    let g = Tensor::<2>::from_data(TensorData::new(grad.to_vec(), [n, 4 * features]), device);
+    tensor_values(hash_encode_table_grad(p, g, &enc.geometry(), mode))
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_cube_hash_encoding_backward_adds_alike_with_float_atomics_and_compare_and_swap() {
+    require_wgpu("the_cube_hash_encoding_backward_adds_alike_with_float_atomics_and_compare_and_swap");
+    // The scatter-add on the GPU backend against the CPU's deterministic one, in both of its
+    // modes: compare-and-swap (forced) and the adapter's choice (float atomics where it has
+    // them). Every tenth point repeats one before it, and the hashed levels collide, so units
+    // race for the same rows; F = 2 and F = 3.
+    let wgpu = nerf_cli::backend::device(Backend::Wgpu);
+    let native = cube::float_atomic_add(&wgpu).expect("wgpu is a Cube device");
+    eprintln!(
+        "wgpu adapter: float atomic add {}",
+        if native { "supported" } else { "not supported (compare-and-swap)" }
+    );
+    assert_eq!(cube::float_atomic_add(&Device::flex()), None);
+    let n = 20_000;
+    let p = points(n);
+    for features in [2, 3] {
+        let g: Vec<f32> = (0..n * 4 * features).map(|i| ((i * 7919) % 17) as f32 / 17.0 - 0.45).collect();
+        let want = table_grad_on(&Device::flex(), features, &p, &g, AtomicAdd::Auto);
+        let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 1.0, "gradient {scale}");
+        for mode in [AtomicAdd::CompareExchange, AtomicAdd::Auto] {
+            let got = table_grad_on(&wgpu, features, &p, &g, mode);
+            let d = max_abs_diff(&got, &want);
+            eprintln!("F = {features}, {mode:?}: {d:e} of {scale}");
+            assert!(d < 1e-4 * scale, "F = {features}, {mode:?}: differs by {d} (largest {scale})");
+        }
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_cube_hash_encoding_covers_launches_past_65_535_workgroups() {
+    require_wgpu("the_cube_hash_encoding_covers_launches_past_65_535_workgroups");
+    // 1.1 M points × 16 levels = 17.6 M units: past 65 535 × 256, so the launch spreads its
+    // workgroups over two grid dimensions; every unit must still find its own (point, level).
+    // One feature per level keeps the output (70 MB) under wgpu's default 128 MiB buffer limit.
+    let n = 1_100_000;
+    let p = points(n);
+    let features_of = |device: &Device| {
+        let enc = config(Kernels::Fused).with_levels(16).with_features(1).init(device);
+        let positions = Tensor::<2>::from_data(TensorData::new(p.clone(), [n, 3]), device);
+        tensor_values(hash_encode(enc.table.val(), positions, &enc.geometry()))
+    };
+    let (want, got) = (features_of(&Device::flex()), features_of(&nerf_cli::backend::device(Backend::Wgpu)));
+    assert_eq!(got.len(), n * 16);
+    let d = max_abs_diff(&got, &want);
+    assert!(d < 1e-5, "differs by {d}");
+    // The last point's last level is the last unit: not left at the buffer's initial value.
+    let (last, want_last) = (&got[got.len() - 16..], &want[want.len() - 16..]);
+    assert!(last.iter().any(|v| *v != 0.0) && max_abs_diff(last, want_last) < 1e-5, "{last:?} against {want_last:?}");
 }
 
 #[test]
@@ -259,4 +329,105 @@ fn the_fused_composite_backward_matches_finite_differences() {
         checked += 1;
     }
     assert!(checked >= 20, "only {checked} samples checked");
+}
+
+/// `n` inputs `[n, 3]`: most in NeRF's scene box, every 17th far out (|x| up to 40, where the
+/// tensor path's argument rounding passes 0.01 and the fused op takes its exact branch).
+fn encoding_inputs(n: usize) -> Vec<f32> {
+    let mut rng = Rng::new(21, 4);
+    (0..n * 3)
+        .map(|i| if (i / 3) % 17 == 16 { rng.uniform_in(-40.0, 40.0) } else { rng.uniform_in(-1.5, 1.5) } as f32)
+        .collect()
+}
+
+/// The encoding of `x` and `∂L/∂x` of `L = Σ R ⊙ γ(x)` (R fixed, varied) on `device`.
+fn frequency_probe(kernels: Kernels, layout: FrequencyLayout, device: &Device, x: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let device = device.clone().autodiff();
+    let n = x.len() / 3;
+    let enc = FrequencyEncodingConfig::new(3, layout.octaves)
+        .with_include_input(layout.include_input)
+        .with_kernels(kernels)
+        .init(&device);
+    let input = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, 3]), &device).require_grad();
+    let h = enc.forward(input.clone());
+    let width = layout.width(3);
+    let r: Vec<f32> = (0..n * width).map(|i| ((i * 104_729) % 11) as f32 / 11.0 - 0.45).collect();
+    let grads = (h.clone() * Tensor::<2>::from_data(TensorData::new(r, [n, width]), &device)).sum().backward();
+    (tensor_values(h), tensor_values(input.grad(&grads).expect("input gradient")))
+}
+
+fn assert_frequency_fused_equals_tensor(backend: Backend) {
+    // NeRF's 10 octaves (and 4, the directions'), with and without the raw input, 5 000 points.
+    let device = nerf_cli::backend::device(backend);
+    let x = encoding_inputs(5000);
+    for layout in
+        [FrequencyLayout { octaves: 10, include_input: true }, FrequencyLayout { octaves: 4, include_input: false }]
+    {
+        let tensor = frequency_probe(Kernels::Tensor, layout, &device, &x);
+        let fused = frequency_probe(Kernels::Fused, layout, &device, &x);
+        assert_eq!(fused.0.len(), 5000 * layout.width(3));
+        let scale = tensor.1.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        let (d_out, d_grad) = (max_abs_diff(&fused.0, &tensor.0), max_abs_diff(&fused.1, &tensor.1));
+        let bit_equal = fused.0.iter().zip(&tensor.0).filter(|(a, b)| a == b).count() as f64 / fused.0.len() as f64;
+        eprintln!(
+            "positional encoding, {backend:?}, {layout:?}: outputs differ by {d_out:e} ({:.1} % bit for bit), \
+             input gradients by {d_grad:e} (largest {scale})",
+            100.0 * bit_equal
+        );
+        assert!(d_out < 3e-7, "{backend:?} {layout:?}: outputs differ by {d_out}");
+        assert!(d_grad < 1e-5 * scale, "{backend:?} {layout:?}: gradients differ by {d_grad} (largest {scale})");
+        assert!(scale > 10.0, "gradient {scale}");
+    }
+}
+
+#[test]
+fn the_fused_positional_encoding_equals_the_tensor_path_on_the_cpu_backends() {
+    for backend in [Backend::Flex, Backend::Ndarray] {
+        assert_frequency_fused_equals_tensor(backend);
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_fused_positional_encoding_equals_the_tensor_path_on_wgpu() {
+    require_wgpu("the_fused_positional_encoding_equals_the_tensor_path_on_wgpu");
+    assert_frequency_fused_equals_tensor(Backend::Wgpu);
+}
+
+#[test]
+fn the_fused_positional_encoding_backward_matches_finite_differences() {
+    // L = Σ R ⊙ γ(x) + ½ Σ γ(x)² over 8 points, 5 octaves with the raw input: f64 central
+    // differences of the f32 loss against the fused backward, every input.
+    let layout = FrequencyLayout { octaves: 5, include_input: true };
+    let x = encoding_inputs(8);
+    let width = layout.width(3);
+    let r: Vec<f32> = (0..8 * width).map(|i| ((i * 31) % 7) as f32 / 7.0 - 0.4).collect();
+    let loss = |x: &[f32], device: &Device| {
+        let enc = FrequencyEncodingConfig::new(3, 5).init(device);
+        let input = Tensor::<2>::from_data(TensorData::new(x.to_vec(), [8, 3]), device);
+        (input, enc)
+    };
+    let device = Device::flex().autodiff();
+    let (input, enc) = loss(&x, &device);
+    let input = input.require_grad();
+    let h = enc.forward(input.clone());
+    let rt = Tensor::<2>::from_data(TensorData::new(r.clone(), [8, width]), &device);
+    let grads = ((h.clone() * rt).sum() + (h.clone() * h).sum() * 0.5).backward();
+    let analytic = tensor_values(input.grad(&grads).expect("input gradient"));
+    let value = |x: &[f32]| {
+        let (input, enc) = loss(x, &Device::flex());
+        let h = tensor_values(enc.forward(input));
+        h.iter().zip(&r).map(|(h, r)| f64::from(*h) * f64::from(*r) + 0.5 * f64::from(*h) * f64::from(*h)).sum::<f64>()
+    };
+    for i in 0..x.len() {
+        let step = 1e-3;
+        let (mut plus, mut minus) = (x.clone(), x.clone());
+        plus[i] += step;
+        minus[i] -= step;
+        let fd = (value(&plus) - value(&minus)) / (f64::from(plus[i]) - f64::from(minus[i]));
+        let a = f64::from(analytic[i]);
+        // A step of 1e-3 against the highest frequency 16π: a curvature error near
+        // (16π)²·1e-6/6 of the derivative, so a relative bar of 1 %.
+        assert!((fd - a).abs() < 1e-2 * (1.0 + a.abs()), "∂L/∂x[{i}] (x {}): analytic {a}, fd {fd}", x[i]);
+    }
 }

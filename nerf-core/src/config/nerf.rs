@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::field::activation::DensityActivation;
+use crate::kernels::Kernels;
 use crate::render::sampler::Spacing;
 
 /// `[model.nerf]`: the NeRF model (used with `model.kind = "nerf"`). Defaults are the paper's.
@@ -24,6 +25,9 @@ pub struct NerfSection {
     pub spacing: Spacing,
     /// Std of noise added to raw density in training.
     pub raw_noise_std: f32,
+    /// The positional encoding's implementation: `"fused"` (one backend-extension op,
+    /// `kernels/frequency_encode.rs`) or `"tensor"` (Burn tensor ops: the oracle).
+    pub kernels: Kernels,
 }
 
 impl Default for NerfSection {
@@ -40,6 +44,7 @@ impl Default for NerfSection {
             fine_samples: 128,
             spacing: Spacing::Depth,
             raw_noise_std: 0.0,
+            kernels: Kernels::Fused,
         }
     }
 }

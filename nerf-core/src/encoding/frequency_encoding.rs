@@ -1,5 +1,7 @@
 use burn::prelude::*;
 
+use crate::kernels::{FrequencyLayout, Kernels, frequency_encode};
+
 /// Configuration of [`FrequencyEncoding`].
 #[derive(Config, Debug)]
 pub struct FrequencyEncodingConfig {
@@ -10,6 +12,9 @@ pub struct FrequencyEncodingConfig {
     /// Whether the raw input `p` is prepended.
     #[config(default = true)]
     pub include_input: bool,
+    /// The fused op ([`crate::kernels::frequency_encode`]) or the tensor-op path (its oracle).
+    #[config(default = "Kernels::Fused")]
+    pub kernels: Kernels,
 }
 
 impl FrequencyEncodingConfig {
@@ -19,6 +24,7 @@ impl FrequencyEncodingConfig {
             input_dim: self.input_dim,
             num_frequencies: self.num_frequencies,
             include_input: self.include_input,
+            kernels: self.kernels,
         }
     }
 }
@@ -33,12 +39,16 @@ impl FrequencyEncodingConfig {
 /// - the raw `p` comes first when `include_input` is set;
 /// - output dimension `d·(include_input as usize) + 2·L·d`.
 ///
-/// Pinned by `nerf-core` unit tests against a direct evaluation of this formula.
+/// Pinned by `nerf-core` unit tests against a direct evaluation of this formula. Two
+/// implementations (`kernels`): one fused op (the default, [`crate::kernels::frequency_encode`])
+/// and the chain of tensor ops below, its oracle; they agree to `f32` rounding.
 #[derive(Module, Debug)]
 pub struct FrequencyEncoding {
     input_dim: usize,
     num_frequencies: usize,
     include_input: bool,
+    #[module(skip)]
+    kernels: Kernels,
 }
 
 impl FrequencyEncoding {
@@ -56,6 +66,10 @@ impl FrequencyEncoding {
         if l == 0 {
             return x;
         }
+        if self.kernels == Kernels::Fused {
+            let layout = FrequencyLayout { octaves: l, include_input: self.include_input };
+            return frequency_encode(x, layout);
+        }
         let freqs: Vec<f32> = (0..l).map(|k| std::f32::consts::PI * 2f32.powi(k as i32)).collect();
         let freqs = Tensor::<3>::from_data(TensorData::new(freqs, [1, l, 1]), &x.device());
         let scaled = x.clone().unsqueeze_dim::<3>(1) * freqs; // [n, l, d]
@@ -71,26 +85,28 @@ mod tests {
 
     #[test]
     fn matches_the_documented_formula() {
-        let device = Device::flex();
-        let enc = FrequencyEncodingConfig::new(2, 3).init(&device);
-        assert_eq!(enc.output_dim(), 2 + 12);
-        let p = [0.3f32, -0.7];
-        let x = Tensor::<2>::from_data(TensorData::new(p.to_vec(), [1, 2]), &device);
-        let got = enc.forward(x).into_data().try_to_vec::<f32>().expect("f32");
-        let mut want = p.to_vec();
-        for k in 0..3 {
-            let f = std::f64::consts::PI * 2f64.powi(k);
-            want.extend(p.iter().map(|&v| (f * v as f64).sin() as f32));
-            want.extend(p.iter().map(|&v| (f * v as f64).cos() as f32));
+        for kernels in [Kernels::Fused, Kernels::Tensor] {
+            let device = Device::flex();
+            let enc = FrequencyEncodingConfig::new(2, 3).with_kernels(kernels).init(&device);
+            assert_eq!(enc.output_dim(), 2 + 12);
+            let p = [0.3f32, -0.7];
+            let x = Tensor::<2>::from_data(TensorData::new(p.to_vec(), [1, 2]), &device);
+            let got = enc.forward(x).into_data().try_to_vec::<f32>().expect("f32");
+            let mut want = p.to_vec();
+            for k in 0..3 {
+                let f = std::f64::consts::PI * 2f64.powi(k);
+                want.extend(p.iter().map(|&v| (f * v as f64).sin() as f32));
+                want.extend(p.iter().map(|&v| (f * v as f64).cos() as f32));
+            }
+            assert_eq!(got.len(), want.len());
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-5, "{kernels}: got {got:?}\nwant {want:?}");
+            }
+            // The first octave is π, not 2π: sin(π·0.5) = 1.
+            let half = Tensor::<2>::from_data(TensorData::new(vec![0.5f32], [1, 1]), &device);
+            let e = FrequencyEncodingConfig::new(1, 1).with_include_input(false).with_kernels(kernels).init(&device);
+            let v = e.forward(half).into_data().try_to_vec::<f32>().expect("f32");
+            assert!((v[0] - 1.0).abs() < 1e-6 && v[1].abs() < 1e-6, "{kernels}: {v:?}");
         }
-        assert_eq!(got.len(), want.len());
-        for (g, w) in got.iter().zip(&want) {
-            assert!((g - w).abs() < 1e-5, "got {got:?}\nwant {want:?}");
-        }
-        // The first octave is π, not 2π: sin(π·0.5) = 1.
-        let half = Tensor::<2>::from_data(TensorData::new(vec![0.5f32], [1, 1]), &device);
-        let e = FrequencyEncodingConfig::new(1, 1).with_include_input(false).init(&device);
-        let v = e.forward(half).into_data().try_to_vec::<f32>().expect("f32");
-        assert!((v[0] - 1.0).abs() < 1e-6 && v[1].abs() < 1e-6, "{v:?}");
     }
 }

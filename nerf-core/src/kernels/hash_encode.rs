@@ -15,8 +15,13 @@
 //! |---|---|
 //! | `Flex` | plain Rust on the tensors' memory in place, multithreaded (points forward, levels backward) |
 //! | `NdArray` | the same, on a copy of the tensors' data |
-//! | `Cube` (wgpu, CUDA) | the same host code, on data read back (correct; not yet a GPU kernel) |
+//! | `Cube` (wgpu, CUDA) | CubeCL kernels, a unit per point and level ([`cube::hash_encode`]) |
 //! | `Autodiff` | the hand-written backward above, through the inner backend's `hash_encode_backward` |
+//!
+//! On `Cube` the backward adds with float atomics, or a compare-and-swap loop where the
+//! adapter has none ([`AtomicAdd`]).
+//!
+//! [`cube::hash_encode`]: crate::kernels::cube::hash_encode
 
 // `NdArray` is deprecated upstream but still one of the project's backends; the macro's
 // generated dispatch names it outside any item an attribute could cover.
@@ -33,6 +38,8 @@ use burn::prelude::*;
 use rayon::prelude::*;
 
 use crate::encoding::HashGeometry;
+use crate::kernels::AtomicAdd;
+use crate::kernels::cube::{self, all_f32};
 use crate::kernels::host::{dims2, flex_f32, read_f32, write_f32};
 
 /// Points per task of the forward pass.
@@ -46,11 +53,13 @@ pub trait HashEncodeOps: Backend {
     fn hash_encode(table: FloatTensor<Self>, positions: FloatTensor<Self>, geometry: HashGeometry)
     -> FloatTensor<Self>;
 
-    /// The table's gradient `[rows, F]` from the features' gradient `grad` `[N, L·F]`.
+    /// The table's gradient `[rows, F]` from the features' gradient `grad` `[N, L·F]`; `mode`
+    /// says how a GPU kernel adds (the CPU implementations need no atomics).
     fn hash_encode_backward(
         positions: FloatTensor<Self>,
         grad: FloatTensor<Self>,
         geometry: HashGeometry,
+        mode: AtomicAdd,
     ) -> FloatTensor<Self>;
 }
 
@@ -61,6 +70,23 @@ pub trait HashEncodeOps: Backend {
 /// - returns `[N, L·F]`
 pub fn hash_encode(table: Tensor<2>, positions: Tensor<2>, geometry: &HashGeometry) -> Tensor<2> {
     Tensor::from_dispatch(Dispatch::hash_encode(table.into_dispatch(), positions.into_dispatch(), geometry.clone()))
+}
+
+/// The table's gradient `[rows, F]` from the features' gradient `grad` `[N, L·F]` at
+/// `positions` `[N, 3]`, as the autodiff backward computes it, with the scatter-add `mode`
+/// chosen (tests run both modes on the GPU backends).
+pub fn hash_encode_table_grad(
+    positions: Tensor<2>,
+    grad: Tensor<2>,
+    geometry: &HashGeometry,
+    mode: AtomicAdd,
+) -> Tensor<2> {
+    Tensor::from_dispatch(Dispatch::hash_encode_backward(
+        positions.into_dispatch(),
+        grad.into_dispatch(),
+        geometry.clone(),
+        mode,
+    ))
 }
 
 /// Forward on the host: `table` `[rows · F]`, `positions` `[N · 3]` → `[N · L·F]`.
@@ -233,6 +259,7 @@ impl HashEncodeOps for burn::backend::Flex {
         positions: FloatTensor<Self>,
         grad: FloatTensor<Self>,
         geometry: HashGeometry,
+        _mode: AtomicAdd,
     ) -> FloatTensor<Self> {
         match (flex_f32(&positions), flex_f32(&grad)) {
             (Some(p), Some(g)) => {
@@ -244,31 +271,53 @@ impl HashEncodeOps for burn::backend::Flex {
     }
 }
 
-/// `NdArray` and `Cube`: the host code on data read back.
-macro_rules! encode_on_host {
-    ($backend:ty) => {
-        impl HashEncodeOps for $backend {
-            fn hash_encode(
-                table: FloatTensor<Self>,
-                positions: FloatTensor<Self>,
-                geometry: HashGeometry,
-            ) -> FloatTensor<Self> {
-                encode_on::<Self>(table, positions, &geometry)
-            }
+/// `NdArray`: the host code on a copy of the data.
+impl HashEncodeOps for burn::backend::NdArray {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        encode_on::<Self>(table, positions, &geometry)
+    }
 
-            fn hash_encode_backward(
-                positions: FloatTensor<Self>,
-                grad: FloatTensor<Self>,
-                geometry: HashGeometry,
-            ) -> FloatTensor<Self> {
-                encode_backward_on::<Self>(positions, grad, &geometry)
-            }
-        }
-    };
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+        _mode: AtomicAdd,
+    ) -> FloatTensor<Self> {
+        encode_backward_on::<Self>(positions, grad, &geometry)
+    }
 }
 
-encode_on_host!(burn::backend::NdArray);
-encode_on_host!(burn::backend::Cube);
+/// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
+impl HashEncodeOps for burn::backend::Cube {
+    fn hash_encode(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        if all_f32(&[&table, &positions]) {
+            cube::hash_encode::forward(table, positions, &geometry)
+        } else {
+            encode_on::<Self>(table, positions, &geometry)
+        }
+    }
+
+    fn hash_encode_backward(
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+        mode: AtomicAdd,
+    ) -> FloatTensor<Self> {
+        if all_f32(&[&positions, &grad]) {
+            cube::hash_encode::backward(positions, grad, &geometry, mode)
+        } else {
+            encode_backward_on::<Self>(positions, grad, &geometry)
+        }
+    }
+}
 
 /// The backward step: the table's gradient from the output's.
 #[derive(Debug)]
@@ -280,7 +329,9 @@ impl<B: HashEncodeOps> Backward<B, 1> for HashEncodeBackward {
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
         let (positions, geometry) = ops.state;
-        unary::<B, _>(ops.parents, ops.node, grads, |grad| B::hash_encode_backward(positions, grad, geometry));
+        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
+            B::hash_encode_backward(positions, grad, geometry, AtomicAdd::Auto)
+        });
     }
 }
 
@@ -304,8 +355,9 @@ impl<B: HashEncodeOps, C: CheckpointStrategy> HashEncodeOps for Autodiff<B, C> {
         positions: FloatTensor<Self>,
         grad: FloatTensor<Self>,
         geometry: HashGeometry,
+        mode: AtomicAdd,
     ) -> FloatTensor<Self> {
         let (positions, grad) = (<Self as AutodiffBackend>::inner(positions), <Self as AutodiffBackend>::inner(grad));
-        <Self as AutodiffBackend>::from_inner(B::hash_encode_backward(positions, grad, geometry))
+        <Self as AutodiffBackend>::from_inner(B::hash_encode_backward(positions, grad, geometry, mode))
     }
 }

@@ -4,18 +4,23 @@
 //!
 //! | op | what |
 //! |---|---|
+//! | [`frequency_encode`] | NeRF's positional encoding in one pass; one `sin_cos` per input on the CPU |
 //! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
 //! | [`packed_composite`] | volume rendering of packed samples, one pass per ray; its backward a reverse scan |
 //! | `host` | reading and writing backend tensors from plain Rust, for the CPU implementations |
+//! | [`cube`] | the CubeCL kernels the `Cube` backend (wgpu, CUDA, …) runs |
 //!
 //! The tensor-op paths stay beside them as their oracle and fallback (`model.ngp.kernels =
 //! "tensor"`); the tests compare the two in values and gradients on every backend.
 
+pub mod cube;
+pub mod frequency_encode;
 pub mod hash_encode;
 pub(crate) mod host;
 pub mod packed_composite;
 
-pub use hash_encode::{HashEncodeOps, hash_encode};
+pub use frequency_encode::{FrequencyEncodeOps, FrequencyLayout, frequency_encode};
+pub use hash_encode::{HashEncodeOps, hash_encode, hash_encode_table_grad};
 pub use packed_composite::{PackedCompositeOps, PackedLayout, PackedRender, packed_composite};
 
 use serde::{Deserialize, Serialize};
@@ -38,4 +43,14 @@ impl std::fmt::Display for Kernels {
             Self::Tensor => "tensor",
         })
     }
+}
+
+/// How a GPU kernel's scatter-add (a backward pass into shared rows) adds floats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AtomicAdd {
+    /// The adapter's float atomic add where it has one, else [`CompareExchange`](Self::CompareExchange).
+    #[default]
+    Auto,
+    /// A compare-and-swap loop on the value's bits (every adapter has 32-bit integer atomics).
+    CompareExchange,
 }

@@ -15,8 +15,11 @@
 //! | backend | implementation |
 //! |---|---|
 //! | `Flex` | plain Rust on the tensors' memory in place, rays split across threads |
-//! | `NdArray`, `Cube` | the same host code, on data read back (on a GPU: not yet a kernel) |
+//! | `NdArray` | the same host code, on a copy of the data |
+//! | `Cube` (wgpu, CUDA) | CubeCL kernels, a unit per ray ([`cube::packed_composite`]); only the layout is uploaded |
 //! | `Autodiff` | the reverse scan above, through the inner backend's `packed_composite_backward` |
+//!
+//! [`cube::packed_composite`]: crate::kernels::cube::packed_composite
 
 // `NdArray` is deprecated upstream but still one of the project's backends; the macro's
 // generated dispatch names it outside any item an attribute could cover.
@@ -32,6 +35,7 @@ use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata
 use burn::prelude::*;
 use rayon::prelude::*;
 
+use crate::kernels::cube::{self, all_f32};
 use crate::kernels::host::{flex_f32, read_f32, write_f32};
 use crate::render::MAX_OPTICAL_DEPTH;
 
@@ -272,34 +276,57 @@ impl PackedCompositeOps for burn::backend::Flex {
     }
 }
 
-/// `NdArray` and `Cube`: the host code on data read back.
-macro_rules! composite_on_host {
-    ($backend:ty) => {
-        impl PackedCompositeOps for $backend {
-            fn packed_composite(
-                sigma: FloatTensor<Self>,
-                rgb: FloatTensor<Self>,
-                background: FloatTensor<Self>,
-                layout: PackedLayout,
-            ) -> FloatTensor<Self> {
-                composite_on::<Self>(sigma, rgb, background, &layout)
-            }
+/// `NdArray`: the host code on a copy of the data.
+impl PackedCompositeOps for burn::backend::NdArray {
+    fn packed_composite(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> FloatTensor<Self> {
+        composite_on::<Self>(sigma, rgb, background, &layout)
+    }
 
-            fn packed_composite_backward(
-                sigma: FloatTensor<Self>,
-                rgb: FloatTensor<Self>,
-                background: FloatTensor<Self>,
-                grad: FloatTensor<Self>,
-                layout: PackedLayout,
-            ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-                composite_backward_on::<Self>(sigma, rgb, background, grad, &layout)
-            }
-        }
-    };
+    fn packed_composite_backward(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        composite_backward_on::<Self>(sigma, rgb, background, grad, &layout)
+    }
 }
 
-composite_on_host!(burn::backend::NdArray);
-composite_on_host!(burn::backend::Cube);
+/// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
+impl PackedCompositeOps for burn::backend::Cube {
+    fn packed_composite(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> FloatTensor<Self> {
+        if all_f32(&[&sigma, &rgb, &background]) {
+            cube::packed_composite::forward(sigma, rgb, background, &layout)
+        } else {
+            composite_on::<Self>(sigma, rgb, background, &layout)
+        }
+    }
+
+    fn packed_composite_backward(
+        sigma: FloatTensor<Self>,
+        rgb: FloatTensor<Self>,
+        background: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        layout: PackedLayout,
+    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+        if all_f32(&[&sigma, &rgb, &background, &grad]) {
+            cube::packed_composite::backward(sigma, rgb, background, grad, &layout)
+        } else {
+            composite_backward_on::<Self>(sigma, rgb, background, grad, &layout)
+        }
+    }
+}
 
 /// The backward step: σ's and the colours' gradients from the output's.
 #[derive(Debug)]

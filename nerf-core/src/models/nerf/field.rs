@@ -10,6 +10,7 @@ use burn::prelude::*;
 use crate::encoding::{FrequencyEncoding, FrequencyEncodingConfig};
 use crate::field::activation::{Activation, DensityActivation, FieldOutput, OutputActivation};
 use crate::field::mlp::{Mlp, MlpConfig};
+use crate::kernels::Kernels;
 
 /// Configuration of [`NerfField`].
 #[derive(Config, Debug)]
@@ -37,13 +38,16 @@ pub struct NerfFieldConfig {
     /// Seed of the CPU weight init.
     #[config(default = 0)]
     pub seed: u64,
+    /// The positional encodings' implementation (fused op or tensor ops).
+    #[config(default = "Kernels::Fused")]
+    pub kernels: Kernels,
 }
 
 impl NerfFieldConfig {
     /// Builds the field.
     pub fn init(&self, device: &Device) -> NerfField {
-        let pos = FrequencyEncodingConfig::new(3, self.position_frequencies).init(device);
-        let dir = FrequencyEncodingConfig::new(3, self.direction_frequencies).init(device);
+        let pos = FrequencyEncodingConfig::new(3, self.position_frequencies).with_kernels(self.kernels).init(device);
+        let dir = FrequencyEncodingConfig::new(3, self.direction_frequencies).with_kernels(self.kernels).init(device);
         let pe = pos.output_dim();
         let mut trunk = Vec::with_capacity(self.depth);
         let mut input = pe;
