@@ -190,8 +190,8 @@ fn backward_kernel<A: F32AtomicAdd>(
         #[unroll]
         for k in 0..features {
             let value = w * grad[g + k];
-            // Most of a ray's samples carry no gradient (past its opacity, or weight 0 on a
-            // face): skip the atomic.
+            // Nothing to add (a sample the ray's opacity hides, a corner of weight 0 on a
+            // cell face): skip the atomic.
             if value != 0.0 {
                 A::add(&mut table_grad[at + k], value);
             }

@@ -9,8 +9,9 @@
 //! | [`packed_composite`] | the packed composite's forward and backward, one unit per ray |
 //!
 //! Scatter-adds into a shared buffer use the adapter's float atomic add where it has one
-//! (CUDA, most Vulkan GPUs) and a compare-and-swap loop on the value's bits where it does not
-//! ([`AtomicAdd`]); lavapipe is tested on both.
+//! (CUDA; Vulkan drivers with `VK_EXT_shader_atomic_float`, lavapipe among them) and a
+//! compare-and-swap loop on the value's bits where it does not ([`AtomicAdd`]); the tests run
+//! both on lavapipe.
 
 // Launching a CubeCL kernel on raw buffers is `unsafe` (a wrong length reads out of bounds):
 // every length passed below is the element count of the tensor the buffer belongs to.
