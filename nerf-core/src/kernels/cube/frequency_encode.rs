@@ -4,11 +4,12 @@
 //! tensor path does, rather than by the CPU's `f64` double-angle recurrence.
 
 use burn::tensor::{DType, Shape};
+use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::empty_device_dtype;
 use burn_cubecl::tensor::CubeTensor;
 use cubecl::prelude::*;
 
-use super::{buffer, contiguous, launch_dims};
+use super::{buffer, launch_dims, upload};
 use crate::kernels::frequency_encode::FrequencyLayout;
 
 #[cube(launch)]
@@ -69,13 +70,12 @@ fn backward_kernel(
 /// The frequencies `2ᵏπ` as the tensor path computes them.
 fn frequencies(like: &CubeTensor, octaves: usize) -> CubeTensor {
     let f: Vec<f32> = (0..octaves.max(1)).map(|k| std::f32::consts::PI * 2f32.powi(k as i32)).collect();
-    let handle = like.client.create_from_slice(f32::as_bytes(&f));
-    CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::new([f.len()]), handle, DType::F32)
+    upload(like, &f, DType::F32)
 }
 
 /// `x` `[N, d]` (`f32`) → `[N, layout.width(d)]`.
 pub fn forward(x: CubeTensor, layout: FrequencyLayout) -> CubeTensor {
-    let x = contiguous(x);
+    let x = into_contiguous(x);
     let (n, d) = (x.meta.shape()[0], x.meta.shape()[1]);
     let width = layout.width(d);
     let output = empty_device_dtype(x.client.clone(), x.device.clone(), Shape::new([n, width]), DType::F32);
@@ -101,7 +101,7 @@ pub fn forward(x: CubeTensor, layout: FrequencyLayout) -> CubeTensor {
 
 /// `∂L/∂x` `[N, d]` from the output's gradient `grad` `[N, layout.width(d)]` (`f32`).
 pub fn backward(x: CubeTensor, grad: CubeTensor, layout: FrequencyLayout) -> CubeTensor {
-    let (x, grad) = (contiguous(x), contiguous(grad));
+    let (x, grad) = (into_contiguous(x), into_contiguous(grad));
     let (n, d) = (x.meta.shape()[0], x.meta.shape()[1]);
     let d_x = empty_device_dtype(x.client.clone(), x.device.clone(), Shape::new([n, d]), DType::F32);
     let units = n * d;

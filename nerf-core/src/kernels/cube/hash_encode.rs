@@ -14,12 +14,12 @@
 //! clamp the cell, weights as `w₀·w₁·w₂`, corners in bit order), so the two agree to rounding.
 
 use burn::tensor::{DType, Shape};
+use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
-use cubecl::client::Client;
 use cubecl::prelude::*;
 
-use super::{buffer, contiguous, launch_dims, native_atomics};
+use super::{buffer, launch_dims, native_atomics, upload};
 use crate::encoding::HashGeometry;
 use crate::kernels::AtomicAdd;
 
@@ -199,24 +199,21 @@ fn backward_kernel<A: F32AtomicAdd>(
     }
 }
 
-/// The geometry as the kernels read it: the level table and the box, as buffer arguments.
-fn geometry_args(client: &Client, geometry: &HashGeometry) -> (BufferArg, BufferArg) {
+/// The geometry as the kernels read it: the level table and the box, on `like`'s device.
+fn geometry_tensors(like: &CubeTensor, geometry: &HashGeometry) -> (CubeTensor, CubeTensor) {
     let levels: Vec<u32> = geometry
         .levels
         .iter()
         .flat_map(|l| [l.resolution as u32, l.rows as u32, l.offset as u32, u32::from(l.dense)])
         .collect();
-    let bounds: Vec<f32> = geometry.aabb_min.iter().chain(&geometry.aabb_max).copied().collect();
     debug_assert_eq!(levels.len(), geometry.levels.len() * LEVEL_WORDS);
-    let (level_table, box_corners) =
-        (client.create_from_slice(u32::as_bytes(&levels)), client.create_from_slice(f32::as_bytes(&bounds)));
-    // SAFETY: each length is its buffer's element count.
-    unsafe { (BufferArg::from_raw_parts(level_table, levels.len()), BufferArg::from_raw_parts(box_corners, 6)) }
+    let bounds: Vec<f32> = geometry.aabb_min.iter().chain(&geometry.aabb_max).copied().collect();
+    (upload(like, &levels, DType::U32), upload(like, &bounds, DType::F32))
 }
 
 /// Features `[N, L·F]` of `f32` `positions` `[N, 3]` from `table` `[rows, F]`.
 pub fn forward(table: CubeTensor, positions: CubeTensor, geometry: &HashGeometry) -> CubeTensor {
-    let (table, positions) = (contiguous(table), contiguous(positions));
+    let (table, positions) = (into_contiguous(table), into_contiguous(positions));
     let client = table.client.clone();
     let (levels, features) = (geometry.levels.len(), geometry.features);
     let n = positions.meta.shape()[0];
@@ -226,7 +223,7 @@ pub fn forward(table: CubeTensor, positions: CubeTensor, geometry: &HashGeometry
     if units == 0 {
         return output;
     }
-    let (level_table, bounds) = geometry_args(&client, geometry);
+    let (level_table, bounds) = geometry_tensors(&table, geometry);
     let (cube_count, cube_dim) = launch_dims(&client, units);
     forward_kernel::launch(
         &client,
@@ -234,8 +231,8 @@ pub fn forward(table: CubeTensor, positions: CubeTensor, geometry: &HashGeometry
         cube_dim,
         buffer(&table),
         buffer(&positions),
-        level_table,
-        bounds,
+        buffer(&level_table),
+        buffer(&bounds),
         buffer(&output),
         levels,
         features,
@@ -245,7 +242,7 @@ pub fn forward(table: CubeTensor, positions: CubeTensor, geometry: &HashGeometry
 
 /// The table's gradient `[rows, F]` from the features' `grad` `[N, L·F]` (`f32`).
 pub fn backward(positions: CubeTensor, grad: CubeTensor, geometry: &HashGeometry, mode: AtomicAdd) -> CubeTensor {
-    let (positions, grad) = (contiguous(positions), contiguous(grad));
+    let (positions, grad) = (into_contiguous(positions), into_contiguous(grad));
     let client = grad.client.clone();
     let (levels, features) = (geometry.levels.len(), geometry.features);
     let table_grad =
@@ -254,7 +251,7 @@ pub fn backward(positions: CubeTensor, grad: CubeTensor, geometry: &HashGeometry
     if units == 0 {
         return table_grad;
     }
-    let (level_table, bounds) = geometry_args(&client, geometry);
+    let (level_table, bounds) = geometry_tensors(&grad, geometry);
     let (cube_count, cube_dim) = launch_dims(&client, units);
     let launch = if native_atomics(mode, &grad) {
         backward_kernel::launch::<NativeAdd>
@@ -267,8 +264,8 @@ pub fn backward(positions: CubeTensor, grad: CubeTensor, geometry: &HashGeometry
         cube_dim,
         buffer(&positions),
         buffer(&grad),
-        level_table,
-        bounds,
+        buffer(&level_table),
+        buffer(&bounds),
         buffer(&table_grad),
         levels,
         features,

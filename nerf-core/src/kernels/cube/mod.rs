@@ -13,32 +13,23 @@
 //! compare-and-swap loop on the value's bits where it does not ([`AtomicAdd`]); the tests run
 //! both on lavapipe.
 
-// Launching a CubeCL kernel on raw buffers is `unsafe` (a wrong length reads out of bounds):
-// every length passed below is the element count of the tensor the buffer belongs to.
-#![allow(unsafe_code)]
-
 pub mod frequency_encode;
 pub mod hash_encode;
 pub mod packed_composite;
 
 use burn::backend::DispatchDevice;
 use burn::prelude::Device;
-use burn::tensor::DType;
+use burn::tensor::{DType, Shape};
 use burn_cubecl::cubecl::calculate_cube_count_elemwise;
 use burn_cubecl::cubecl::client::Client;
 use burn_cubecl::cubecl::features::AtomicUsage;
 use burn_cubecl::cubecl::ir::{ElemType, FloatKind, Type};
-use burn_cubecl::cubecl::prelude::{BufferArg, CubeCount, CubeDim};
-use burn_cubecl::kernel::into_contiguous;
+use burn_cubecl::cubecl::prelude::{BufferArg, CubeCount, CubeDim, CubeElement};
 use burn_cubecl::tensor::CubeTensor;
 
 use crate::kernels::AtomicAdd;
 
-/// Whether the tensor's adapter adds `f32`s atomically in global memory.
-pub fn has_float_atomic_add(tensor: &CubeTensor) -> bool {
-    adds_f32_atomically(&tensor.client)
-}
-
+/// Whether the client's adapter adds `f32`s atomically in global memory.
 fn adds_f32_atomically(client: &Client) -> bool {
     client.properties().atomic_type_usage(Type::atomic(ElemType::Float(FloatKind::F32))).contains(AtomicUsage::Add)
 }
@@ -56,7 +47,7 @@ pub fn float_atomic_add(device: &Device) -> Option<bool> {
 /// compare-and-swap loop (`false`).
 pub(crate) fn native_atomics(mode: AtomicAdd, tensor: &CubeTensor) -> bool {
     match mode {
-        AtomicAdd::Auto => has_float_atomic_add(tensor),
+        AtomicAdd::Auto => adds_f32_atomically(&tensor.client),
         AtomicAdd::CompareExchange => false,
     }
 }
@@ -66,9 +57,11 @@ pub(crate) fn all_f32(tensors: &[&CubeTensor]) -> bool {
     tensors.iter().all(|t| t.dtype == DType::F32)
 }
 
-/// The tensor in row-major order without gaps (a copy only when it is not already).
-pub(crate) fn contiguous(tensor: CubeTensor) -> CubeTensor {
-    into_contiguous(tensor)
+/// `values` uploaded to `like`'s device as a 1-D tensor of `dtype` (the kernels' small
+/// inputs from the host: a level table, a packed layout, frequencies).
+pub(crate) fn upload<E: CubeElement>(like: &CubeTensor, values: &[E], dtype: DType) -> CubeTensor {
+    let handle = like.client.create_from_slice(E::as_bytes(values));
+    CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::new([values.len()]), handle, dtype)
 }
 
 /// Workgroups and their size for `units` units of one thread each (CubeCL's element-wise
@@ -78,7 +71,10 @@ pub(crate) fn launch_dims(client: &Client, units: usize) -> (CubeCount, CubeDim)
     (calculate_cube_count_elemwise(client, units, cube_dim), cube_dim)
 }
 
-/// The whole of a contiguous tensor as a kernel's buffer argument.
+/// The whole of a contiguous tensor as a kernel's buffer argument. Giving a kernel a raw
+/// buffer is `unsafe` (a wrong length reads out of bounds), and this is the one place the
+/// kernels do it: with the element count of the tensor the buffer belongs to.
+#[allow(unsafe_code)]
 pub(crate) fn buffer(tensor: &CubeTensor) -> BufferArg {
     // SAFETY: the tensor is contiguous and holds exactly `num_elements` values.
     unsafe { BufferArg::from_raw_parts(tensor.handle.clone(), tensor.meta.num_elements()) }

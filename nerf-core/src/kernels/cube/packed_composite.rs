@@ -10,11 +10,12 @@
 //!   ray, so each unit writes only its own samples' gradients.
 
 use burn::tensor::{DType, Shape};
+use burn_cubecl::kernel::into_contiguous;
 use burn_cubecl::ops::numeric::{empty_device_dtype, zeros_client};
 use burn_cubecl::tensor::CubeTensor;
 use cubecl::prelude::*;
 
-use super::{buffer, contiguous, launch_dims};
+use super::{buffer, launch_dims, upload};
 use crate::kernels::PackedLayout;
 use crate::render::MAX_OPTICAL_DEPTH;
 
@@ -143,30 +144,18 @@ struct LayoutBuffers {
     delta: CubeTensor,
 }
 
-fn upload(like: &CubeTensor, values: &[f32]) -> CubeTensor {
-    let handle = like.client.create_from_slice(f32::as_bytes(values));
-    CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::new([values.len()]), handle, DType::F32)
-}
-
 fn layout_buffers(like: &CubeTensor, layout: &PackedLayout) -> LayoutBuffers {
     let starts: Vec<u32> = layout.ray_start.iter().map(|&s| s as u32).collect();
-    let handle = like.client.create_from_slice(u32::as_bytes(&starts));
     LayoutBuffers {
-        ray_start: CubeTensor::new_contiguous(
-            like.client.clone(),
-            like.device.clone(),
-            Shape::new([starts.len()]),
-            handle,
-            DType::U32,
-        ),
-        t: upload(like, &layout.t),
-        delta: upload(like, &layout.delta),
+        ray_start: upload(like, &starts, DType::U32),
+        t: upload(like, &layout.t, DType::F32),
+        delta: upload(like, &layout.delta, DType::F32),
     }
 }
 
 /// `[R, 5]` (colour, depth, opacity) of `f32` `sigma` `[S]`, `rgb` `[S, 3]`, `background` `[R, 3]`.
 pub fn forward(sigma: CubeTensor, rgb: CubeTensor, background: CubeTensor, layout: &PackedLayout) -> CubeTensor {
-    let (sigma, rgb, background) = (contiguous(sigma), contiguous(rgb), contiguous(background));
+    let (sigma, rgb, background) = (into_contiguous(sigma), into_contiguous(rgb), into_contiguous(background));
     let client = background.client.clone();
     let rays = layout.rays();
     let output = empty_device_dtype(client.clone(), background.device.clone(), Shape::new([rays, 5]), DType::F32);
@@ -198,8 +187,8 @@ pub fn backward(
     grad: CubeTensor,
     layout: &PackedLayout,
 ) -> (CubeTensor, CubeTensor) {
-    let (sigma, rgb) = (contiguous(sigma), contiguous(rgb));
-    let (background, grad) = (contiguous(background), contiguous(grad));
+    let (sigma, rgb) = (into_contiguous(sigma), into_contiguous(rgb));
+    let (background, grad) = (into_contiguous(background), into_contiguous(grad));
     let client = grad.client.clone();
     let (rays, samples) = (layout.rays(), layout.samples());
     let device = grad.device.clone();
