@@ -55,6 +55,14 @@ fn documented_errors() {
         e.to_string(),
         "b.toml line 1: wrong type for `backend`: unknown variant `cuda`, expected one of `flex`, `ndarray`, `wgpu`"
     );
+
+    // The positional encoding's implementation key, added with the fused op.
+    let e = load_config_str("[model.nerf]\nkernels = \"cuda\"\n", "k.toml", &[]).expect_err("kernels");
+    assert!(matches!(e, ConfigError::WrongType { .. }));
+    assert_eq!(
+        e.to_string(),
+        "k.toml line 2: wrong type for `model.nerf.kernels`: unknown variant `cuda`, expected `fused` or `tensor`"
+    );
 }
 
 /// Each `(extra, key, needle)`: `base` + `extra` is refused as invalid, naming `key`, with a
