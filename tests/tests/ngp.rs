@@ -462,3 +462,44 @@ fn the_ngp_model_agrees_on_wgpu() {
         g_n.iter().filter(|g| **g != 0.0).count()
     );
 }
+
+/// A render chunk whose samples pass the model's render budget is rendered in several calls
+/// (each stopping after the ray that reaches the budget), and the image is the one that chunks
+/// small enough for a single call each give. Before the budget, a lego-ngp validation chunk
+/// through a still-full occupancy grid marched 2.4 M samples in one call, whose features (153
+/// MB) wgpu could not allocate.
+#[test]
+fn a_render_chunk_past_the_sample_budget_is_split_and_renders_the_same_image() {
+    use nerf_core::eval::render_batch;
+    use nerf_core::models::nerfw::Appearance;
+    use nerf_core::models::{ForwardOptions, SceneModel};
+
+    let sets = ["data.image_size=96".to_string()];
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let device = Device::flex();
+    // Fresh: every occupancy cell is occupied, as at a fit's first validation.
+    let model = nerf_core::models::ngp::NgpModelConfig::from_run(&config, &train).init(&device);
+    let (w, h) = (train.frames[0].image.width, train.frames[0].image.height);
+    let rays = train.image_rays(0, 0, w * h);
+    let budget = model.render_sample_budget();
+    let max_samples = model.config.max_samples;
+    let marched = model.march(&rays, 0, None).len();
+    eprintln!("a {w}x{h} frame marches {marched} samples; the render budget is {budget}");
+    assert!(marched > 2 * budget, "the frame marches {marched} samples, the budget is {budget}: no split to test");
+    let scene = SceneModel::Ngp(model);
+    // One call with the budget renders the first rays only, and stops within a ray of it.
+    let options = ForwardOptions { sample_budget: budget, ..ForwardOptions::default() };
+    let first = scene.forward(&rays, &device, &options, None);
+    assert!(first.rays > 0 && first.rays < rays.len(), "{} of {} rays", first.rays, rays.len());
+    assert!(first.marched >= budget && first.marched < budget + max_samples, "{} samples", first.marched);
+    // The whole frame as one chunk (split by the budget) against chunks that never reach it.
+    let whole = render_batch(&scene, &rays, w, h, rays.len(), &device, &Appearance::Mean);
+    let small = render_batch(&scene, &rays, w, h, budget / max_samples, &device, &Appearance::Mean);
+    assert_eq!(whole.rgb.pixels.len(), w * h * 3);
+    assert!(max_abs_diff(&whole.rgb.pixels, &small.rgb.pixels) <= 1e-6, "rgb");
+    assert!(max_abs_diff(&whole.depth, &small.depth) <= 1e-5, "depth");
+    assert!(max_abs_diff(&whole.opacity, &small.opacity) <= 1e-6, "opacity");
+    // The render is not trivially constant: an untrained field still absorbs somewhere.
+    assert!(whole.opacity.iter().any(|&o| o > 0.01), "some opacity");
+}

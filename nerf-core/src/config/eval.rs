@@ -11,7 +11,8 @@ pub struct EvalSection {
     /// Scenes: validation images rendered at each validation (evenly spaced through the val
     /// split; 0 = all). `nerf-cli eval` always renders the whole split.
     pub val_images: usize,
-    /// Rays per forward pass when rendering whole images (bounds memory).
+    /// Rays per forward pass when rendering whole images (bounds memory; instant-ngp also caps
+    /// the samples per pass: `NgpModel::render_sample_budget`).
     pub chunk: usize,
     /// Also validate once training time (seconds, validation excluded) passes each of these
     /// (ascending): the bench's log-spaced evaluation points.

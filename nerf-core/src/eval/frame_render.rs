@@ -28,7 +28,10 @@ pub struct FrameLayers {
 }
 
 /// Renders a CPU ray batch with `model` (no gradients) in chunks of `chunk` rays, with the
-/// latents `appearance` picks.
+/// latents `appearance` picks. A chunk whose samples exceed the model's
+/// [`render_sample_budget`](SceneModel::render_sample_budget) is rendered in several calls
+/// (each stops after the ray that reaches the budget), so memory stays bounded early in
+/// training too, when instant-ngp's occupancy grid still marches every cell.
 pub fn render_batch(
     model: &SceneModel,
     rays: &RayBatchCpu,
@@ -43,7 +46,7 @@ pub fn render_batch(
         Appearance::Latent(z) => Appearance::Latent(Tensor::from_data(z.clone().into_data(), device)),
         other => other.clone(),
     };
-    let options = ForwardOptions::render(appearance);
+    let options = ForwardOptions { sample_budget: model.render_sample_budget(), ..ForwardOptions::render(appearance) };
     let n = rays.len();
     let (mut rgb, mut depth, mut opacity) = (Vec::with_capacity(n * 3), Vec::with_capacity(n), Vec::with_capacity(n));
     let (mut static_rgb, mut transient_rgb) = (Vec::new(), Vec::new());
@@ -54,6 +57,10 @@ pub fn render_batch(
         let len = chunk.max(1).min(n - start);
         let part = rays.slice(start, len);
         let out = model.forward(&part, device, &options, None);
+        // The first `out.rays` of the chunk: all of them unless the sample budget stopped it,
+        // and at least one (the marcher stops only before a ray, once the budget is reached).
+        assert!(out.rays > 0 && out.rays <= len, "a render call rendered {} of {len} rays", out.rays);
+        let len = out.rays;
         let best = &out.render;
         rgb.extend(colors(best.rgb.clone()));
         depth.extend(values(best.depth.clone().unsqueeze_dim::<2>(1)));

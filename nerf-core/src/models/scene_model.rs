@@ -116,6 +116,16 @@ impl SceneModelConfig {
 }
 
 impl SceneModel {
+    /// Samples a render call may evaluate ([`ForwardOptions::sample_budget`]; 0 = no cap):
+    /// instant-ngp's, which bounds its per-sample tensors whatever its occupancy grid holds;
+    /// the other models sample a fixed number per ray, which the ray chunk already bounds.
+    pub fn render_sample_budget(&self) -> usize {
+        match self {
+            Self::Ngp(m) => m.render_sample_budget(),
+            _ => 0,
+        }
+    }
+
     /// Renders a CPU batch on `device` (the model's). `options` say how (see
     /// [`ForwardOptions`]); `rng = Some` in training (jittered samples, density noise), `None`
     /// for a deterministic render.

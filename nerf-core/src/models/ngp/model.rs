@@ -101,6 +101,12 @@ pub struct NgpModel {
 /// Points per density pass (bounds memory).
 pub(crate) const DENSITY_CHUNK: usize = 1 << 16;
 
+/// Most bytes any one per-sample tensor of a render call may take. wgpu binds at most
+/// `max_storage_buffer_binding_size` bytes per buffer (128 MiB by default), and a buffer past
+/// it cannot be allocated at all: a validation chunk of 4 096 rays through a still-full
+/// occupancy grid marched 2.4 M samples, whose `[N, 16]` features (153 MB) failed there.
+pub const RENDER_TENSOR_BYTES: usize = 64 << 20;
+
 impl NgpModel {
     /// The contraction of an unbounded model (`None`: a bounded one).
     pub fn contraction(&self) -> Option<SceneContraction> {
@@ -141,6 +147,28 @@ impl NgpModel {
         let query = self.grid.query(rng, warmup, fraction);
         let sigma = self.density_at_field(&query.points);
         self.grid.apply(&query, &sigma);
+    }
+
+    /// Samples per render call: as many as keep the widest per-sample `f32` tensor of a
+    /// forward pass (the hash features, `L·F` wide; the tensor path's corner rows, `8·L·F`;
+    /// the MLPs' hidden layers) within [`RENDER_TENSOR_BYTES`]. A render passes it as its
+    /// [`ForwardOptions::sample_budget`], so a chunk of rays is rendered in as many calls as
+    /// its samples need, whatever the occupancy grid holds.
+    pub fn render_sample_budget(&self) -> usize {
+        let (hash, f) = (&self.field.position_encoding, &self.config.field);
+        let corners = if hash.kernels() == Kernels::Fused { 1 } else { 8 };
+        let widest = [
+            hash.output_dim() * corners,
+            f.density_width,
+            f.color_width,
+            f.nerfw.transient_width,
+            1 + f.geo_features + 16,
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(1)
+        .max(1);
+        (RENDER_TENSOR_BYTES / 4 / widest).max(1)
     }
 
     /// Marches the rays; `rng = Some` jitters the first step (training).
