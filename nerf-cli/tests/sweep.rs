@@ -1,7 +1,7 @@
-//! `nerf-cli sweep` end to end on tiny runs of the quickstart recipe: a 2 × 2 sweep (learning
-//! rate × seed) with a learning rate that collapses the fit, a sweep killed mid-way and
-//! resumed, the Slurm array script run task by task, and bad suites refused before anything
-//! runs.
+//! `nerf-cli sweep` end to end on tiny runs of the quickstart recipe: real runs judged
+//! collapsed and slow, a 2 × 2 sweep (learning rate × seed) with a learning rate that collapses
+//! the fit, a sweep killed mid-way and resumed, the Slurm array script run task by task, and
+//! bad suites refused before anything runs.
 
 mod common;
 
@@ -26,6 +26,11 @@ const TINY_SETS: &str = r#"["data.image_size=16", "data.views=8", "data.val_view
 /// softplus density in the first updates and the render is the white background (measured,
 /// seed 0: 10.00 dB against the constant image's 10.78).
 const COLLAPSING_LR: &str = "3.0";
+
+/// A learning rate too small for 200 steps of the tiny fit: it ends within 1 dB of the constant
+/// image but is still climbing fast (measured, seed 0: 6.59, 7.75, 10.55, 10.84 dB at steps
+/// 50 to 200, +3.09 dB over the second half).
+const SLOW_LR: &str = "3e-4";
 
 fn write_suite(dir: &Path, name: &str, body: &str) -> PathBuf {
     let config = configs().join("quickstart.toml");
@@ -61,12 +66,13 @@ fn outcome(dir: &Path, id: &str) -> serde_json::Value {
 }
 
 #[test]
-fn a_collapsing_learning_rate_is_judged_collapsed() {
+fn a_collapsing_learning_rate_is_judged_collapsed_and_a_slow_one_slow() {
     // The real thing, not a synthetic curve: the tiny quickstart fit at lr = COLLAPSING_LR ends
-    // at the constant image's score (the white background), at 1e-2 well above it.
+    // at the constant image's score (the white background), at 1e-2 well above it, and at
+    // SLOW_LR near it too but still rising.
     let dir = scratch("collapse");
     let suite = write_suite(&dir, "collapse", "seeds = [0]");
-    append(&suite, &format!("[runs.grid]\n\"train.lr\" = [1e-2, {COLLAPSING_LR}]\n"));
+    append(&suite, &format!("[runs.grid]\n\"train.lr\" = [1e-2, {SLOW_LR}, {COLLAPSING_LR}]\n"));
     let out = dir.join("out");
     let stdout = ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
     eprintln!("{stdout}");
@@ -80,6 +86,12 @@ fn a_collapsing_learning_rate_is_judged_collapsed() {
     assert_ne!(good["outcome"], "collapsed", "{good}");
     assert!(g > gb + 3.0, "{good}");
     assert_eq!(gb, bb, "the baseline depends on the data, not the run");
+    // A collapse holds still; the slow run ends as low but climbs.
+    assert!(bad["second_half_gain"].as_f64().expect("gain").abs() < 0.1, "{bad}");
+    let slow = outcome(&out, "tiny_lr-0-0003_s0");
+    assert_eq!(slow["outcome"], "slow", "{slow}");
+    assert!(slow["final_psnr"].as_f64().expect("final") - gb < 1.0, "{slow}");
+    assert!(slow["second_half_gain"].as_f64().expect("gain") > 1.0, "{slow}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -107,8 +119,8 @@ fn a_two_by_two_sweep_writes_results_table_and_pictures() {
         assert_eq!(results.iter().filter(|l| l["run"] == run.as_str()).count(), 4, "{run}: {results:?}");
     }
     let table = std::fs::read_to_string(out.join("table.md")).expect("table");
-    assert!(stdout.contains("| tiny lr=0.01 | 2 | 2 | 0 | 0 | 0 | 0 | 0 % |"), "{table}");
-    assert!(table.contains(&format!("| tiny lr={COLLAPSING_LR} | 2 | 0 | 2 | 0 | 0 | 0 | 100 % |")), "{table}");
+    assert!(stdout.contains("| tiny lr=0.01 | 2 | 2 | 0 | 0 | 0 | 0 | 0 | 0 % |"), "{table}");
+    assert!(table.contains(&format!("| tiny lr={COLLAPSING_LR} | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 100 % |")), "{table}");
     if Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {
         for stem in ["psnr_vs_time", "failure_rate", "final_psnr"] {
             for ext in ["svg", "png"] {
@@ -121,15 +133,17 @@ fn a_two_by_two_sweep_writes_results_table_and_pictures() {
     } else {
         eprintln!("SKIPPED the pictures check: DejaVu Sans is not installed");
     }
-    // The same suite with a collapse line no run clears: nothing trains again (the runs keep
-    // their files), every run is judged again and is now collapsed, outcome.json included.
+    // The same suite with a collapse line no run clears and no rise that counts as one:
+    // nothing trains again (the runs keep their files), every run is judged again and is now
+    // collapsed, outcome.json included.
     let metrics = std::fs::read(out.join("runs/tiny_lr-0-01_s0/metrics.jsonl")).expect("metrics");
-    let strict =
-        std::fs::read_to_string(&suite).expect("suite").replace("stall_db = 0.0", "stall_db = 0.0\ncollapse_db = 60.0");
+    let strict = std::fs::read_to_string(&suite)
+        .expect("suite")
+        .replace("stall_db = 0.0", "stall_db = 0.0\ncollapse_db = 60.0\nrise_db = 100.0");
     std::fs::write(&suite, strict).expect("suite");
     let stdout = ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
     assert_eq!(std::fs::read(out.join("runs/tiny_lr-0-01_s0/metrics.jsonl")).expect("metrics"), metrics);
-    assert!(stdout.contains("| tiny lr=0.01 | 2 | 0 | 2 | 0 | 0 | 0 | 100 % |"), "{stdout}");
+    assert!(stdout.contains("| tiny lr=0.01 | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 100 % |"), "{stdout}");
     assert_eq!(outcome(&out, "tiny_lr-0-01_s1")["outcome"], "collapsed");
     assert!(lines(&out.join("results.jsonl")).iter().all(|l| l["outcome"] == "collapsed"));
     std::fs::remove_dir_all(&dir).ok();
@@ -239,7 +253,7 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
 #[test]
 fn bad_suites_are_refused_before_anything_runs() {
     let dir = scratch("bad");
-    let cases: [(&str, &str, &str); 10] = [
+    let cases: [(&str, &str, &str); 11] = [
         ("seeds = [0]\nrepeats = 3", "", "bad0.toml line 5: unknown field `repeats`"),
         ("budget_seconds = 5", "", "give budget_seconds or budget_steps, not both"),
         ("seeds = []", "", "no seeds"),
@@ -250,6 +264,7 @@ fn bad_suites_are_refused_before_anything_runs() {
         ("seeds = 1", "budget_steps = -5\n", "bad7.toml line 11: invalid value: integer `-5`"),
         ("seeds = 1\n[outcomes]\ncollapse_db = -1.0", "", "[outcomes] collapse_db = -1 must be ≥ 0"),
         ("seeds = 1\n[outcomes]\nstall_db = nan", "", "[outcomes] stall_db = NaN must be ≥ 0"),
+        ("seeds = 1\n[outcomes]\nrise_db = -0.5", "", "[outcomes] rise_db = -0.5 must be ≥ 0"),
     ];
     for (i, (top, run, needle)) in cases.iter().enumerate() {
         let suite = write_suite(&dir, &format!("bad{i}"), top);

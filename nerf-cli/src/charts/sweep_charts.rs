@@ -2,8 +2,8 @@
 //! - `psnr_vs_time`: per config, val PSNR against training time: the median over seeds (of
 //!   each validation in turn) with a band from the lowest to the highest seed;
 //! - `failure_rate`: a heatmap of the fraction of finished seeds that failed (collapsed,
-//!   diverged or stalled), rows by run, columns by grid values (with two or more grid keys the
-//!   first joins the rows), each cell with its counts;
+//!   diverged, stalled or slow), rows by run, columns by grid values (with two or more grid
+//!   keys the first joins the rows), each cell with its counts;
 //! - `final_psnr`: a strip plot of final val PSNR per config, one dot per seed coloured by
 //!   outcome, with the constant image's score marked.
 
@@ -26,6 +26,7 @@ pub fn outcome_color(o: Outcome) -> RGBColor {
         Outcome::Collapsed => RGBColor(214, 39, 40),
         Outcome::Diverged => RGBColor(148, 103, 189),
         Outcome::Stalled => RGBColor(255, 127, 14),
+        Outcome::Slow => RGBColor(44, 160, 44),
         Outcome::Error => RGBColor(127, 127, 127),
     }
 }
@@ -131,7 +132,7 @@ fn heatmap<DB: DrawingBackend>(
     let centre = Pos::new(HPos::Center, VPos::Center);
     root.draw(&Text::new(format!("{title}: failure rate over seeds"), (20, 14), font(20))).map_err(e)?;
     root.draw(&Text::new(
-        "C collapsed, D diverged, S stalled, E error (not counted); k/n: failed of finished seeds",
+        "C collapsed, D diverged, S stalled, L slow, E error (not counted); k/n: failed of finished seeds",
         (20, 42),
         font(13),
     ))
@@ -157,13 +158,16 @@ fn heatmap<DB: DrawingBackend>(
         let corners = [(x0, y0), (x0 + CELL_W - 2, y0 + CELL_H - 2)];
         root.draw(&Rectangle::new(corners, fill.filled())).map_err(e)?;
         root.draw(&Rectangle::new(corners, BLACK.mix(0.3))).map_err(e)?;
-        let failed = c.count(Outcome::Collapsed) + c.count(Outcome::Diverged) + c.count(Outcome::Stalled);
+        let failed: usize = Outcome::ALL.iter().filter(|o| o.is_failure()).map(|&o| c.count(o)).sum();
+        let letters = [
+            (Outcome::Collapsed, "C"),
+            (Outcome::Diverged, "D"),
+            (Outcome::Stalled, "S"),
+            (Outcome::Slow, "L"),
+            (Outcome::Error, "E"),
+        ];
         let kinds: Vec<String> =
-            [(Outcome::Collapsed, "C"), (Outcome::Diverged, "D"), (Outcome::Stalled, "S"), (Outcome::Error, "E")]
-                .iter()
-                .filter(|(o, _)| c.count(*o) > 0)
-                .map(|(o, l)| format!("{l}{}", c.count(*o)))
-                .collect();
+            letters.iter().filter(|(o, _)| c.count(*o) > 0).map(|(o, l)| format!("{l}{}", c.count(*o))).collect();
         let (cx, cy) = (x0 + CELL_W / 2, y0 + CELL_H / 2);
         root.draw(&Text::new(format!("{failed}/{}", c.finished()), (cx, cy - 8), font(15).pos(centre))).map_err(e)?;
         root.draw(&Text::new(kinds.join(" "), (cx, cy + 10), font(12).pos(centre))).map_err(e)?;

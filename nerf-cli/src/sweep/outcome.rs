@@ -3,8 +3,15 @@
 //!
 //! - `diverged`: the divergence guard stopped it (`divergence.json`), it rolled back more than
 //!   `max_rollbacks` times, or its final PSNR is not finite;
-//! - `collapsed`: its final val PSNR is within `collapse_db` of the best constant image on the
-//!   same pixels (`summary.json`'s `baseline_psnr`: lego's white background scores 9.5 dB);
+//! - `collapsed`: its final val PSNR is under `collapse_db` above the best constant image on the
+//!   same pixels (`summary.json`'s `baseline_psnr`: lego's white background scores 9.5 dB), or
+//!   below it, and it is no longer rising (under `rise_db` gained over the second half): a
+//!   collapsed render is the background, and it holds still (the tiny quickstart at lr 3: 9.998
+//!   dB at every validation);
+//! - `slow`: as low, but still rising: the run has not collapsed, it has barely started, and
+//!   the budget is too short to say more (NeRF at a tenth of its learning rate, 200 steps:
+//!   10.74, 11.02, 11.21, 11.54 dB against a constant image's 10.71). A failure to fit within
+//!   the budget, counted apart;
 //! - `stalled`: it gained less than `stall_db` over the second half of the run: of its steps
 //!   under a step budget (so the verdict does not depend on the machine's load), of its
 //!   training time under a time budget;
@@ -13,7 +20,8 @@
 //!   sweep runs it again.
 //!
 //! The checks apply in that order (a run the guard stopped is `diverged`, not an `error`): a
-//! collapsed run has usually stalled too, and is called collapsed. A run that converged early
+//! collapsed run has usually stalled too, and is called collapsed. A final PSNR alone cannot
+//! tell a collapse from a slow start; the curve's second half can. A run that converged early
 //! and then held still is `stalled` by this rule: set `stall_db = 0` where plateaus are
 //! expected.
 
@@ -27,13 +35,16 @@ pub struct Thresholds {
     pub collapse_db: f64,
     /// dB a run must gain over the second half of its training time not to have stalled.
     pub stall_db: f64,
+    /// dB a run under `collapse_db` above the constant image must gain over the second half to
+    /// be `slow` (still rising) rather than `collapsed`.
+    pub rise_db: f64,
     /// Rollbacks a run may take and still count as not diverged.
     pub max_rollbacks: usize,
 }
 
 impl Default for Thresholds {
     fn default() -> Self {
-        Self { collapse_db: 1.0, stall_db: 0.5, max_rollbacks: 1 }
+        Self { collapse_db: 1.0, stall_db: 0.5, rise_db: 0.1, max_rollbacks: 1 }
     }
 }
 
@@ -45,6 +56,9 @@ impl Thresholds {
         }
         if !(self.stall_db.is_finite() && self.stall_db >= 0.0) {
             return Err(format!("stall_db = {} must be ≥ 0", self.stall_db));
+        }
+        if !(self.rise_db.is_finite() && self.rise_db >= 0.0) {
+            return Err(format!("rise_db = {} must be ≥ 0", self.rise_db));
         }
         Ok(())
     }
@@ -58,12 +72,13 @@ pub enum Outcome {
     Collapsed,
     Diverged,
     Stalled,
+    Slow,
     Error,
 }
 
 impl Outcome {
-    pub const ALL: [Outcome; 5] =
-        [Outcome::Ok, Outcome::Collapsed, Outcome::Diverged, Outcome::Stalled, Outcome::Error];
+    pub const ALL: [Outcome; 6] =
+        [Outcome::Ok, Outcome::Collapsed, Outcome::Diverged, Outcome::Stalled, Outcome::Slow, Outcome::Error];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -71,13 +86,14 @@ impl Outcome {
             Outcome::Collapsed => "collapsed",
             Outcome::Diverged => "diverged",
             Outcome::Stalled => "stalled",
+            Outcome::Slow => "slow",
             Outcome::Error => "error",
         }
     }
 
-    /// A failure of the method (not `ok`, not an `error` of the machinery).
+    /// A failure of the method within the budget (not `ok`, not an `error` of the machinery).
     pub fn is_failure(self) -> bool {
-        matches!(self, Outcome::Collapsed | Outcome::Diverged | Outcome::Stalled)
+        matches!(self, Outcome::Collapsed | Outcome::Diverged | Outcome::Stalled | Outcome::Slow)
     }
 }
 
@@ -146,7 +162,13 @@ pub fn classify(e: &Evidence, t: &Thresholds) -> Verdict {
         return verdict(Outcome::Diverged, format!("final PSNR {last}"));
     }
     if let Some(b) = e.baseline_psnr.filter(|b| last - b < t.collapse_db) {
-        return verdict(Outcome::Collapsed, format!("final {last:.2} dB, a constant image scores {b:.2} dB"));
+        return match gain {
+            Some(g) if g >= t.rise_db => verdict(
+                Outcome::Slow,
+                format!("final {last:.2} dB, a constant image scores {b:.2} dB, {g:+.2} dB over the second half"),
+            ),
+            _ => verdict(Outcome::Collapsed, format!("final {last:.2} dB, a constant image scores {b:.2} dB")),
+        };
     }
     match gain {
         Some(g) if g < t.stall_db => {
@@ -191,6 +213,40 @@ mod tests {
         // 1.1 dB above it is no collapse, but flat over the second half: stalled.
         let v = classify(&finished(&[9.4, 9.6, 10.1, 10.3, 10.5, 10.6], 9.5), &Thresholds::default());
         assert_eq!(v.outcome, Outcome::Stalled, "{v:?}");
+    }
+
+    /// A step-budgeted curve: validations at steps 50, 100, 150, 200.
+    fn by_steps(psnr: [f64; 4], baseline: f64) -> Evidence {
+        let curve = [50.0, 100.0, 150.0, 200.0].into_iter().zip(psnr).collect();
+        Evidence {
+            finished: true,
+            curve,
+            final_psnr: Some(psnr[3]),
+            baseline_psnr: Some(baseline),
+            ..Evidence::default()
+        }
+    }
+
+    #[test]
+    fn a_run_near_the_constant_image_but_still_rising_is_slow_not_collapsed() {
+        let t = Thresholds::default();
+        // Plain NeRF on lego_100 at lr 5e-4 (seed 0, measured): +0.52 dB from step 100 to 200,
+        // 0.83 dB above the best constant image.
+        let v = classify(&by_steps([10.74, 11.02, 11.21, 11.54], 10.71), &t);
+        assert_eq!(v.outcome, Outcome::Slow, "{v:?}");
+        assert!((v.second_half_gain.unwrap() - 0.52).abs() < 1e-9, "{v:?}");
+        assert!(Outcome::Slow.is_failure());
+        // Rising from below the constant image (the tiny quickstart at lr 1e-4, measured: the
+        // first renders are darker than any constant): slow too.
+        assert_eq!(classify(&by_steps([6.31, 6.44, 6.62, 6.91], 10.78), &t).outcome, Outcome::Slow);
+        // A real collapse is flat (the tiny quickstart at lr 3, measured): collapsed.
+        assert_eq!(classify(&by_steps([9.998; 4], 10.78), &t).outcome, Outcome::Collapsed);
+        // Above the constant image but gaining 0.09 dB (< rise_db): collapsed.
+        assert_eq!(classify(&by_steps([11.3, 11.4, 11.45, 11.49], 10.71), &t).outcome, Outcome::Collapsed);
+        // rise_db is a threshold like the others: at 0.6 dB the NeRF run is collapsed.
+        let strict = Thresholds { rise_db: 0.6, ..Thresholds::default() };
+        assert_eq!(classify(&by_steps([10.74, 11.02, 11.21, 11.54], 10.71), &strict).outcome, Outcome::Collapsed);
+        assert!(Thresholds { rise_db: -0.1, ..Thresholds::default() }.check().is_err());
     }
 
     #[test]

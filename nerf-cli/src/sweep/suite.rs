@@ -12,6 +12,7 @@
 //! [outcomes]                      # optional; these are the defaults
 //! collapse_db = 1.0
 //! stall_db = 0.5
+//! rise_db = 0.1
 //! max_rollbacks = 1
 //! [[runs]]
 //! label = "PE"
