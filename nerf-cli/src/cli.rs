@@ -32,8 +32,8 @@ pub enum Command {
     Export(crate::commands::export::ExportArgs),
     /// Run a suite of configs under one time budget; chart PSNR against time and parameters.
     Bench(crate::commands::bench::BenchArgs),
-    /// Run a suite over seeds and hyperparameter grids; judge each run ok, collapsed, diverged
-    /// or stalled; chart failure rates (resumable; can emit a Slurm array job).
+    /// Run a suite over seeds and hyperparameter grids; judge each run ok, collapsed, slow,
+    /// diverged, degraded or stalled; chart failure rates (resumable; can emit a Slurm array job).
     Sweep(crate::commands::sweep::SweepArgs),
     /// Write a "wild" copy of a Blender scene (per-image exposure, white balance, tone and
     /// occluders in the training images) for NeRF in the Wild experiments.

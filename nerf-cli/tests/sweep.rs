@@ -119,8 +119,8 @@ fn a_two_by_two_sweep_writes_results_table_and_pictures() {
         assert_eq!(results.iter().filter(|l| l["run"] == run.as_str()).count(), 4, "{run}: {results:?}");
     }
     let table = std::fs::read_to_string(out.join("table.md")).expect("table");
-    assert!(stdout.contains("| tiny lr=0.01 | 2 | 2 | 0 | 0 | 0 | 0 | 0 | 0 % |"), "{table}");
-    assert!(table.contains(&format!("| tiny lr={COLLAPSING_LR} | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 100 % |")), "{table}");
+    assert!(stdout.contains("| tiny lr=0.01 | 2 | 2 | 0 | 0 | 0 | 0 | 0 | 0 | 0 % |"), "{table}");
+    assert!(table.contains(&format!("| tiny lr={COLLAPSING_LR} | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 0 | 100 % |")), "{table}");
     if Path::new("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf").exists() {
         for stem in ["psnr_vs_time", "failure_rate", "final_psnr"] {
             for ext in ["svg", "png"] {
@@ -143,7 +143,7 @@ fn a_two_by_two_sweep_writes_results_table_and_pictures() {
     std::fs::write(&suite, strict).expect("suite");
     let stdout = ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
     assert_eq!(std::fs::read(out.join("runs/tiny_lr-0-01_s0/metrics.jsonl")).expect("metrics"), metrics);
-    assert!(stdout.contains("| tiny lr=0.01 | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 100 % |"), "{stdout}");
+    assert!(stdout.contains("| tiny lr=0.01 | 2 | 0 | 2 | 0 | 0 | 0 | 0 | 0 | 100 % |"), "{stdout}");
     assert_eq!(outcome(&out, "tiny_lr-0-01_s1")["outcome"], "collapsed");
     assert!(lines(&out.join("results.jsonl")).iter().all(|l| l["outcome"] == "collapsed"));
     std::fs::remove_dir_all(&dir).ok();
@@ -253,7 +253,7 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
 #[test]
 fn bad_suites_are_refused_before_anything_runs() {
     let dir = scratch("bad");
-    let cases: [(&str, &str, &str); 11] = [
+    let cases: [(&str, &str, &str); 12] = [
         ("seeds = [0]\nrepeats = 3", "", "bad0.toml line 5: unknown field `repeats`"),
         ("budget_seconds = 5", "", "give budget_seconds or budget_steps, not both"),
         ("seeds = []", "", "no seeds"),
@@ -265,6 +265,7 @@ fn bad_suites_are_refused_before_anything_runs() {
         ("seeds = 1\n[outcomes]\ncollapse_db = -1.0", "", "[outcomes] collapse_db = -1 must be ≥ 0"),
         ("seeds = 1\n[outcomes]\nstall_db = nan", "", "[outcomes] stall_db = NaN must be ≥ 0"),
         ("seeds = 1\n[outcomes]\nrise_db = -0.5", "", "[outcomes] rise_db = -0.5 must be ≥ 0"),
+        ("seeds = 1\n[outcomes]\ndegrade_db = -1.0", "", "[outcomes] degrade_db = -1 must be ≥ 0"),
     ];
     for (i, (top, run, needle)) in cases.iter().enumerate() {
         let suite = write_suite(&dir, &format!("bad{i}"), top);

@@ -2,8 +2,8 @@
 //! - `psnr_vs_time`: per config, val PSNR against training time: the median over seeds (of
 //!   each validation in turn) with a band from the lowest to the highest seed;
 //! - `failure_rate`: a heatmap of the fraction of finished seeds that failed (collapsed,
-//!   diverged, stalled or slow), rows by run, columns by grid values (with two or more grid
-//!   keys the first joins the rows), each cell with its counts;
+//!   diverged, degraded, stalled or slow), rows by run, columns by grid values (with two or
+//!   more grid keys the first joins the rows), each cell with its counts;
 //! - `final_psnr`: a strip plot of final val PSNR per config, one dot per seed coloured by
 //!   outcome, with the constant image's score marked.
 
@@ -25,6 +25,7 @@ pub fn outcome_color(o: Outcome) -> RGBColor {
         Outcome::Ok => RGBColor(31, 119, 180),
         Outcome::Collapsed => RGBColor(214, 39, 40),
         Outcome::Diverged => RGBColor(148, 103, 189),
+        Outcome::Degraded => RGBColor(140, 86, 75),
         Outcome::Stalled => RGBColor(255, 127, 14),
         Outcome::Slow => RGBColor(44, 160, 44),
         Outcome::Error => RGBColor(127, 127, 127),
@@ -132,7 +133,7 @@ fn heatmap<DB: DrawingBackend>(
     let centre = Pos::new(HPos::Center, VPos::Center);
     root.draw(&Text::new(format!("{title}: failure rate over seeds"), (20, 14), font(20))).map_err(e)?;
     root.draw(&Text::new(
-        "C collapsed, D diverged, S stalled, L slow, E error (not counted); k/n: failed of finished seeds",
+        "C collapsed, D diverged, G degraded, S stalled, L slow, E error (not counted); k/n: failed of finished seeds",
         (20, 42),
         font(13),
     ))
@@ -162,6 +163,7 @@ fn heatmap<DB: DrawingBackend>(
         let letters = [
             (Outcome::Collapsed, "C"),
             (Outcome::Diverged, "D"),
+            (Outcome::Degraded, "G"),
             (Outcome::Stalled, "S"),
             (Outcome::Slow, "L"),
             (Outcome::Error, "E"),

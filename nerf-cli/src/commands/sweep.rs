@@ -1,7 +1,7 @@
 //! `nerf-cli sweep --suite FILE [--jobs N] [--out DIR]`: a bench suite run over seeds and
-//! grids of hyperparameters, each run judged ok, collapsed, diverged or stalled from its own
-//! metrics ([`crate::sweep`]); writes `plan.json`, `runs/`, `logs/`, `results.jsonl`,
-//! `table.md` and the pictures (`psnr_vs_time`, `failure_rate`, `final_psnr`, SVG and PNG).
+//! grids of hyperparameters, each run judged ok, collapsed, slow, diverged, degraded or
+//! stalled from its own metrics ([`crate::sweep`]); writes `plan.json`, `runs/`, `logs/`,
+//! `results.jsonl`, `table.md` and the pictures (`psnr_vs_time`, `failure_rate`, `final_psnr`, SVG and PNG).
 //! Re-run with the same `--out`, it skips finished runs and restarts unfinished ones.
 //!
 //! `--emit slurm DIR` writes the same plan as a Slurm array job instead of running it

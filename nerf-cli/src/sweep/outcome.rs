@@ -12,6 +12,8 @@
 //!   the budget is too short to say more (NeRF at a tenth of its learning rate, 200 steps:
 //!   10.74, 11.02, 11.21, 11.54 dB against a constant image's 10.71). A failure to fit within
 //!   the budget, counted apart;
+//! - `degraded`: its final val PSNR is more than `degrade_db` below its best validation: it
+//!   learned, then lost it (NeRF-W at the paper's β_min once the transient head comes on);
 //! - `stalled`: it gained less than `stall_db` over the second half of the run: of its steps
 //!   under a step budget (so the verdict does not depend on the machine's load), of its
 //!   training time under a time budget;
@@ -38,13 +40,15 @@ pub struct Thresholds {
     /// dB a run under `collapse_db` above the constant image must gain over the second half to
     /// be `slow` (still rising) rather than `collapsed`.
     pub rise_db: f64,
+    /// dB below its best validation a run may end and not have degraded.
+    pub degrade_db: f64,
     /// Rollbacks a run may take and still count as not diverged.
     pub max_rollbacks: usize,
 }
 
 impl Default for Thresholds {
     fn default() -> Self {
-        Self { collapse_db: 1.0, stall_db: 0.5, rise_db: 0.1, max_rollbacks: 1 }
+        Self { collapse_db: 1.0, stall_db: 0.5, rise_db: 0.1, degrade_db: 1.0, max_rollbacks: 1 }
     }
 }
 
@@ -60,6 +64,9 @@ impl Thresholds {
         if !(self.rise_db.is_finite() && self.rise_db >= 0.0) {
             return Err(format!("rise_db = {} must be ≥ 0", self.rise_db));
         }
+        if !(self.degrade_db.is_finite() && self.degrade_db >= 0.0) {
+            return Err(format!("degrade_db = {} must be ≥ 0", self.degrade_db));
+        }
         Ok(())
     }
 }
@@ -71,20 +78,29 @@ pub enum Outcome {
     Ok,
     Collapsed,
     Diverged,
+    Degraded,
     Stalled,
     Slow,
     Error,
 }
 
 impl Outcome {
-    pub const ALL: [Outcome; 6] =
-        [Outcome::Ok, Outcome::Collapsed, Outcome::Diverged, Outcome::Stalled, Outcome::Slow, Outcome::Error];
+    pub const ALL: [Outcome; 7] = [
+        Outcome::Ok,
+        Outcome::Collapsed,
+        Outcome::Diverged,
+        Outcome::Degraded,
+        Outcome::Stalled,
+        Outcome::Slow,
+        Outcome::Error,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Outcome::Ok => "ok",
             Outcome::Collapsed => "collapsed",
             Outcome::Diverged => "diverged",
+            Outcome::Degraded => "degraded",
             Outcome::Stalled => "stalled",
             Outcome::Slow => "slow",
             Outcome::Error => "error",
@@ -93,7 +109,7 @@ impl Outcome {
 
     /// A failure of the method within the budget (not `ok`, not an `error` of the machinery).
     pub fn is_failure(self) -> bool {
-        matches!(self, Outcome::Collapsed | Outcome::Diverged | Outcome::Stalled | Outcome::Slow)
+        !matches!(self, Outcome::Ok | Outcome::Error)
     }
 }
 
@@ -169,6 +185,13 @@ pub fn classify(e: &Evidence, t: &Thresholds) -> Verdict {
             ),
             _ => verdict(Outcome::Collapsed, format!("final {last:.2} dB, a constant image scores {b:.2} dB")),
         };
+    }
+    let best = e.curve.iter().map(|p| p.1).filter(|p| p.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    if best - last > t.degrade_db {
+        return verdict(
+            Outcome::Degraded,
+            format!("final {last:.2} dB, {:.2} dB below its best ({best:.2})", best - last),
+        );
     }
     match gain {
         Some(g) if g < t.stall_db => {
@@ -247,6 +270,26 @@ mod tests {
         let strict = Thresholds { rise_db: 0.6, ..Thresholds::default() };
         assert_eq!(classify(&by_steps([10.74, 11.02, 11.21, 11.54], 10.71), &strict).outcome, Outcome::Collapsed);
         assert!(Thresholds { rise_db: -0.1, ..Thresholds::default() }.check().is_err());
+    }
+
+    #[test]
+    fn a_run_that_ends_well_below_its_best_validation_degraded() {
+        let t = Thresholds::default();
+        // Shaped like NeRF-W at β_min 0.03 after 100 static-only steps, where the transient
+        // head comes on at step 100 (docs/results/sweeps.md: 19.5–19.8 dB at step 100, 11.6–19.6
+        // at 150, 0.3–1.9 dB lower than at step 100 at 200).
+        let v = classify(&by_steps([16.2, 19.5, 14.1, 17.6], 10.71), &t);
+        assert_eq!(v.outcome, Outcome::Degraded, "{v:?}");
+        assert!(v.detail.contains("1.90 dB below its best (19.50)"), "{v:?}");
+        // 0.9 dB below its best: not degraded; -0.9 dB over the second half: stalled.
+        assert_eq!(classify(&by_steps([16.2, 19.5, 14.1, 18.6], 10.71), &t).outcome, Outcome::Stalled);
+        // A collapse is judged a collapse even though it fell from a better start.
+        assert_eq!(classify(&by_steps([14.0, 9.3, 9.3, 9.3], 10.71), &t).outcome, Outcome::Collapsed);
+        // degrade_db is a threshold like the others.
+        let loose = Thresholds { degrade_db: 2.0, ..Thresholds::default() };
+        assert_eq!(classify(&by_steps([16.2, 19.5, 14.1, 17.6], 10.71), &loose).outcome, Outcome::Stalled);
+        assert!(Thresholds { degrade_db: f64::NAN, ..Thresholds::default() }.check().is_err());
+        assert!(Outcome::Degraded.is_failure());
     }
 
     #[test]

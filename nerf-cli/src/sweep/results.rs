@@ -125,14 +125,15 @@ pub fn table(plan: &Plan, cells: &[CellResults]) -> String {
     let t = &plan.thresholds;
     let mut s = format!(
         "Sweep `{}`: outcomes per config (collapsed: under {} dB above the best constant image or below it, \
-         and gaining under {} dB over the second half; slow: as low but still rising; stalled: {}; \
-         diverged: stopped by the guard or over {} rollbacks).\n\n\
-         | config | runs | ok | collapsed | diverged | stalled | slow | error | failure rate | \
+         and gaining under {} dB over the second half; slow: as low but still rising; degraded: ending over {} dB \
+         below its best validation; stalled: {}; diverged: stopped by the guard or over {} rollbacks).\n\n\
+         | config | runs | ok | collapsed | diverged | degraded | stalled | slow | error | failure rate | \
          final PSNR median [min, max] | constant image | mean steps |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|---|\n",
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         plan.name,
         t.collapse_db,
         t.rise_db,
+        t.degrade_db,
         if t.stall_db > 0.0 { format!("under {} dB gained over the second half", t.stall_db) } else { "off".into() },
         t.max_rollbacks
     );
@@ -151,13 +152,14 @@ pub fn table(plan: &Plan, cells: &[CellResults]) -> String {
         };
         let pending = c.runs.len() - c.runs.iter().filter(|r| r.record.is_some()).count();
         s.push_str(&format!(
-            "| {} | {}{} | {} | {} | {} | {} | {} | {} | {} | {range} | {baseline} | {mean_steps} |\n",
+            "| {} | {}{} | {} | {} | {} | {} | {} | {} | {} | {} | {range} | {baseline} | {mean_steps} |\n",
             c.name,
             c.runs.len(),
             if pending > 0 { format!(" ({pending} pending)") } else { String::new() },
             c.count(Outcome::Ok),
             c.count(Outcome::Collapsed),
             c.count(Outcome::Diverged),
+            c.count(Outcome::Degraded),
             c.count(Outcome::Stalled),
             c.count(Outcome::Slow),
             c.count(Outcome::Error),

@@ -13,6 +13,7 @@
 //! collapse_db = 1.0
 //! stall_db = 0.5
 //! rise_db = 0.1
+//! degrade_db = 1.0
 //! max_rollbacks = 1
 //! [[runs]]
 //! label = "PE"
