@@ -114,11 +114,21 @@ fn heat_layout(cells: &[CellResults]) -> (Vec<String>, Vec<String>, Vec<(usize, 
 const LEFT: i32 = 300;
 const TOP: i32 = 90;
 const CELL_W: i32 = 120;
+
+/// A heatmap cell's width: [`CELL_W`], or wider where a column's label (13 px type, about 7 px
+/// a character) would run into its neighbour's.
+fn cell_width(cols: &[String]) -> i32 {
+    let longest = cols.iter().map(|c| c.chars().count()).max().unwrap_or(0) as i32;
+    CELL_W.max(7 * longest + 16)
+}
 const CELL_H: i32 = 46;
 
 fn heat_size(cells: &[CellResults]) -> (u32, u32) {
     let (rows, cols, _) = heat_layout(cells);
-    ((LEFT + CELL_W * cols.len() as i32 + 30).max(700) as u32, (TOP + CELL_H * rows.len() as i32 + 60) as u32)
+    (
+        (LEFT + cell_width(&cols) * cols.len() as i32 + 30).max(700) as u32,
+        (TOP + CELL_H * rows.len() as i32 + 60) as u32,
+    )
 }
 
 fn heatmap<DB: DrawingBackend>(
@@ -129,6 +139,7 @@ fn heatmap<DB: DrawingBackend>(
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let (rows, cols, at) = heat_layout(cells);
+    let cell_w = cell_width(&cols);
     let font = |size: i32| TextStyle::from(("sans-serif", size).into_font());
     let centre = Pos::new(HPos::Center, VPos::Center);
     root.draw(&Text::new(format!("{title}: failure rate over seeds"), (20, 14), font(20))).map_err(e)?;
@@ -139,7 +150,7 @@ fn heatmap<DB: DrawingBackend>(
     ))
     .map_err(e)?;
     for (k, col) in cols.iter().enumerate() {
-        let x = LEFT + CELL_W * k as i32 + CELL_W / 2;
+        let x = LEFT + cell_w * k as i32 + cell_w / 2;
         root.draw(&Text::new(col.clone(), (x, TOP - 14), font(13).pos(centre))).map_err(e)?;
     }
     for (r, row) in rows.iter().enumerate() {
@@ -148,7 +159,7 @@ fn heatmap<DB: DrawingBackend>(
             .map_err(e)?;
     }
     for (c, &(r, k)) in cells.iter().zip(&at) {
-        let (x0, y0) = (LEFT + CELL_W * k as i32, TOP + CELL_H * r as i32);
+        let (x0, y0) = (LEFT + cell_w * k as i32, TOP + CELL_H * r as i32);
         let fill = match c.failure_rate() {
             Some(rate) => {
                 let g = (255.0 * (1.0 - 0.85 * rate)) as u8;
@@ -156,7 +167,7 @@ fn heatmap<DB: DrawingBackend>(
             }
             None => RGBColor(220, 220, 220),
         };
-        let corners = [(x0, y0), (x0 + CELL_W - 2, y0 + CELL_H - 2)];
+        let corners = [(x0, y0), (x0 + cell_w - 2, y0 + CELL_H - 2)];
         root.draw(&Rectangle::new(corners, fill.filled())).map_err(e)?;
         root.draw(&Rectangle::new(corners, BLACK.mix(0.3))).map_err(e)?;
         let failed: usize = Outcome::ALL.iter().filter(|o| o.is_failure()).map(|&o| c.count(o)).sum();
@@ -170,7 +181,7 @@ fn heatmap<DB: DrawingBackend>(
         ];
         let kinds: Vec<String> =
             letters.iter().filter(|(o, _)| c.count(*o) > 0).map(|(o, l)| format!("{l}{}", c.count(*o))).collect();
-        let (cx, cy) = (x0 + CELL_W / 2, y0 + CELL_H / 2);
+        let (cx, cy) = (x0 + cell_w / 2, y0 + CELL_H / 2);
         root.draw(&Text::new(format!("{failed}/{}", c.finished()), (cx, cy - 8), font(15).pos(centre))).map_err(e)?;
         root.draw(&Text::new(kinds.join(" "), (cx, cy + 10), font(12).pos(centre))).map_err(e)?;
     }
