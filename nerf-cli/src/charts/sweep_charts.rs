@@ -114,6 +114,7 @@ fn heat_layout(cells: &[CellResults]) -> (Vec<String>, Vec<String>, Vec<(usize, 
 const LEFT: i32 = 300;
 const TOP: i32 = 90;
 const CELL_W: i32 = 120;
+const CELL_H: i32 = 46;
 
 /// A heatmap cell's width: [`CELL_W`], or wider where a column's label (13 px type, about 7 px
 /// a character) would run into its neighbour's.
@@ -121,7 +122,6 @@ fn cell_width(cols: &[String]) -> i32 {
     let longest = cols.iter().map(|c| c.chars().count()).max().unwrap_or(0) as i32;
     CELL_W.max(7 * longest + 16)
 }
-const CELL_H: i32 = 46;
 
 fn heat_size(cells: &[CellResults]) -> (u32, u32) {
     let (rows, cols, _) = heat_layout(cells);
