@@ -55,19 +55,16 @@ impl Default for Thresholds {
 impl Thresholds {
     /// Why the thresholds are unusable, if they are.
     pub fn check(&self) -> Result<(), String> {
-        if !(self.collapse_db.is_finite() && self.collapse_db >= 0.0) {
-            return Err(format!("collapse_db = {} must be ≥ 0", self.collapse_db));
+        let dbs = [
+            ("collapse_db", self.collapse_db),
+            ("stall_db", self.stall_db),
+            ("rise_db", self.rise_db),
+            ("degrade_db", self.degrade_db),
+        ];
+        match dbs.into_iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+            Some((key, v)) => Err(format!("{key} = {v} must be ≥ 0")),
+            None => Ok(()),
         }
-        if !(self.stall_db.is_finite() && self.stall_db >= 0.0) {
-            return Err(format!("stall_db = {} must be ≥ 0", self.stall_db));
-        }
-        if !(self.rise_db.is_finite() && self.rise_db >= 0.0) {
-            return Err(format!("rise_db = {} must be ≥ 0", self.rise_db));
-        }
-        if !(self.degrade_db.is_finite() && self.degrade_db >= 0.0) {
-            return Err(format!("degrade_db = {} must be ≥ 0", self.degrade_db));
-        }
-        Ok(())
     }
 }
 
