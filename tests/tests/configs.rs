@@ -111,6 +111,28 @@ fn the_scene_contraction_is_refused_in_ndc_and_named_when_unknown() {
 }
 
 #[test]
+fn the_device_marcher_is_refused_where_it_cannot_march_saying_why() {
+    let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
+    let device = "[model.ngp]\nmarcher = \"device\"\n";
+    let cases = [
+        ("kernels = \"tensor\"\n", "set model.ngp.kernels = \"fused\""),
+        ("contraction = \"mipnerf360\"\n", "set model.ngp.contraction = \"none\""),
+        ("[model.nerfw]\ntransient_dim = 8\n", "set model.nerfw.transient_dim = 0"),
+    ];
+    for (extra, needle) in cases {
+        assert_invalid(&format!("{ngp}{device}"), &[(extra, "`model.ngp.marcher`", needle)]);
+        // `auto` marches on the host there instead.
+        let auto = format!("{ngp}{}{extra}", device.replace("device", "auto"));
+        load_config_str(&auto, "m.toml", &[]).expect("auto falls back to the host marcher");
+    }
+    let ok = load_config_str(&format!("{ngp}{device}"), "m.toml", &[]).expect("device marcher");
+    assert_eq!(ok.config.model.ngp.marcher, nerf_core::config::ngp::Marcher::Device);
+    let e = load_config_str(&format!("{ngp}[model.ngp]\nmarcher = \"gpu\"\n"), "m.toml", &[]).expect_err("unknown");
+    let named = e.to_string().contains("one of `auto`, `host`, `device`");
+    assert!(matches!(e, ConfigError::WrongType { .. }) && named, "{e}");
+}
+
+#[test]
 fn a_scene_model_without_a_batch_size_says_why_it_needs_one() {
     // The default 0 means "every pixel", which is right for an image fit and meaningless for
     // a scene: the error says so instead of "0 must be at least 1".

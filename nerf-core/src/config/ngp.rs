@@ -59,6 +59,35 @@ pub struct NgpSection {
     /// hand-written backward, `kernels/hash_encode.rs`) or `"tensor"` (Burn tensor ops: the
     /// oracle).
     pub kernels: Kernels,
+    /// Where rays are marched: `"auto"` (on the device for the `Cube` backends, wgpu and
+    /// CUDA, on the host for the CPU ones), `"host"` (`models/ngp/ray_marcher.rs`) or
+    /// `"device"` (the backend-extension marcher of `kernels/ray_march.rs` on any backend).
+    /// The device marcher needs `kernels = "fused"`, a bounded scene and no transient field;
+    /// `"auto"` marches on the host where those do not hold.
+    pub marcher: Marcher,
+}
+
+/// `model.ngp.marcher`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Marcher {
+    /// The device marcher on the `Cube` backends, the host marcher on the CPU ones.
+    #[default]
+    Auto,
+    /// The host marcher: positions computed on the CPU and uploaded.
+    Host,
+    /// The device marcher (count and fill passes): positions made where the field reads them.
+    Device,
+}
+
+impl std::fmt::Display for Marcher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Auto => "auto",
+            Self::Host => "host",
+            Self::Device => "device",
+        })
+    }
 }
 
 /// `model.ngp.contraction`.
@@ -101,6 +130,7 @@ impl Default for NgpSection {
             sample_budget: 65536,
             contraction: Contraction::None,
             kernels: Kernels::Fused,
+            marcher: Marcher::Auto,
         }
     }
 }

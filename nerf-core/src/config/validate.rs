@@ -7,8 +7,9 @@ use crate::config::encoding::EncodingKind;
 use crate::config::error::ConfigError;
 use crate::config::eval::EvalAppearance;
 use crate::config::model::ModelKind;
-use crate::config::ngp::Contraction;
+use crate::config::ngp::{Contraction, Marcher};
 use crate::config::run::RunConfig;
+use crate::kernels::Kernels;
 
 /// The finest hash grid a config may ask for (cells per axis); the vertex coordinates are
 /// 32-bit, and instant-ngp's largest scenes use a few thousand.
@@ -152,6 +153,23 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
                  (NDC): set data.ndc = false"
                     .to_owned(),
             ));
+        }
+        if n.marcher == Marcher::Device {
+            let why = if n.kernels == Kernels::Tensor {
+                Some("the tensor kernels look the hash rows up from host positions: set model.ngp.kernels = \"fused\"")
+            } else if n.contraction != Contraction::None {
+                Some("an unbounded (contracted) scene marches on the host: set model.ngp.contraction = \"none\"")
+            } else if c.model.nerfw.transient_dim > 0 {
+                Some("the transient field's composite reads the samples on the host: set model.nerfw.transient_dim = 0")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(bad(
+                    "model.ngp.marcher",
+                    format!("\"device\" cannot run here: {why} (or marcher = \"auto\")"),
+                ));
+            }
         }
     }
     if c.model.kind == ModelKind::Mpi {

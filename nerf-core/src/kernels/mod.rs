@@ -7,6 +7,7 @@
 //! | [`frequency_encode`] | NeRF's positional encoding in one pass; one `sin_cos` per input on the CPU |
 //! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
 //! | [`packed_composite`] | volume rendering of packed samples, one pass per ray; its backward a reverse scan |
+//! | [`ray_march`] | occupancy-grid ray marching on the device: a count pass, a fill pass, early termination's counts |
 //! | `host` | reading and writing backend tensors from plain Rust, for the CPU implementations |
 //! | [`cube`] | the CubeCL kernels the `Cube` backend (wgpu, CUDA, …) runs |
 //!
@@ -18,10 +19,15 @@ pub mod frequency_encode;
 pub mod hash_encode;
 pub(crate) mod host;
 pub mod packed_composite;
+pub mod ray_march;
 
 pub use frequency_encode::{FrequencyEncodeOps, FrequencyLayout, frequency_encode};
 pub use hash_encode::{HashEncodeOps, hash_encode, hash_encode_table_grad};
-pub use packed_composite::{PackedCompositeOps, PackedLayout, PackedRender, packed_composite};
+pub use packed_composite::{PackedCompositeOps, PackedLayout, PackedRender, packed_composite, packed_composite_on};
+pub use ray_march::{
+    DeviceSamples, MarchGrid, RayMarchOps, ray_march_count, ray_march_fill, ray_transmittance_count, rays_tensor,
+    starts_within_budget,
+};
 
 use serde::{Deserialize, Serialize};
 

@@ -7,6 +7,7 @@
 //! | [`frequency_encode`] | the positional encoding, a unit per output value (backward: per input value) |
 //! | [`hash_encode`] | the hash encoding's forward (one unit per point and level) and its backward scatter-add |
 //! | [`packed_composite`] | the packed composite's forward and backward, one unit per ray |
+//! | [`ray_march`] | ray marching through the occupancy grid (count, fill) and early termination's counts, per ray |
 //!
 //! Scatter-adds into a shared buffer use the adapter's float atomic add where it has one
 //! (CUDA; Vulkan drivers with `VK_EXT_shader_atomic_float`, lavapipe among them) and a
@@ -16,6 +17,7 @@
 pub mod frequency_encode;
 pub mod hash_encode;
 pub mod packed_composite;
+pub mod ray_march;
 
 use burn::backend::DispatchDevice;
 use burn::prelude::Device;
@@ -41,6 +43,11 @@ pub fn float_atomic_add(device: &Device) -> Option<bool> {
         DispatchDevice::Cube(device) => Some(adds_f32_atomically(&device.client())),
         _ => None,
     }
+}
+
+/// Whether `device` is one of the `Cube` backend's (wgpu, CUDA, …), autodiff or not.
+pub fn is_cube(device: &Device) -> bool {
+    matches!(device.clone().inner().as_dispatch(), DispatchDevice::Cube(_))
 }
 
 /// Whether a scatter-add on `tensor`'s device runs with the float atomic add (`true`) or the

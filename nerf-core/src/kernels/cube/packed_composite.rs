@@ -16,7 +16,6 @@ use burn_cubecl::tensor::CubeTensor;
 use cubecl::prelude::*;
 
 use super::{buffer, launch_dims, upload};
-use crate::kernels::PackedLayout;
 use crate::render::MAX_OPTICAL_DEPTH;
 
 // The kernels write the clamp as the literal 100.0.
@@ -34,8 +33,7 @@ fn forward_kernel(
     rgb: &[f32],
     background: &[f32],
     ray_start: &[u32],
-    t: &[f32],
-    delta: &[f32],
+    t_delta: &[f32],
     output: &mut [f32],
 ) {
     let rays = ray_start.len() - 1;
@@ -52,13 +50,13 @@ fn forward_kernel(
     let mut depth = 0.0f32;
     let mut opacity = 0.0f32;
     for i in start..end {
-        let tau = f32::min(raw_depth(sigma[i], delta[i]), 100.0);
+        let tau = f32::min(raw_depth(sigma[i], t_delta[i * 2 + 1]), 100.0);
         let w = f32::exp(0.0 - optical) * (1.0 - f32::exp(0.0 - tau));
         optical += tau;
         c0 += w * rgb[i * 3];
         c1 += w * rgb[i * 3 + 1];
         c2 += w * rgb[i * 3 + 2];
-        depth += w * t[i];
+        depth += w * t_delta[i * 2];
         opacity += w;
     }
     let clear = 1.0 - opacity;
@@ -77,8 +75,7 @@ fn backward_kernel(
     background: &[f32],
     grad: &[f32],
     ray_start: &[u32],
-    t: &[f32],
-    delta: &[f32],
+    t_delta: &[f32],
     d_sigma: &mut [f32],
     d_rgb: &mut [f32],
 ) {
@@ -101,13 +98,13 @@ fn backward_kernel(
     let mut optical = 0.0f32;
     let mut total = 0.0f32;
     for i in start..end {
-        let tau = f32::min(raw_depth(sigma[i], delta[i]), 100.0);
+        let tau = f32::min(raw_depth(sigma[i], t_delta[i * 2 + 1]), 100.0);
         let w = f32::exp(0.0 - optical) * (1.0 - f32::exp(0.0 - tau));
         optical += tau;
         let s = g0 * (rgb[i * 3] - b0)
             + g1 * (rgb[i * 3 + 1] - b1)
             + g2 * (rgb[i * 3 + 2] - b2)
-            + g_depth * t[i]
+            + g_depth * t_delta[i * 2]
             + g_opacity;
         total += w * s;
     }
@@ -115,20 +112,20 @@ fn backward_kernel(
     optical = 0.0;
     let mut done = 0.0f32;
     for i in start..end {
-        let raw = raw_depth(sigma[i], delta[i]);
+        let raw = raw_depth(sigma[i], t_delta[i * 2 + 1]);
         let tau = f32::min(raw, 100.0);
         let w = f32::exp(0.0 - optical) * (1.0 - f32::exp(0.0 - tau));
         optical += tau;
         let s = g0 * (rgb[i * 3] - b0)
             + g1 * (rgb[i * 3 + 1] - b1)
             + g2 * (rgb[i * 3 + 2] - b2)
-            + g_depth * t[i]
+            + g_depth * t_delta[i * 2]
             + g_opacity;
         done += w * s;
         let mut ds = 0.0f32;
         // σ passes its gradient where neither clamp is active (as `optical_depth` on the host).
         if raw <= 100.0 && sigma[i] > 0.0 {
-            ds = delta[i] * (f32::exp(0.0 - optical) * s - (total - done));
+            ds = t_delta[i * 2 + 1] * (f32::exp(0.0 - optical) * s - (total - done));
         }
         d_sigma[i] = ds;
         d_rgb[i * 3] = w * g0;
@@ -137,32 +134,30 @@ fn backward_kernel(
     }
 }
 
-/// The layout as the kernels read it: `ray_start` as `u32`, `t` and `delta`.
-struct LayoutBuffers {
-    ray_start: CubeTensor,
-    t: CubeTensor,
-    delta: CubeTensor,
+/// The rays' starts as the kernels read them (`u32`).
+fn starts(like: &CubeTensor, ray_start: &[usize]) -> CubeTensor {
+    let starts: Vec<u32> = ray_start.iter().map(|&s| s as u32).collect();
+    upload(like, &starts, DType::U32)
 }
 
-fn layout_buffers(like: &CubeTensor, layout: &PackedLayout) -> LayoutBuffers {
-    let starts: Vec<u32> = layout.ray_start.iter().map(|&s| s as u32).collect();
-    LayoutBuffers {
-        ray_start: upload(like, &starts, DType::U32),
-        t: upload(like, &layout.t, DType::F32),
-        delta: upload(like, &layout.delta, DType::F32),
-    }
-}
-
-/// `[R, 5]` (colour, depth, opacity) of `f32` `sigma` `[S]`, `rgb` `[S, 3]`, `background` `[R, 3]`.
-pub fn forward(sigma: CubeTensor, rgb: CubeTensor, background: CubeTensor, layout: &PackedLayout) -> CubeTensor {
+/// `[R, 5]` (colour, depth, opacity) of `f32` `sigma` `[S]`, `rgb` `[S, 3]`, `background` `[R, 3]`
+/// with `t_delta` `[S, 2]`.
+pub fn forward(
+    sigma: CubeTensor,
+    rgb: CubeTensor,
+    background: CubeTensor,
+    t_delta: CubeTensor,
+    ray_start: &[usize],
+) -> CubeTensor {
     let (sigma, rgb, background) = (into_contiguous(sigma), into_contiguous(rgb), into_contiguous(background));
+    let t_delta = into_contiguous(t_delta);
     let client = background.client.clone();
-    let rays = layout.rays();
+    let rays = ray_start.len().saturating_sub(1);
     let output = empty_device_dtype(client.clone(), background.device.clone(), Shape::new([rays, 5]), DType::F32);
     if rays == 0 {
         return output;
     }
-    let l = layout_buffers(&background, layout);
+    let ray_start = starts(&background, ray_start);
     let (cube_count, cube_dim) = launch_dims(&client, rays);
     forward_kernel::launch(
         &client,
@@ -171,9 +166,8 @@ pub fn forward(sigma: CubeTensor, rgb: CubeTensor, background: CubeTensor, layou
         buffer(&sigma),
         buffer(&rgb),
         buffer(&background),
-        buffer(&l.ray_start),
-        buffer(&l.t),
-        buffer(&l.delta),
+        buffer(&ray_start),
+        buffer(&t_delta),
         buffer(&output),
     );
     output
@@ -184,20 +178,22 @@ pub fn backward(
     sigma: CubeTensor,
     rgb: CubeTensor,
     background: CubeTensor,
+    t_delta: CubeTensor,
     grad: CubeTensor,
-    layout: &PackedLayout,
+    ray_start: &[usize],
 ) -> (CubeTensor, CubeTensor) {
     let (sigma, rgb) = (into_contiguous(sigma), into_contiguous(rgb));
-    let (background, grad) = (into_contiguous(background), into_contiguous(grad));
+    let (background, grad, t_delta) = (into_contiguous(background), into_contiguous(grad), into_contiguous(t_delta));
     let client = grad.client.clone();
-    let (rays, samples) = (layout.rays(), layout.samples());
+    let rays = ray_start.len().saturating_sub(1);
+    let samples = ray_start.last().copied().unwrap_or(0);
     let device = grad.device.clone();
     let d_sigma = zeros_client(client.clone(), device.clone(), Shape::new([samples]), DType::F32);
     let d_rgb = zeros_client(client.clone(), device, Shape::new([samples, 3]), DType::F32);
     if rays == 0 || samples == 0 {
         return (d_sigma, d_rgb);
     }
-    let l = layout_buffers(&grad, layout);
+    let ray_start = starts(&grad, ray_start);
     let (cube_count, cube_dim) = launch_dims(&client, rays);
     backward_kernel::launch(
         &client,
@@ -207,9 +203,8 @@ pub fn backward(
         buffer(&rgb),
         buffer(&background),
         buffer(&grad),
-        buffer(&l.ray_start),
-        buffer(&l.t),
-        buffer(&l.delta),
+        buffer(&ray_start),
+        buffer(&t_delta),
         buffer(&d_sigma),
         buffer(&d_rgb),
     );

@@ -14,6 +14,6 @@ pub use contraction::SceneContraction;
 pub use field::{NgpField, NgpFieldConfig};
 pub use model::{NgpModel, NgpModelConfig, NgpOutput};
 pub use occupancy_grid::{GridQuery, OccupancyGrid};
-pub use ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
+pub use ray_marcher::{BoundedRay, MarchOptions, PackedSamples, march, peek_jitters, transmittance_mask};
 pub use sizing::{NgpSizing, box_pixels};
 pub use usage::NgpUsage;

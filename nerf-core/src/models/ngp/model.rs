@@ -3,15 +3,23 @@
 //! pass), evaluate the hash-grid field on the samples that are left, composite them. Its
 //! sizes follow the scene (`sizing.rs`); it owns its training hooks (the occupancy grid
 //! updates) and the state checkpoints keep beside its weights.
+//!
+//! Marching runs on the host (`ray_marcher.rs`) or on the device (`kernels/ray_march.rs`: a
+//! count pass, a fill pass, early termination's counts), as `model.ngp.marcher` says; the two
+//! keep the same samples, so the rest of the forward pass is the same either way.
 
 use burn::prelude::*;
 use nerf_data::{Aabb, RayBatchCpu, Rng};
 use serde::{Deserialize, Serialize};
 
 use crate::config::RunConfig;
-use crate::config::ngp::Contraction;
+use crate::config::ngp::{Contraction, Marcher};
+use crate::encoding::HashPoints;
 use crate::encoding::spherical_harmonics_rows;
-use crate::kernels::{Kernels, PackedLayout, packed_composite};
+use crate::kernels::{
+    Kernels, MarchGrid, PackedLayout, cube, packed_composite, packed_composite_on, ray_march_count, ray_march_fill,
+    ray_transmittance_count, rays_tensor, starts_within_budget,
+};
 use crate::models::forward_options::ForwardOptions;
 use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
@@ -20,7 +28,7 @@ use crate::models::nerfw::transient_render::TransientRender;
 use crate::models::ngp::contraction::SceneContraction;
 use crate::models::ngp::field::{NgpField, NgpFieldConfig};
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
-use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, transmittance_mask};
+use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, peek_jitters, transmittance_mask};
 use crate::models::ngp::sizing::NgpSizing;
 use crate::render::packed::render_packed;
 use crate::render::volume::RenderOutput;
@@ -47,6 +55,9 @@ pub struct NgpModelConfig {
     /// Unbounded scenes: the box is contracted space (checkpoints written before it lack it).
     #[serde(default)]
     pub contraction: Contraction,
+    /// Where rays are marched (checkpoints written before it lack it: `auto`).
+    #[serde(default)]
+    pub marcher: Marcher,
     /// What the `"auto"` sizing saw and chose (`from_run` fills it; checkpoints written
     /// before it was stored lack it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -182,6 +193,103 @@ impl NgpModel {
         march(rays, &self.grid.aabb, Some(&self.grid), options, rng)
     }
 
+    /// Whether [`forward`](Self::forward) marches on the device (`model.ngp.marcher`): with the
+    /// fused kernels, in a bounded scene without a transient field, when the marcher is
+    /// `"device"`, or `"auto"` on a `Cube` device (wgpu, CUDA).
+    pub fn marches_on_device(&self) -> bool {
+        let encoding = &self.field.position_encoding;
+        let eligible =
+            encoding.kernels() == Kernels::Fused && self.contraction().is_none() && self.field.transient.is_none();
+        eligible
+            && match self.config.marcher {
+                Marcher::Host => false,
+                Marcher::Device => true,
+                Marcher::Auto => cube::is_cube(&encoding.table.device()),
+            }
+    }
+
+    /// Densities of positions `[n, 3]` already on the device, without gradients, in calls of
+    /// at most [`render_sample_budget`](Self::render_sample_budget) points.
+    fn density_on_device(&self, positions: &Tensor<2>) -> Tensor<1> {
+        let field = self.field.valid();
+        let n = positions.dims()[0];
+        let chunk = self.render_sample_budget().max(1);
+        let parts: Vec<Tensor<1>> = (0..n)
+            .step_by(chunk)
+            .map(|start| {
+                let count = chunk.min(n - start);
+                let p = positions.clone().narrow(0, start, count);
+                field.density(&HashPoints::Positions { count, positions: Box::new(p) }).0
+            })
+            .collect();
+        Tensor::cat(parts, 0)
+    }
+
+    /// [`forward`](Self::forward) with the device marcher (`kernels/ray_march.rs`): the rays go
+    /// up, the samples are made, culled and composited on the device; what comes back are the
+    /// rays' sample counts (after marching, and after early termination when it runs).
+    fn forward_device(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
+        let device = self.field.position_encoding.table.device();
+        let inner = device.clone().inner();
+        // The host marcher's draws: one per ray marched (taken from `rng` once the budget has
+        // said how many rays that is).
+        let jitter = peek_jitters(rays.len(), rng.as_deref());
+        let grid = MarchGrid::new(&self.grid, self.config.step, self.config.max_samples);
+        let ray_tensor = rays_tensor(&rays.origins, &rays.directions, &rays.near, &rays.far, &jitter, &inner);
+        let counts = ray_march_count(ray_tensor.clone(), &grid);
+        let starts = starts_within_budget(&counts, options.sample_budget);
+        let n_rays = starts.len() - 1;
+        assert!(n_rays < 1 << 24, "{n_rays} rays in one call: the device marcher's ray index is an f32");
+        if let Some(g) = rng {
+            (0..n_rays).for_each(|_| {
+                g.uniform();
+            });
+        }
+        let mut samples = ray_march_fill(ray_tensor.clone(), &grid, starts);
+        let marched = samples.len();
+        if options.early_stop && self.config.early_stop > 0.0 && !samples.is_empty() {
+            let sigma = self.density_on_device(&samples.positions);
+            let kept =
+                ray_transmittance_count(sigma, samples.t_delta.clone(), &samples.ray_start, self.config.early_stop);
+            let starts = starts_within_budget(&kept, 0);
+            if starts[n_rays] < marched {
+                samples = ray_march_fill(ray_tensor, &grid, starts);
+            }
+        }
+        let background =
+            Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
+        let count = samples.len();
+        if samples.is_empty() {
+            let render = render_packed(
+                Tensor::zeros([1], &device),
+                Tensor::zeros([1, 3], &device),
+                &samples.ray_start,
+                &[],
+                &[],
+                background,
+            );
+            return NgpOutput { render, rays: n_rays, marched, samples: 0, transient: None };
+        }
+        // Each ray's view encoding, gathered per sample on the device.
+        let sh_rays = spherical_harmonics_rows(&rays.directions[..n_rays * 3]);
+        let sh_rays = Tensor::<2>::from_data(TensorData::new(sh_rays, [n_rays, 16]), &device);
+        let sh = sh_rays.select(0, samples.ray.clone().int());
+        let images: Vec<i32> = match options.appearance {
+            Appearance::PerImage | Appearance::PerImageStatic => (0..n_rays)
+                .flat_map(|r| {
+                    let k = samples.ray_start[r + 1] - samples.ray_start[r];
+                    std::iter::repeat_n(rays.image[r] as i32, k)
+                })
+                .collect(),
+            _ => Vec::new(),
+        };
+        let points = HashPoints::Positions { count, positions: Box::new(samples.positions) };
+        let (out, _) = self.field.forward_nerfw(&points, sh, &options.appearance, &images);
+        let r = packed_composite_on(out.sigma, out.rgb, background, samples.t_delta, &samples.ray_start);
+        let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
+        NgpOutput { render, rays: n_rays, marched, samples: count, transient: None }
+    }
+
     /// The training hook before step `step`: an occupancy grid update every
     /// `grid_update_every` steps (drawing from `rng`), and the step's forward options. Early
     /// termination costs a gradient-free density pass: it runs while it pays (it culled ≥ 20 %
@@ -236,6 +344,9 @@ impl NgpModel {
     /// images). Without `rng` (a render, not a training step) a NeRF-W render also composites
     /// each field alone.
     pub fn forward(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
+        if self.marches_on_device() {
+            return self.forward_device(rays, options, rng);
+        }
         let device = self.field.position_encoding.table.device();
         let rendering = rng.is_none();
         let (early_stop, appearance) = (options.early_stop, &options.appearance);

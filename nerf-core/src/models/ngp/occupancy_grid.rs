@@ -30,6 +30,21 @@ pub struct OccupancyGrid {
     pub updates: usize,
 }
 
+/// The cell of a `resolution³` grid over `aabb` holding `p` (`i + G(j + G k)`), or `None`
+/// outside the box.
+pub fn cell_index(aabb: &Aabb, resolution: usize, p: [f32; 3]) -> Option<usize> {
+    let g = resolution;
+    let mut idx = [0usize; 3];
+    for a in 0..3 {
+        let u = (p[a] - aabb.min[a]) / (aabb.max[a] - aabb.min[a]);
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        idx[a] = ((u * g as f32) as usize).min(g - 1);
+    }
+    Some(idx[0] + g * (idx[1] + g * idx[2]))
+}
+
 /// The cells an update evaluates and one point in each.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GridQuery {
@@ -65,21 +80,22 @@ impl OccupancyGrid {
 
     /// The cell holding `p`, or `None` outside the box.
     pub fn cell_of(&self, p: [f32; 3]) -> Option<usize> {
-        let g = self.resolution;
-        let mut idx = [0usize; 3];
-        for a in 0..3 {
-            let u = (p[a] - self.aabb.min[a]) / (self.aabb.max[a] - self.aabb.min[a]);
-            if !(0.0..=1.0).contains(&u) {
-                return None;
-            }
-            idx[a] = ((u * g as f32) as usize).min(g - 1);
-        }
-        Some(idx[0] + g * (idx[1] + g * idx[2]))
+        cell_index(&self.aabb, self.resolution, p)
     }
 
     /// Whether `p` lies in an occupied cell (false outside the box).
     pub fn is_occupied(&self, p: [f32; 3]) -> bool {
         self.cell_of(p).is_some_and(|c| self.occupied[c])
+    }
+
+    /// `occupied` as bits, 32 cells a word: cell `c` is bit `c % 32` of word `c / 32` (what the
+    /// device marcher reads: 4 KiB for a 32³ grid, 256 KiB for 128³).
+    pub fn occupied_bits(&self) -> Vec<u32> {
+        let mut bits = vec![0u32; self.cells().div_ceil(32)];
+        for (c, _) in self.occupied.iter().enumerate().filter(|(_, o)| **o) {
+            bits[c / 32] |= 1 << (c % 32);
+        }
+        bits
     }
 
     /// The lower corner of cell `c`.

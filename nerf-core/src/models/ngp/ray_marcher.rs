@@ -17,6 +17,7 @@
 //! allowed (they render as background).
 
 use nerf_data::{Aabb, RayBatchCpu};
+use rayon::prelude::*;
 
 use crate::models::ngp::contraction::SceneContraction;
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
@@ -108,48 +109,158 @@ pub fn box_interval(o: [f32; 3], u: [f32; 3], aabb: &Aabb) -> Option<(f32, f32)>
     (lo <= hi).then_some((lo, hi))
 }
 
+/// Rays per task of [`march`]'s threads.
+const RAYS_PER_TASK: usize = 16;
+
 /// Marches `rays` through `aabb`, skipping cells `grid` marks empty (see the module doc).
+///
+/// Rays are marched on rayon's threads, in blocks: without a sample budget one block of every
+/// ray; with one, blocks about as large as the budget still needs at the samples per ray seen
+/// so far, so that little is marched past the ray that crosses it. Each task packs its rays
+/// alone and the tasks are appended in ray order: the result (and what is drawn from `rng`,
+/// one jitter per ray marched) is the one a single thread marching ray after ray gives.
 pub fn march(
     rays: &RayBatchCpu,
     aabb: &Aabb,
     grid: Option<&OccupancyGrid>,
     options: MarchOptions,
-    mut rng: Option<&mut Rng>,
+    rng: Option<&mut Rng>,
 ) -> PackedSamples {
+    let n = rays.len();
+    let jitter = peek_jitters(n, rng.as_deref());
+    let budget = options.sample_budget;
+    let full = |out: &PackedSamples| budget > 0 && out.len() >= budget;
     let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
-    let step = options.step.max(1e-6);
-    for r in 0..rays.len() {
-        if options.sample_budget > 0 && out.len() >= options.sample_budget {
-            break;
-        }
-        let o = [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]];
-        let d = [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]];
-        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
-        let u = d.map(|v| v / norm);
-        let jitter = rng.as_deref_mut().map_or(0.0, |g| g.uniform() as f32);
-        if let Some(c) = &options.contraction {
-            march_contracted(&mut out, r, o, u, rays.near[r] * norm, norm, jitter, c, grid, options);
-        } else if let Some((b0, b1)) = box_interval(o, u, aabb) {
-            let s0 = b0.max(rays.near[r] * norm);
-            let s1 = b1.min(rays.far[r] * norm);
-            let mut kept = 0;
-            let mut s = s0 + jitter * step;
-            while s < s1 && kept < options.max_samples {
-                let mid = (s + 0.5 * step).min(s1);
-                let p = [o[0] + mid * u[0], o[1] + mid * u[1], o[2] + mid * u[2]];
-                if grid.is_none_or(|g| g.is_occupied(p)) {
-                    out.positions.extend_from_slice(&p);
-                    out.t.push(mid / norm);
-                    out.delta.push(step.min(s1 - s));
-                    out.ray.push(r);
-                    kept += 1;
+    let mut next = 0;
+    while next < n && !full(&out) {
+        let block = if budget == 0 {
+            n - next
+        } else if out.is_empty() {
+            4 * RAYS_PER_TASK * rayon::current_num_threads()
+        } else {
+            let per_ray = out.len() as f64 / out.rays() as f64;
+            ((budget - out.len()) as f64 / per_ray * 1.1).ceil() as usize + RAYS_PER_TASK
+        };
+        let end = next + block.max(RAYS_PER_TASK).min(n - next);
+        let firsts: Vec<usize> = (next..end).step_by(RAYS_PER_TASK).collect();
+        let parts: Vec<PackedSamples> = firsts
+            .into_par_iter()
+            .map(|first| {
+                let mut part = PackedSamples { ray_start: vec![0], ..Default::default() };
+                for r in first..(first + RAYS_PER_TASK).min(end) {
+                    march_ray(&mut part, rays, r, jitter[r], aabb, grid, options);
+                    part.ray_start.push(part.len());
                 }
-                s += step;
+                part
+            })
+            .collect();
+        for part in &parts {
+            for k in 0..part.rays() {
+                if full(&out) {
+                    break;
+                }
+                let (a, b) = (part.ray_start[k], part.ray_start[k + 1]);
+                out.positions.extend_from_slice(&part.positions[a * 3..b * 3]);
+                out.t.extend_from_slice(&part.t[a..b]);
+                out.delta.extend_from_slice(&part.delta[a..b]);
+                out.ray.extend_from_slice(&part.ray[a..b]);
+                out.ray_start.push(out.len());
             }
         }
-        out.ray_start.push(out.len());
+        next = end;
+    }
+    if let Some(g) = rng {
+        for _ in 0..out.rays() {
+            g.uniform();
+        }
     }
     out
+}
+
+/// Ray `r` of `rays` (first step at `jitter` of a step), its kept samples pushed onto `out`.
+fn march_ray(
+    out: &mut PackedSamples,
+    rays: &RayBatchCpu,
+    r: usize,
+    jitter: f32,
+    aabb: &Aabb,
+    grid: Option<&OccupancyGrid>,
+    options: MarchOptions,
+) {
+    let o = [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]];
+    let d = [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]];
+    if let Some(c) = &options.contraction {
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
+        let u = d.map(|v| v / norm);
+        march_contracted(out, r, o, u, rays.near[r] * norm, norm, jitter, c, grid, options);
+    } else {
+        let ray = BoundedRay { origin: o, direction: d, near: rays.near[r], far: rays.far[r], jitter };
+        let occupied = |p: [f32; 3]| grid.is_none_or(|g| g.is_occupied(p));
+        ray.walk(aabb, options.step.max(1e-6), options.max_samples, occupied, |p, t, delta| {
+            out.positions.extend_from_slice(&p);
+            out.t.push(t);
+            out.delta.push(delta);
+            out.ray.push(r);
+        });
+    }
+}
+
+/// The jitters a marcher draws from `rng` for `rays` rays, one uniform per ray in ray order,
+/// without drawing them (from a copy of `rng`: a marcher draws only for the rays it marches,
+/// which a sample budget may cut short, and takes them afterwards); all 0 without `rng`.
+pub fn peek_jitters(rays: usize, rng: Option<&Rng>) -> Vec<f32> {
+    match rng {
+        Some(g) => {
+            let mut g = g.clone();
+            (0..rays).map(|_| g.uniform() as f32).collect()
+        }
+        None => vec![0.0; rays],
+    }
+}
+
+/// One ray of a bounded scene, as [`march`] walks it (the device marcher of
+/// `kernels/ray_march.rs` walks the same steps).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoundedRay {
+    pub origin: [f32; 3],
+    /// Not necessarily unit: `t` is the parameter of `origin + t·direction`.
+    pub direction: [f32; 3],
+    pub near: f32,
+    pub far: f32,
+    /// The first step's offset as a fraction of `step` (0 at evaluation).
+    pub jitter: f32,
+}
+
+impl BoundedRay {
+    /// Walks the ray through `aabb` in steps of `step` (already at least 1e-6), handing each
+    /// kept sample (position, `t`, `δ`) to `emit`, at most `cap`; returns how many it kept.
+    pub fn walk(
+        &self,
+        aabb: &Aabb,
+        step: f32,
+        cap: usize,
+        occupied: impl Fn([f32; 3]) -> bool,
+        mut emit: impl FnMut([f32; 3], f32, f32),
+    ) -> usize {
+        let (o, d) = (self.origin, self.direction);
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
+        let u = d.map(|v| v / norm);
+        let Some((b0, b1)) = box_interval(o, u, aabb) else { return 0 };
+        let s0 = b0.max(self.near * norm);
+        let s1 = b1.min(self.far * norm);
+        let mut kept = 0;
+        let mut s = s0 + self.jitter * step;
+        while s < s1 && kept < cap {
+            let mid = (s + 0.5 * step).min(s1);
+            let p = [o[0] + mid * u[0], o[1] + mid * u[1], o[2] + mid * u[2]];
+            if occupied(p) {
+                emit(p, mid / norm, step.min(s1 - s));
+                kept += 1;
+            }
+            s += step;
+        }
+        kept
+    }
 }
 
 /// One ray of [`march`] in contracted space, from world distance `s0` along unit direction `u`.
@@ -199,16 +310,27 @@ pub fn transmittance_mask(samples: &PackedSamples, sigma: &[f32], epsilon: f32) 
         return keep;
     }
     for r in 0..samples.rays() {
-        let mut optical = 0.0f32;
-        for i in samples.ray_start[r]..samples.ray_start[r + 1] {
-            if (-optical).exp() < epsilon {
-                keep[i] = false;
-                continue;
-            }
-            optical += sigma[i].max(0.0) * samples.delta[i];
-        }
+        let (start, end) = (samples.ray_start[r], samples.ray_start[r + 1]);
+        let kept = kept_before_opaque((start..end).map(|i| (sigma[i], samples.delta[i])), epsilon);
+        keep[start + kept..end].iter_mut().for_each(|k| *k = false);
     }
     keep
+}
+
+/// How many of one ray's samples (density and length `(σ, δ)`, in order) early termination
+/// keeps: those before the first whose transmittance before it is below `epsilon`. What it
+/// drops is always a suffix of the ray (optical depth only grows).
+pub fn kept_before_opaque(samples: impl Iterator<Item = (f32, f32)>, epsilon: f32) -> usize {
+    let mut optical = 0.0f32;
+    let mut kept = 0;
+    for (sigma, delta) in samples {
+        if (-optical).exp() < epsilon {
+            break;
+        }
+        optical += sigma.max(0.0) * delta;
+        kept += 1;
+    }
+    kept
 }
 
 #[cfg(test)]
@@ -316,6 +438,71 @@ mod tests {
         );
         assert_eq!(p.rays(), 3, "rays stop once 20 samples are packed");
         assert_eq!(p.max_per_ray(), 7);
+    }
+
+    #[test]
+    fn the_threaded_march_is_the_one_ray_after_ray_march() {
+        // The oracle: one thread, ray after ray, each jitter drawn as its ray is marched.
+        fn sequential(rays: &RayBatchCpu, grid: &OccupancyGrid, options: MarchOptions, rng: &mut Rng) -> PackedSamples {
+            let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
+            for r in 0..rays.len() {
+                if options.sample_budget > 0 && out.len() >= options.sample_budget {
+                    break;
+                }
+                let jitter = rng.uniform() as f32;
+                let ray = BoundedRay {
+                    origin: [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]],
+                    direction: [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]],
+                    near: rays.near[r],
+                    far: rays.far[r],
+                    jitter,
+                };
+                ray.walk(
+                    &grid.aabb,
+                    options.step,
+                    options.max_samples,
+                    |p| grid.is_occupied(p),
+                    |p, t, d| {
+                        out.positions.extend_from_slice(&p);
+                        out.t.push(t);
+                        out.delta.push(d);
+                        out.ray.push(r);
+                    },
+                );
+                out.ray_start.push(out.len());
+            }
+            out
+        }
+        let aabb = Aabb::cube(1.0);
+        let mut grid = OccupancyGrid::new(8, aabb, 0.5, 0.9);
+        let mut rng = Rng::new(4, 4);
+        for o in grid.occupied.iter_mut() {
+            *o = rng.uniform() < 0.5;
+        }
+        let mut rays = RayBatchCpu::default();
+        for i in 0..3000 {
+            // Rays of very different lengths (some miss), so blocks mis-guess how many rays the
+            // budget still needs.
+            let o = [rng.uniform_in(-0.5, 0.5) as f32, rng.uniform_in(-0.5, 0.5) as f32, 3.0];
+            let spread = if i % 3 == 0 { 2.0 } else { 0.3 };
+            rays.origins.extend_from_slice(&o);
+            rays.directions.extend_from_slice(&[
+                rng.uniform_in(-spread, spread) as f32,
+                rng.uniform_in(-spread, spread) as f32,
+                -1.0,
+            ]);
+            rays.near.push(0.5);
+            rays.far.push(if i % 4 == 0 { 2.5 } else { 6.0 });
+        }
+        for budget in [0, 1, 700, 5_000, 40_000, 10_000_000] {
+            let options = MarchOptions { step: 0.02, max_samples: 90, sample_budget: budget, contraction: None };
+            let (mut a, mut b) = (Rng::new(8, 1), Rng::new(8, 1));
+            let threaded = march(&rays, &aabb, Some(&grid), options, Some(&mut a));
+            let want = sequential(&rays, &grid, options, &mut b);
+            assert!(want.rays() > 0 && (budget == 0 || budget > want.len() || want.rays() < rays.len()));
+            assert_eq!(threaded, want, "budget {budget}");
+            assert_eq!(a, b, "budget {budget}: one jitter drawn per ray marched");
+        }
     }
 
     #[test]

@@ -132,6 +132,7 @@ impl NgpModelConfig {
             max_samples: n.max_samples,
             early_stop: n.early_stop,
             contraction: n.contraction,
+            marcher: n.marcher,
             sizing: Some(NgpSizing {
                 box_pixels: pixels,
                 levels,
