@@ -12,10 +12,11 @@
 #             machine without ../shared needs a copy of it in an ignored folder
 #   BUDGET    training budget in seconds [120]
 #   KERNELS   model.ngp.kernels, "fused" or "tensor" [fused]
+#   MARCHER   model.ngp.marcher, "auto" (the device marcher on wgpu), "host" or "device" [auto]
 #   VAL       val images scored at the end, evenly spaced through the split [20]
 #   PROFILE   cargo profile [gpu: the GPU stack fully optimised]; FEATURES [gpu: Burn's
-#             autotuning]. PROFILE=release FEATURES= reuses a CPU build (a smoke test
-#             through lavapipe).
+#             autotuning and kernel fusion; `fusion` for fusion alone]. PROFILE=release
+#             FEATURES= reuses a CPU build (a smoke test through lavapipe).
 #   OUT       run directory [runs/gpu-lego400]; replaced if it exists
 #
 # CUDA: Burn's `cuda` feature downloads a prebuilt LLVM when it builds, which a machine
@@ -26,6 +27,7 @@ cd "$(dirname "$0")/.."
 DATA="${DATA:-../shared/data/nerf_synthetic/lego_400}"
 BUDGET="${BUDGET:-120}"
 KERNELS="${KERNELS:-fused}"
+MARCHER="${MARCHER:-auto}"
 VAL="${VAL:-20}"
 PROFILE="${PROFILE:-gpu}"
 FEATURES="${FEATURES-gpu}"
@@ -48,10 +50,10 @@ echo "   built in $(( $(date +%s) - start )) s"
 command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 
 rm -rf "$OUT"
-echo "== fit $DATA, $BUDGET s, kernels $KERNELS, wgpu"
+echo "== fit $DATA, $BUDGET s, kernels $KERNELS, marcher $MARCHER, wgpu"
 "$cli" fit --config configs/lego-ngp.toml --out "$OUT" --quiet \
   --set "data.path=\"$DATA\"" --set 'backend="wgpu"' --set "train.max_seconds=$BUDGET" \
-  --set "model.ngp.kernels=\"$KERNELS\"" --set eval.every=0 --set "eval.val_images=$VAL"
+  --set "model.ngp.kernels=\"$KERNELS\"" --set "model.ngp.marcher=\"$MARCHER\"" --set eval.every=0 --set "eval.val_images=$VAL"
 python3 - "$OUT" <<'PY'
 import json, sys
 s = json.load(open(f"{sys.argv[1]}/summary.json"))

@@ -13,6 +13,7 @@ use nerf_core::kernels::{
     MarchGrid, ray_march_count, ray_march_fill, ray_transmittance_count, rays_tensor, starts_within_budget,
 };
 use nerf_core::models::ForwardOptions;
+use nerf_core::models::nerfw::Appearance;
 use nerf_core::models::ngp::{MarchOptions, NgpModelConfig, OccupancyGrid, PackedSamples, march, transmittance_mask};
 use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::{Aabb, RayBatchCpu, Rng};
@@ -208,7 +209,18 @@ fn early_termination_counts_agree_with_the_host_mask_on_wgpu() {
 /// grid culls), on a training batch (jittered, early termination on): colours, the table
 /// gradient, and the sample counts.
 fn model_probe(backend: Backend, marcher: &str) -> (Vec<f32>, Vec<f32>, usize, usize) {
-    let sets = [format!("model.ngp.marcher=\"{marcher}\""), "model.ngp.early_stop=0.3".to_string()];
+    model_probe_with(backend, marcher, &[], Appearance::Mean)
+}
+
+/// [`model_probe`] with `extra` settings and `appearance`, on the rays of training image 1.
+fn model_probe_with(
+    backend: Backend,
+    marcher: &str,
+    extra: &[&str],
+    appearance: Appearance,
+) -> (Vec<f32>, Vec<f32>, usize, usize) {
+    let mut sets = vec![format!("model.ngp.marcher=\"{marcher}\""), "model.ngp.early_stop=0.3".to_string()];
+    sets.extend(extra.iter().map(|s| s.to_string()));
     let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
     let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
     let device = nerf_cli::backend::device(backend).autodiff();
@@ -219,8 +231,8 @@ fn model_probe(backend: Backend, marcher: &str) -> (Vec<f32>, Vec<f32>, usize, u
     for _ in 0..3 {
         model.update_occupancy(&mut rng, 1, 0.5);
     }
-    let rays = train.image_rays(0, 300, 400);
-    let options = ForwardOptions { sample_budget: 0, early_stop: true, ..ForwardOptions::default() };
+    let rays = train.image_rays(1, 300, 400);
+    let options = ForwardOptions { sample_budget: 0, early_stop: true, appearance };
     let out = model.forward(&rays, &options, Some(&mut Rng::new(6, 0)));
     let target = Tensor::<2>::from_data(TensorData::new(rays.colors.clone(), [rays.len(), 3]), &device);
     let grads = (out.render.rgb.clone() - target).powf_scalar(2.0).mean().backward();
@@ -251,6 +263,13 @@ fn the_ngp_model_renders_and_trains_alike_with_either_marcher_on_the_cpu_backend
     let host = model_probe(Backend::Flex, "host");
     assert_models_agree("flex, device vs host", model_probe(Backend::Flex, "device"), host.clone(), 0.0, 0.0);
     assert_models_agree("ndarray device vs flex host", model_probe(Backend::Ndarray, "device"), host, 1e-5, 1e-4);
+    // NeRF-A: each sample reads its ray's image latent (image 1 here), with either marcher.
+    let a = ["model.nerfw.appearance_dim=4"];
+    let host = model_probe_with(Backend::Flex, "host", &a, Appearance::PerImage);
+    let device = model_probe_with(Backend::Flex, "device", &a, Appearance::PerImage);
+    let mean = model_probe_with(Backend::Flex, "device", &a, Appearance::Mean);
+    assert!(max_abs_diff(&mean.0, &host.0) > 1e-4, "the image's latent changes the colours");
+    assert_models_agree("flex NeRF-A, device vs host", device, host, 0.0, 0.0);
 }
 
 #[test]

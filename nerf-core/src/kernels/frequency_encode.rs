@@ -62,12 +62,14 @@ impl FrequencyLayout {
 }
 
 /// The fused positional encoding as a backend extension.
-#[backend_extension(Flex, NdArray, Cube, Autodiff)]
+#[backend_extension(Flex, NdArray, Cube, Autodiff, Fusion: cfg(feature = "fusion"))]
 pub trait FrequencyEncodeOps: Backend {
     /// `x` `[N, d]` → `[N, layout.width(d)]`.
+    #[fusion(dtype = x, shape = Shape::new([x[0], layout.width(x[1])]))]
     fn frequency_encode(x: FloatTensor<Self>, layout: FrequencyLayout) -> FloatTensor<Self>;
 
     /// `∂L/∂x` `[N, d]` from the output's gradient `grad` `[N, layout.width(d)]`.
+    #[fusion(dtype = x, shape = x)]
     fn frequency_encode_backward(
         x: FloatTensor<Self>,
         grad: FloatTensor<Self>,
@@ -227,7 +229,7 @@ impl FrequencyEncodeOps for burn::backend::NdArray {
 }
 
 /// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
-impl FrequencyEncodeOps for burn::backend::Cube {
+impl FrequencyEncodeOps for burn_cubecl::CubeBackend {
     fn frequency_encode(x: FloatTensor<Self>, layout: FrequencyLayout) -> FloatTensor<Self> {
         if all_f32(&[&x]) { cube::frequency_encode::forward(x, layout) } else { encode_on::<Self>(x, layout) }
     }

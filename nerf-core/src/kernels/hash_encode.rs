@@ -46,15 +46,17 @@ use crate::kernels::host::{dims2, flex_f32, read_f32, write_f32};
 const POINTS_PER_TASK: usize = 1024;
 
 /// The fused hash encoding as a backend extension.
-#[backend_extension(Flex, NdArray, Cube, Autodiff)]
+#[backend_extension(Flex, NdArray, Cube, Autodiff, Fusion: cfg(feature = "fusion"))]
 pub trait HashEncodeOps: Backend {
     /// Features `[N, L·F]` of `positions` `[N, 3]` (world units, the geometry's box) from
     /// `table` `[rows, F]`.
+    #[fusion(dtype = table, shape = Shape::new([positions[0], geometry.levels.len() * geometry.features]))]
     fn hash_encode(table: FloatTensor<Self>, positions: FloatTensor<Self>, geometry: HashGeometry)
     -> FloatTensor<Self>;
 
     /// The table's gradient `[rows, F]` from the features' gradient `grad` `[N, L·F]`; `mode`
     /// says how a GPU kernel adds (the CPU implementations need no atomics).
+    #[fusion(dtype = grad, shape = Shape::new([geometry.table_rows(), geometry.features]))]
     fn hash_encode_backward(
         positions: FloatTensor<Self>,
         grad: FloatTensor<Self>,
@@ -292,7 +294,7 @@ impl HashEncodeOps for burn::backend::NdArray {
 }
 
 /// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
-impl HashEncodeOps for burn::backend::Cube {
+impl HashEncodeOps for burn_cubecl::CubeBackend {
     fn hash_encode(
         table: FloatTensor<Self>,
         positions: FloatTensor<Self>,

@@ -69,10 +69,11 @@ impl PackedLayout {
 }
 
 /// The fused packed composite as a backend extension.
-#[backend_extension(Flex, NdArray, Cube, Autodiff)]
+#[backend_extension(Flex, NdArray, Cube, Autodiff, Fusion: cfg(feature = "fusion"))]
 pub trait PackedCompositeOps: Backend {
     /// `sigma` `[S]`, `rgb` `[S, 3]`, `background` `[R, 3]`, `t_delta` `[S, 2]` and the rays'
     /// `R + 1` starts → `[R, 5]`: colour, depth, opacity.
+    #[fusion(dtype = sigma, shape = Shape::new([ray_start.len().saturating_sub(1), 5]))]
     fn packed_composite(
         sigma: FloatTensor<Self>,
         rgb: FloatTensor<Self>,
@@ -82,6 +83,7 @@ pub trait PackedCompositeOps: Backend {
     ) -> FloatTensor<Self>;
 
     /// The gradients of `sigma` `[S]` and `rgb` `[S, 3]` from the output's, `grad` `[R, 5]`.
+    #[fusion(meta = |sigma, rgb, _background, _t_delta, _grad, _ray_start| (sigma.clone(), rgb.clone()))]
     fn packed_composite_backward(
         sigma: FloatTensor<Self>,
         rgb: FloatTensor<Self>,
@@ -341,7 +343,7 @@ impl PackedCompositeOps for burn::backend::NdArray {
 }
 
 /// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
-impl PackedCompositeOps for burn::backend::Cube {
+impl PackedCompositeOps for burn_cubecl::CubeBackend {
     fn packed_composite(
         sigma: FloatTensor<Self>,
         rgb: FloatTensor<Self>,

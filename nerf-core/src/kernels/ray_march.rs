@@ -85,14 +85,16 @@ impl MarchGrid {
 }
 
 /// Marching as a backend extension (see the module doc).
-#[backend_extension(Flex, NdArray, Cube)]
+#[backend_extension(Flex, NdArray, Cube, Fusion: cfg(feature = "fusion"))]
 pub trait RayMarchOps: Backend {
     /// `rays` `[R, 9]` → `[R]`: the samples each ray keeps (as `f32`: exact below 2²⁴).
+    #[fusion(dtype = rays, shape = Shape::new([rays[0]]))]
     fn ray_march_count(rays: FloatTensor<Self>, grid: MarchGrid) -> FloatTensor<Self>;
 
     /// The first `ray_start.len() − 1` rays of `rays` `[R, 9]`, each writing its first
     /// `ray_start[r+1] − ray_start[r]` kept samples → positions `[S, 3]`, `t` and `δ` `[S, 2]`,
     /// ray `[S]` (as `f32`).
+    #[fusion(meta = fill_meta)]
     fn ray_march_fill(
         rays: FloatTensor<Self>,
         grid: MarchGrid,
@@ -101,12 +103,35 @@ pub trait RayMarchOps: Backend {
 
     /// `sigma` `[S]` and `t_delta` `[S, 2]` of packed samples → `[R]`: how many of each ray's
     /// samples early termination keeps ([`kept_before_opaque`]).
+    #[fusion(dtype = sigma, shape = Shape::new([ray_start.len().saturating_sub(1)]))]
     fn ray_transmittance_count(
         sigma: FloatTensor<Self>,
         t_delta: FloatTensor<Self>,
         ray_start: Vec<usize>,
         epsilon: f32,
     ) -> FloatTensor<Self>;
+}
+
+/// Under Burn's fusion, [`RayMarchOps::ray_march_fill`]'s outputs as the stream records them
+/// before the kernel runs: their sizes follow from `ray_start` alone.
+#[cfg(feature = "fusion")]
+#[allow(clippy::ptr_arg)] // the macro hands ordinary arguments over borrowed as they are declared
+fn fill_meta(
+    rays: &burn::backend::fusion::custom::TensorSpec,
+    _grid: &MarchGrid,
+    ray_start: &Vec<usize>,
+) -> (
+    burn::backend::fusion::custom::TensorSpec,
+    burn::backend::fusion::custom::TensorSpec,
+    burn::backend::fusion::custom::TensorSpec,
+) {
+    use burn::backend::fusion::custom::TensorSpec;
+    let s = ray_start.last().copied().unwrap_or(0);
+    (
+        TensorSpec::new(Shape::new([s, 3]), rays.dtype),
+        TensorSpec::new(Shape::new([s, 2]), rays.dtype),
+        TensorSpec::new(Shape::new([s]), rays.dtype),
+    )
 }
 
 /// Samples made on the device: [`ray_march_fill`]'s outputs and the layout they follow.
@@ -301,54 +326,39 @@ fn transmittance_on<B: Backend>(
     tensor_on::<B>(counts, vec![r], &device)
 }
 
-impl RayMarchOps for burn::backend::Flex {
-    fn ray_march_count(rays: FloatTensor<Self>, grid: MarchGrid) -> FloatTensor<Self> {
-        count_on::<Self>(rays, &grid)
-    }
+/// The CPU backends: the host walk on the tensors' data (Flex's and NdArray's alike: the
+/// marcher reads each ray's nine values once, so reading Flex's memory in place gains nothing).
+macro_rules! host_ray_march {
+    ($($backend:ty),+) => {$(
+        impl RayMarchOps for $backend {
+            fn ray_march_count(rays: FloatTensor<Self>, grid: MarchGrid) -> FloatTensor<Self> {
+                count_on::<Self>(rays, &grid)
+            }
 
-    fn ray_march_fill(
-        rays: FloatTensor<Self>,
-        grid: MarchGrid,
-        ray_start: Vec<usize>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        fill_on::<Self>(rays, &grid, &ray_start)
-    }
+            fn ray_march_fill(
+                rays: FloatTensor<Self>,
+                grid: MarchGrid,
+                ray_start: Vec<usize>,
+            ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
+                fill_on::<Self>(rays, &grid, &ray_start)
+            }
 
-    fn ray_transmittance_count(
-        sigma: FloatTensor<Self>,
-        t_delta: FloatTensor<Self>,
-        ray_start: Vec<usize>,
-        epsilon: f32,
-    ) -> FloatTensor<Self> {
-        transmittance_on::<Self>(sigma, t_delta, &ray_start, epsilon)
-    }
+            fn ray_transmittance_count(
+                sigma: FloatTensor<Self>,
+                t_delta: FloatTensor<Self>,
+                ray_start: Vec<usize>,
+                epsilon: f32,
+            ) -> FloatTensor<Self> {
+                transmittance_on::<Self>(sigma, t_delta, &ray_start, epsilon)
+            }
+        }
+    )+};
 }
 
-impl RayMarchOps for burn::backend::NdArray {
-    fn ray_march_count(rays: FloatTensor<Self>, grid: MarchGrid) -> FloatTensor<Self> {
-        count_on::<Self>(rays, &grid)
-    }
-
-    fn ray_march_fill(
-        rays: FloatTensor<Self>,
-        grid: MarchGrid,
-        ray_start: Vec<usize>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
-        fill_on::<Self>(rays, &grid, &ray_start)
-    }
-
-    fn ray_transmittance_count(
-        sigma: FloatTensor<Self>,
-        t_delta: FloatTensor<Self>,
-        ray_start: Vec<usize>,
-        epsilon: f32,
-    ) -> FloatTensor<Self> {
-        transmittance_on::<Self>(sigma, t_delta, &ray_start, epsilon)
-    }
-}
+host_ray_march!(burn::backend::Flex, burn::backend::NdArray);
 
 /// `Cube`: the CubeCL kernels (the host code for a dtype other than `f32`).
-impl RayMarchOps for burn::backend::Cube {
+impl RayMarchOps for burn_cubecl::CubeBackend {
     fn ray_march_count(rays: FloatTensor<Self>, grid: MarchGrid) -> FloatTensor<Self> {
         if cube::all_f32(&[&rays]) { cube::ray_march::count(rays, &grid) } else { count_on::<Self>(rays, &grid) }
     }

@@ -86,6 +86,14 @@ fn start_walk(rays: &[f32], r: usize, params: &[f32]) -> Walk {
     Walk { o0, o1, o2, u0, u1, u2, norm, s, s1, live: in0 && in1 && in2 && lo <= hi }
 }
 
+/// The step from `s`: its midpoint clamped to the exit (`t` along the unit direction) and the
+/// point there.
+#[cube]
+fn midpoint(w: &Walk, s: f32, step: f32) -> (f32, f32, f32, f32) {
+    let mid = f32::min(s + 0.5 * step, w.s1);
+    (mid, w.o0 + mid * w.u0, w.o1 + mid * w.u1, w.o2 + mid * w.u2)
+}
+
 /// One axis of a grid cell: the cell along that axis, or `res` (outside the box).
 #[cube]
 #[allow(clippy::manual_range_contains)] // a `#[cube]` function has no `RangeInclusive`
@@ -129,10 +137,7 @@ fn count_kernel(rays: &[f32], params: &[f32], bits: &[u32], sizes: &[u32], count
     if w.live {
         let mut s = w.s;
         while s < w.s1 && kept < cap {
-            let mid = f32::min(s + 0.5 * step, w.s1);
-            let p0 = w.o0 + mid * w.u0;
-            let p1 = w.o1 + mid * w.u1;
-            let p2 = w.o2 + mid * w.u2;
+            let (_, p0, p1, p2) = midpoint(&w, s, step);
             if occupied(p0, p1, p2, params, bits, res) {
                 kept += 1;
             }
@@ -168,10 +173,7 @@ fn fill_kernel(
     if w.live {
         let mut s = w.s;
         while s < w.s1 && kept < cap {
-            let mid = f32::min(s + 0.5 * step, w.s1);
-            let p0 = w.o0 + mid * w.u0;
-            let p1 = w.o1 + mid * w.u1;
-            let p2 = w.o2 + mid * w.u2;
+            let (mid, p0, p1, p2) = midpoint(&w, s, step);
             if occupied(p0, p1, p2, params, bits, res) {
                 let i = usize::cast_from(start + kept);
                 positions[i * 3] = p0;

@@ -241,9 +241,9 @@ impl NgpModel {
         let n_rays = starts.len() - 1;
         assert!(n_rays < 1 << 24, "{n_rays} rays in one call: the device marcher's ray index is an f32");
         if let Some(g) = rng {
-            (0..n_rays).for_each(|_| {
+            for _ in 0..n_rays {
                 g.uniform();
-            });
+            }
         }
         let mut samples = ray_march_fill(ray_tensor.clone(), &grid, starts);
         let marched = samples.len();
