@@ -22,6 +22,12 @@ pub fn tensor_values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().iter::<f32>().collect()
 }
 
+/// The largest `|aᵢ − bᵢ|` of two equally long slices (panics when their lengths differ).
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+}
+
 /// `../shared/data/<sub>` beside the checkout. Tests that read it are `#[ignore]`d when the
 /// crate was built without that folder (`tests/skips.rs`), so a missing path here fails.
 pub fn shared_data(test: &str, sub: &str) -> PathBuf {

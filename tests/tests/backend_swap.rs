@@ -15,7 +15,7 @@ use burn::tensor::Gradients;
 use nerf_core::config::{Backend, RunConfig, load_config};
 use nerf_core::field::{CoordinateField, CoordinateFieldConfig};
 use nerf_data::procedural_image;
-use nerf_tests::{repo_root, require_wgpu, tensor_values};
+use nerf_tests::{max_abs_diff, repo_root, require_wgpu, tensor_values};
 
 fn preset() -> RunConfig {
     load_config(&repo_root().join("configs/image-pe.toml"), &[]).expect("preset").config
@@ -71,11 +71,6 @@ fn probe(config: &RunConfig, device: &Device) -> Probe {
     let mut collector = GradCollector { grads: &grads, out: Vec::new() };
     model.visit(&mut collector);
     Probe { params: values.out, forward: tensor_values(pred), grads: collector.out }
-}
-
-fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 fn compare(a: &Probe, b: &Probe, what: &str) {

@@ -16,7 +16,7 @@ use nerf_core::kernels::{
 };
 use nerf_core::render::render_packed;
 use nerf_data::Rng;
-use nerf_tests::{require_wgpu, tensor_values};
+use nerf_tests::{max_abs_diff, require_wgpu, tensor_values};
 
 /// Four levels, the finest three hashed into 2^10 rows (collisions), init scale large enough
 /// that features are not all near zero.
@@ -64,11 +64,6 @@ fn probe(kernels: Kernels, features: usize, device: &Device, n: usize) -> (Vec<f
     let grads = (h.clone() * r).sum().backward();
     let grad = enc.table.val().grad(&grads).expect("table gradient");
     (tensor_values(h), tensor_values(grad))
-}
-
-fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 /// Fused `(outputs, gradients)` against the tensor path's: outputs within 1e-5, gradients

@@ -13,7 +13,7 @@ use nerf_core::render::render_packed;
 use nerf_data::Rng;
 use nerf_data::load_split;
 use nerf_data::{ByteImage, SceneSplit, Split};
-use nerf_tests::{repo_root, require_wgpu, tensor_values};
+use nerf_tests::{max_abs_diff, repo_root, require_wgpu, tensor_values};
 
 /// Ragged rays: 3, 0, 1 and 5 samples.
 const RAY_START: [usize; 5] = [0, 3, 3, 4, 9];
@@ -96,11 +96,6 @@ fn nerfw_probe(backend: Backend, x: &Inputs, sigma_t: &[f32]) -> NerfwProbe {
         d_sigma_t: tensor_values(st.grad(&grads).expect("σ_τ gradient")),
         d_beta: tensor_values(beta.grad(&grads).expect("β gradient")),
     }
-}
-
-fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 #[test]

@@ -10,7 +10,7 @@ use nerf_core::kernels::Kernels;
 use nerf_core::render::render_packed;
 use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::Rng;
-use nerf_tests::{repo_root, require_wgpu, tensor_values};
+use nerf_tests::{max_abs_diff, repo_root, require_wgpu, tensor_values};
 
 fn set_table(enc: &mut HashEncoding, values: Vec<f32>, features: usize, device: &Device) {
     let rows = values.len() / features;
@@ -184,11 +184,6 @@ fn packed_probe(backend: Backend) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
         tensor_values(s.grad(&grads).expect("σ gradient")),
         tensor_values(c.grad(&grads).expect("rgb gradient")),
     )
-}
-
-fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 #[test]

@@ -17,7 +17,7 @@ use nerf_core::models::nerfw::Appearance;
 use nerf_core::models::ngp::{MarchOptions, NgpModelConfig, OccupancyGrid, PackedSamples, march, transmittance_mask};
 use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::{Aabb, RayBatchCpu, Rng};
-use nerf_tests::{repo_root, require_wgpu, tensor_values};
+use nerf_tests::{max_abs_diff, repo_root, require_wgpu, tensor_values};
 
 /// A 16³ grid over a box that is not a cube, about 40 % of its cells occupied at random.
 fn grid() -> OccupancyGrid {
@@ -97,11 +97,6 @@ fn device_march(
         ray: tensor_values(s.ray).iter().map(|r| *r as usize).collect(),
     };
     (counts, out)
-}
-
-fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
-    assert_eq!(a.len(), b.len());
-    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
 }
 
 /// The device marcher equals the host marcher on `backend`: the same rays, the same samples,

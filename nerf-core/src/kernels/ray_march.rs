@@ -185,8 +185,7 @@ pub fn rays_tensor(
 
 /// The samples each ray of `rays` `[R, 9]` keeps (see the module doc).
 pub fn ray_march_count(rays: Tensor<2>, grid: &MarchGrid) -> Vec<usize> {
-    let counts: Tensor<1> = Tensor::from_dispatch(Dispatch::ray_march_count(rays.into_dispatch(), grid.clone()));
-    counts.into_data().convert::<f32>().iter::<f32>().map(|c| c as usize).collect()
+    read_counts(Tensor::from_dispatch(Dispatch::ray_march_count(rays.into_dispatch(), grid.clone())))
 }
 
 /// `ray_start` of the first rays of `counts` that a batch of at most `budget` samples marches
@@ -218,12 +217,16 @@ pub fn ray_march_fill(rays: Tensor<2>, grid: &MarchGrid, ray_start: Vec<usize>) 
 
 /// How many of each ray's samples early termination keeps, from densities `sigma` `[S]`.
 pub fn ray_transmittance_count(sigma: Tensor<1>, t_delta: Tensor<2>, ray_start: &[usize], epsilon: f32) -> Vec<usize> {
-    let counts: Tensor<1> = Tensor::from_dispatch(Dispatch::ray_transmittance_count(
+    read_counts(Tensor::from_dispatch(Dispatch::ray_transmittance_count(
         sigma.into_dispatch(),
         t_delta.into_dispatch(),
         ray_start.to_vec(),
         epsilon,
-    ));
+    )))
+}
+
+/// A counts tensor `[R]` (whole numbers held as `f32`) read back to the host.
+fn read_counts(counts: Tensor<1>) -> Vec<usize> {
     counts.into_data().convert::<f32>().iter::<f32>().map(|c| c as usize).collect()
 }
 

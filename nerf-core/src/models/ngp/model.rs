@@ -92,6 +92,17 @@ pub struct NgpOutput {
     pub transient: Option<TransientRender>,
 }
 
+impl NgpOutput {
+    /// The render of rays none of whose samples survived (`ray_start` all zero): each ray its
+    /// background, through the packed renderer so the output has its usual shapes.
+    fn background_only(ray_start: &[usize], background: Tensor<2>, marched: usize) -> Self {
+        let device = background.device();
+        let zeros = Tensor::zeros([1], &device);
+        let render = render_packed(zeros, Tensor::zeros([1, 3], &device), ray_start, &[], &[], background);
+        Self { render, rays: ray_start.len() - 1, marched, samples: 0, transient: None }
+    }
+}
+
 /// The instant-ngp model: the hash-grid field and its occupancy grid.
 #[derive(Module, Debug)]
 pub struct NgpModel {
@@ -260,15 +271,7 @@ impl NgpModel {
             Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
         let count = samples.len();
         if samples.is_empty() {
-            let render = render_packed(
-                Tensor::zeros([1], &device),
-                Tensor::zeros([1, 3], &device),
-                &samples.ray_start,
-                &[],
-                &[],
-                background,
-            );
-            return NgpOutput { render, rays: n_rays, marched, samples: 0, transient: None };
+            return NgpOutput::background_only(&samples.ray_start, background, marched);
         }
         // Each ray's view encoding, gathered per sample on the device.
         let sh_rays = spherical_harmonics_rows(&rays.directions[..n_rays * 3]);
@@ -366,15 +369,7 @@ impl NgpModel {
         let background =
             Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
         if packed.is_empty() {
-            let render = render_packed(
-                Tensor::zeros([1], &device),
-                Tensor::zeros([1, 3], &device),
-                &packed.ray_start,
-                &packed.t,
-                &packed.delta,
-                background,
-            );
-            return NgpOutput { render, rays: n_rays, marched: marched_count, samples: 0, transient: None };
+            return NgpOutput::background_only(&packed.ray_start, background, marched_count);
         }
         let dirs: Vec<f32> =
             packed.ray.iter().flat_map(|r| rays.directions[r * 3..r * 3 + 3].iter().copied()).collect();
