@@ -6,13 +6,16 @@
 //! differences (the hash encoding's, for both implementations, is in `ngp.rs`); the GPU
 //! scatter-add in both of its modes and a launch past 65 535 workgroups; NeRF's positional
 //! encoding against its tensor path on every backend and its backward against finite
-//! differences.
+//! differences; the fused dense layer (an MLP's, ReLU fused or not) against Burn's `Linear` on
+//! every backend, and its backward against finite differences.
 
 use burn::prelude::*;
 use nerf_core::config::Backend;
 use nerf_core::encoding::{FrequencyEncodingConfig, HashEncodingConfig};
+use nerf_core::field::{Activation, MlpConfig, OutputActivation};
 use nerf_core::kernels::{
-    AtomicAdd, FrequencyLayout, Kernels, PackedLayout, cube, hash_encode, hash_encode_table_grad, packed_composite,
+    AtomicAdd, DenseActivation, FrequencyLayout, Kernels, PackedLayout, cube, dense, hash_encode,
+    hash_encode_table_grad, packed_composite,
 };
 use nerf_core::render::render_packed;
 use nerf_data::Rng;
@@ -425,4 +428,118 @@ fn the_fused_positional_encoding_backward_matches_finite_differences() {
         // (16π)²·1e-6/6 of the derivative, so a relative bar of 1 %.
         assert!((fd - a).abs() < 1e-2 * (1.0 + a.abs()), "∂L/∂x[{i}] (x {}): analytic {a}, fd {fd}", x[i]);
     }
+}
+
+/// An MLP's outputs, its input's gradient and every weight's and bias's gradient for
+/// `L = Σ R ⊙ mlp(x)` (R fixed, varied), for `kernels` on `device`: 5 000 rows (four full
+/// blocks of the CPU's 1 024 and a partial one), 27 inputs, two hidden layers of 64 with
+/// `hidden` between them and a sigmoid out.
+fn dense_probe(kernels: Kernels, hidden: Activation, device: &Device) -> (Vec<f32>, Vec<f32>) {
+    let device = device.clone().autodiff();
+    let (n, input) = (5000, 27);
+    let mlp = MlpConfig::new(input, 3)
+        .with_width(64)
+        .with_depth(2)
+        .with_activation(hidden)
+        .with_output_activation(OutputActivation::Sigmoid)
+        .with_seed(3)
+        .with_kernels(kernels)
+        .init(&device);
+    let mut rng = Rng::new(17, 2);
+    let x: Vec<f32> = (0..n * input).map(|_| rng.uniform_in(-2.0, 2.0) as f32).collect();
+    let x = Tensor::<2>::from_data(TensorData::new(x, [n, input]), &device).require_grad();
+    let y = mlp.forward(x.clone());
+    let r: Vec<f32> = (0..n * 3).map(|i| ((i * 7919) % 13) as f32 / 13.0 - 0.4).collect();
+    let grads = (y.clone() * Tensor::<2>::from_data(TensorData::new(r, [n, 3]), &device)).sum().backward();
+    let mut g = tensor_values(x.grad(&grads).expect("input gradient"));
+    for layer in &mlp.layers {
+        g.extend(tensor_values(layer.weight.val().grad(&grads).expect("weight gradient")));
+        let bias = layer.bias.as_ref().expect("a bias");
+        g.extend(tensor_values(bias.val().grad(&grads).expect("bias gradient")));
+    }
+    (tensor_values(y), g)
+}
+
+fn assert_dense_fused_equals_tensor(backend: Backend) {
+    let device = nerf_cli::backend::device(backend);
+    // ReLU (fused into the op) and softplus (the op without one, then Burn's softplus).
+    for hidden in [Activation::Relu, Activation::Softplus] {
+        let fused = dense_probe(Kernels::Fused, hidden, &device);
+        assert_eq!(fused.0.len(), 5000 * 3);
+        assert_agree(
+            &format!("dense layers, {backend:?}, {hidden:?}"),
+            dense_probe(Kernels::Tensor, hidden, &device),
+            fused,
+        );
+    }
+}
+
+#[test]
+fn the_fused_dense_layers_equal_the_tensor_path_on_the_cpu_backends() {
+    for backend in [Backend::Flex, Backend::Ndarray] {
+        assert_dense_fused_equals_tensor(backend);
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_fused_dense_layers_equal_the_tensor_path_on_wgpu() {
+    require_wgpu("the_fused_dense_layers_equal_the_tensor_path_on_wgpu");
+    assert_dense_fused_equals_tensor(Backend::Wgpu);
+}
+
+#[test]
+fn the_fused_dense_backward_matches_finite_differences() {
+    // y = relu(x·W + b) over 13 rows, 5 inputs, 4 outputs; L = Σ R ⊙ y + ½ Σ y²: f64 central
+    // differences of the f32 loss against the op's backward, for every x, W and b.
+    let (n, input, out) = (13, 5, 4);
+    let mut rng = Rng::new(23, 5);
+    let mut draw = |count: usize| -> Vec<f32> { (0..count).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect() };
+    let (x, w, b) = (draw(n * input), draw(input * out), draw(out));
+    let r: Vec<f32> = (0..n * out).map(|i| ((i * 31) % 7) as f32 / 7.0 - 0.4).collect();
+    // The fixture keeps every pre-activation 0.005 from ReLU's kink: a step of 1e-3 in one value
+    // (all within ±1) moves a pre-activation by at most 1e-3, so no difference crosses it.
+    for row in 0..n {
+        for j in 0..out {
+            let z: f64 = f64::from(b[j])
+                + (0..input).map(|k| f64::from(x[row * input + k]) * f64::from(w[k * out + j])).sum::<f64>();
+            assert!(z.abs() > 0.005, "pre-activation {z} at ({row}, {j}) too near the kink: pick another seed");
+        }
+    }
+    let tensors = |x: &[f32], w: &[f32], b: &[f32], device: &Device| {
+        (
+            Tensor::<2>::from_data(TensorData::new(x.to_vec(), [n, input]), device),
+            Tensor::<2>::from_data(TensorData::new(w.to_vec(), [input, out]), device),
+            Tensor::<1>::from_data(TensorData::new(b.to_vec(), [out]), device),
+        )
+    };
+    let device = Device::flex().autodiff();
+    let (xt, wt, bt) = tensors(&x, &w, &b, &device);
+    let (xt, wt, bt) = (xt.require_grad(), wt.require_grad(), bt.require_grad());
+    let y = dense(xt.clone(), wt.clone(), bt.clone(), DenseActivation::Relu);
+    let rt = Tensor::<2>::from_data(TensorData::new(r.clone(), [n, out]), &device);
+    let grads = ((y.clone() * rt).sum() + (y.clone() * y).sum() * 0.5).backward();
+    let analytic = [xt, wt].map(|t| tensor_values(t.grad(&grads).expect("gradient")));
+    let analytic = [analytic[0].clone(), analytic[1].clone(), tensor_values(bt.grad(&grads).expect("bias gradient"))];
+    let value = |p: &[Vec<f32>; 3]| {
+        let (x, w, b) = tensors(&p[0], &p[1], &p[2], &Device::flex());
+        let y = tensor_values(dense(x, w, b, DenseActivation::Relu));
+        y.iter().zip(&r).map(|(y, r)| f64::from(*y) * f64::from(*r) + 0.5 * f64::from(*y) * f64::from(*y)).sum::<f64>()
+    };
+    let params = [x, w, b];
+    let mut zero_grads = 0;
+    for (which, name) in ["x", "W", "b"].iter().enumerate() {
+        for i in 0..params[which].len() {
+            let step = 1e-3;
+            let (mut plus, mut minus) = (params.clone(), params.clone());
+            plus[which][i] += step;
+            minus[which][i] -= step;
+            let fd = (value(&plus) - value(&minus)) / (f64::from(plus[which][i]) - f64::from(minus[which][i]));
+            let a = f64::from(analytic[which][i]);
+            zero_grads += usize::from(a == 0.0);
+            assert!((fd - a).abs() < 1e-2 * (1.0 + a.abs()), "∂L/∂{name}[{i}]: analytic {a}, fd {fd}");
+        }
+    }
+    // Not every gradient vanishes (the ReLU leaves some units on).
+    assert!(zero_grads < (n * input + input * out + out) / 2, "{zero_grads} zero gradients");
 }

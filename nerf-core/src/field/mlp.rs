@@ -1,10 +1,16 @@
 //! A fully connected field: `depth` hidden layers of `width` units.
+//!
+//! With `kernels = "fused"` (the default) each layer whose activation is ReLU or none is one
+//! fused op (`kernels/dense.rs`: the product, the bias and the ReLU in one pass, one autodiff
+//! node); other activations follow it as tensor ops. `"tensor"` runs Burn's `Linear` and the
+//! activations as tensor ops: the oracle. The parameters are the same `Linear`s either way.
 
 use burn::module::Param;
 use burn::nn::Linear;
 use burn::prelude::*;
 
 use crate::field::activation::{Activation, OutputActivation};
+use crate::kernels::{DenseActivation, Kernels, dense};
 use nerf_data::Rng;
 
 /// Configuration of [`Mlp`].
@@ -25,6 +31,9 @@ pub struct MlpConfig {
     /// Seed of the CPU generator for the weights (backend-independent).
     #[config(default = 0)]
     pub seed: u64,
+    /// The layers' implementation: the fused dense op or Burn's `Linear` and activations.
+    #[config(default = "Kernels::Fused")]
+    pub kernels: Kernels,
 }
 
 impl MlpConfig {
@@ -37,7 +46,7 @@ impl MlpConfig {
         dims.extend(std::iter::repeat_n(self.width, self.depth));
         dims.push(self.output_dim);
         let layers = dims.windows(2).map(|w| linear(w[0], w[1], &mut rng, device)).collect();
-        Mlp { layers, activation: self.activation, output_activation: self.output_activation }
+        Mlp { layers, activation: self.activation, output_activation: self.output_activation, kernels: self.kernels }
     }
 }
 
@@ -60,6 +69,8 @@ pub struct Mlp {
     activation: Activation,
     #[module(skip)]
     output_activation: OutputActivation,
+    #[module(skip)]
+    kernels: Kernels,
 }
 
 impl Mlp {
@@ -69,12 +80,35 @@ impl Mlp {
         let last = self.layers.len() - 1;
         let mut h = x;
         for (i, layer) in self.layers.iter().enumerate() {
-            h = layer.forward(h);
-            if i < last {
-                h = self.activation.apply(h);
-            }
+            h = if i < last { self.hidden(layer, h) } else { self.output(layer, h) };
         }
-        self.output_activation.apply(h)
+        h
+    }
+
+    /// The implementation this MLP's layers run.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
+    }
+
+    fn hidden(&self, layer: &Linear, h: Tensor<2>) -> Tensor<2> {
+        match (self.fused(layer), self.activation) {
+            (Some(bias), Activation::Relu) => dense(h, layer.weight.val(), bias, DenseActivation::Relu),
+            (Some(bias), other) => other.apply(dense(h, layer.weight.val(), bias, DenseActivation::None)),
+            (None, other) => other.apply(layer.forward(h)),
+        }
+    }
+
+    fn output(&self, layer: &Linear, h: Tensor<2>) -> Tensor<2> {
+        match (self.fused(layer), self.output_activation) {
+            (Some(bias), OutputActivation::Relu) => dense(h, layer.weight.val(), bias, DenseActivation::Relu),
+            (Some(bias), other) => other.apply(dense(h, layer.weight.val(), bias, DenseActivation::None)),
+            (None, other) => other.apply(layer.forward(h)),
+        }
+    }
+
+    /// The layer's bias when it runs as the fused op.
+    fn fused(&self, layer: &Linear) -> Option<Tensor<1>> {
+        (self.kernels == Kernels::Fused).then(|| layer.bias.as_ref().map(Param::val)).flatten()
     }
 }
 

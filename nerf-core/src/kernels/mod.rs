@@ -4,6 +4,7 @@
 //!
 //! | op | what |
 //! |---|---|
+//! | [`dense`] | a fully connected layer, `act(x·W + b)`, its ReLU fused; on flex `gemm` in place |
 //! | [`frequency_encode`] | NeRF's positional encoding in one pass; one `sin_cos` per input on the CPU |
 //! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
 //! | [`packed_composite`] | volume rendering of packed samples, one pass per ray; its backward a reverse scan |
@@ -15,12 +16,14 @@
 //! "tensor"`); the tests compare the two in values and gradients on every backend.
 
 pub mod cube;
+pub mod dense;
 pub mod frequency_encode;
 pub mod hash_encode;
 pub(crate) mod host;
 pub mod packed_composite;
 pub mod ray_march;
 
+pub use dense::{DenseActivation, DenseOps, dense};
 pub use frequency_encode::{FrequencyEncodeOps, FrequencyLayout, frequency_encode};
 pub use hash_encode::{HashEncodeOps, hash_encode, hash_encode_table_grad};
 pub use packed_composite::{PackedCompositeOps, PackedLayout, PackedRender, packed_composite, packed_composite_on};

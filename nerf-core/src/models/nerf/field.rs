@@ -38,7 +38,7 @@ pub struct NerfFieldConfig {
     /// Seed of the CPU weight init.
     #[config(default = 0)]
     pub seed: u64,
-    /// The positional encodings' implementation (fused op or tensor ops).
+    /// The positional encodings' and the MLP layers' implementation (fused ops or tensor ops).
     #[config(default = "Kernels::Fused")]
     pub kernels: Kernels,
 }
@@ -67,6 +67,7 @@ impl NerfFieldConfig {
                 .with_activation(Activation::Relu)
                 .with_output_activation(OutputActivation::Sigmoid)
                 .with_seed(self.seed.wrapping_add(3))
+                .with_kernels(self.kernels)
                 .init(device),
             skips: self.skips.clone(),
             density_activation: self.density_activation,
@@ -78,6 +79,7 @@ impl NerfFieldConfig {
             .with_depth(0)
             .with_output_activation(act)
             .with_seed(self.seed.wrapping_mul(1_000_003).wrapping_add(stream))
+            .with_kernels(self.kernels)
             .init(device)
     }
 }

@@ -67,6 +67,7 @@ impl NgpFieldConfig {
             .with_activation(Activation::Relu)
             .with_output_activation(OutputActivation::None)
             .with_seed(self.seed.wrapping_add(12))
+            .with_kernels(self.hash.kernels)
             .init(device);
         let w = &self.nerfw;
         let color_mlp = MlpConfig::new(1 + self.geo_features + SH_COEFFICIENTS + w.appearance_dim, 3)
@@ -75,6 +76,7 @@ impl NgpFieldConfig {
             .with_activation(Activation::Relu)
             .with_output_activation(OutputActivation::Sigmoid)
             .with_seed(self.seed.wrapping_add(13))
+            .with_kernels(self.hash.kernels)
             .init(device);
         let appearance = (w.appearance_dim > 0)
             .then(|| LatentTable::new(w.images, w.appearance_dim, self.seed.wrapping_add(14), device));
