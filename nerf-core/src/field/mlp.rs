@@ -80,29 +80,23 @@ impl Mlp {
         let last = self.layers.len() - 1;
         let mut h = x;
         for (i, layer) in self.layers.iter().enumerate() {
-            h = if i < last { self.hidden(layer, h) } else { self.output(layer, h) };
+            h = if i < last {
+                self.layer(layer, h, self.activation == Activation::Relu, |t| self.activation.apply(t))
+            } else {
+                let out = self.output_activation;
+                self.layer(layer, h, out == OutputActivation::Relu, |t| out.apply(t))
+            };
         }
         h
     }
 
-    /// The implementation this MLP's layers run.
-    pub fn kernels(&self) -> Kernels {
-        self.kernels
-    }
-
-    fn hidden(&self, layer: &Linear, h: Tensor<2>) -> Tensor<2> {
-        match (self.fused(layer), self.activation) {
-            (Some(bias), Activation::Relu) => dense(h, layer.weight.val(), bias, DenseActivation::Relu),
-            (Some(bias), other) => other.apply(dense(h, layer.weight.val(), bias, DenseActivation::None)),
-            (None, other) => other.apply(layer.forward(h)),
-        }
-    }
-
-    fn output(&self, layer: &Linear, h: Tensor<2>) -> Tensor<2> {
-        match (self.fused(layer), self.output_activation) {
-            (Some(bias), OutputActivation::Relu) => dense(h, layer.weight.val(), bias, DenseActivation::Relu),
-            (Some(bias), other) => other.apply(dense(h, layer.weight.val(), bias, DenseActivation::None)),
-            (None, other) => other.apply(layer.forward(h)),
+    /// `act(layer(h))`: the fused op with the activation inside it where that is a ReLU
+    /// (`relu`), the fused op then `act` otherwise, or Burn's `Linear` then `act`.
+    fn layer(&self, layer: &Linear, h: Tensor<2>, relu: bool, act: impl FnOnce(Tensor<2>) -> Tensor<2>) -> Tensor<2> {
+        match self.fused(layer) {
+            Some(bias) if relu => dense(h, layer.weight.val(), bias, DenseActivation::Relu),
+            Some(bias) => act(dense(h, layer.weight.val(), bias, DenseActivation::None)),
+            None => act(layer.forward(h)),
         }
     }
 

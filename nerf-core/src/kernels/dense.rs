@@ -107,8 +107,8 @@ pub fn dense(x: Tensor<2>, weight: Tensor<2>, bias: Tensor<1>, activation: Dense
     Tensor::from_dispatch(Dispatch::dense(x.into_dispatch(), weight.into_dispatch(), bias.into_dispatch(), activation))
 }
 
-/// `C (+)= A·B` for row-major `C` `[m, n]`, with `A` `[m, k]` and `B` `[k, n]` read through
-/// their strides (`rs` between rows, `cs` between columns), on this thread.
+/// A matrix read through its strides: element `(i, j)` at `values[i·rs + j·cs]` (`rs` between
+/// rows, `cs` between columns), so that a transpose is a view, not a copy.
 #[derive(Debug, Clone, Copy)]
 struct View<'a> {
     values: &'a [f32],
@@ -314,8 +314,10 @@ impl DenseOps for burn::backend::Flex {
         act: DenseActivation,
     ) -> FloatTensor<Self> {
         let [n, input] = dims2::<Self>(&x);
+        let fits = |bias: &[f32]| dims2::<Self>(&w) == [input, bias.len()];
         match (flex_f32(&x), flex_f32(&w), flex_f32(&b)) {
-            (Some(xv), Some(wv), Some(bv)) if xv.len() == n * input => {
+            // Shapes that do not fit go to Burn's ops, whose shape checks name the mismatch.
+            (Some(xv), Some(wv), Some(bv)) if xv.len() == n * input && fits(bv) => {
                 flex_out(dense_host(xv, wv, bv, n, act), [n, bv.len()])
             }
             _ => composed::forward::<Self>(x, w, b, act),
@@ -347,9 +349,9 @@ impl DenseOps for burn::backend::Flex {
     }
 
     fn dense_weight_grad(x: FloatTensor<Self>, gz: FloatTensor<Self>) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        let ([_, input], [_, out]) = (dims2::<Self>(&x), dims2::<Self>(&gz));
+        let ([rows, input], [grad_rows, out]) = (dims2::<Self>(&x), dims2::<Self>(&gz));
         match (flex_f32(&x), flex_f32(&gz)) {
-            (Some(xv), Some(gv)) => {
+            (Some(xv), Some(gv)) if rows == grad_rows => {
                 let (dw, db) = weight_grad_host(xv, gv, input, out);
                 (flex_out(dw, [input, out]), FlexTensor::from_data(TensorData::new(db, [out])))
             }
@@ -358,9 +360,9 @@ impl DenseOps for burn::backend::Flex {
     }
 
     fn dense_input_grad(gz: FloatTensor<Self>, w: FloatTensor<Self>) -> FloatTensor<Self> {
-        let ([n, out], [input, _]) = (dims2::<Self>(&gz), dims2::<Self>(&w));
+        let ([n, out], [input, w_out]) = (dims2::<Self>(&gz), dims2::<Self>(&w));
         match (flex_f32(&gz), flex_f32(&w)) {
-            (Some(gv), Some(wv)) => flex_out(input_grad_host(gv, wv, input, out), [n, input]),
+            (Some(gv), Some(wv)) if out == w_out => flex_out(input_grad_host(gv, wv, input, out), [n, input]),
             _ => composed::input_grad::<Self>(gz, w),
         }
     }
