@@ -7,17 +7,20 @@
 //! scatter-add in both of its modes and a launch past 65 535 workgroups; NeRF's positional
 //! encoding against its tensor path on every backend and its backward against finite
 //! differences; the fused dense layer (an MLP's, ReLU fused or not) against Burn's `Linear` on
-//! every backend, and its backward against finite differences.
+//! every backend, and its backward against finite differences; the fused Adam step against
+//! Burn's `Adam` on every backend, and its in-place writes only on tensors nothing else holds.
 
+use burn::optim::{AdamConfig, AdamState, Optimizer};
 use burn::prelude::*;
 use nerf_core::config::Backend;
 use nerf_core::encoding::{FrequencyEncodingConfig, HashEncodingConfig};
 use nerf_core::field::{Activation, MlpConfig, OutputActivation};
 use nerf_core::kernels::{
-    AtomicAdd, DenseActivation, FrequencyLayout, Kernels, PackedLayout, cube, dense, hash_encode,
+    AdamStep, AtomicAdd, DenseActivation, FrequencyLayout, Kernels, PackedLayout, adam_step, cube, dense, hash_encode,
     hash_encode_table_grad, packed_composite,
 };
 use nerf_core::render::render_packed;
+use nerf_core::train::optimizer::FusedAdam;
 use nerf_data::Rng;
 use nerf_tests::{max_abs_diff, require_wgpu, tensor_values};
 
@@ -542,4 +545,81 @@ fn the_fused_dense_backward_matches_finite_differences() {
     }
     // Not every gradient vanishes (the ReLU leaves some units on).
     assert!(zero_grads < (n * input + input * out + out) / 2, "{zero_grads} zero gradients");
+}
+
+/// `steps` Adam steps of one parameter `[rows, 7]` with seeded gradients, by `optim` (the fused
+/// op or Burn's `Adam`): the parameter and both moments after each step, concatenated.
+fn adam_trace<O>(optim: &O, device: &Device, rows: usize, steps: usize) -> Vec<f32>
+where
+    O: Optimizer<State<2> = AdamState<2>>,
+{
+    let mut rng = Rng::new(31, 7);
+    let mut draw = |scale: f64| -> Tensor<2> {
+        let values: Vec<f32> = (0..rows * 7).map(|_| rng.uniform_in(-scale, scale) as f32).collect();
+        Tensor::from_data(TensorData::new(values, [rows, 7]), device)
+    };
+    let mut param = draw(1.0);
+    let mut state = None;
+    let mut trace = Vec::new();
+    for step in 0..steps {
+        // Gradients of changing size, a few exactly zero (Adam's `0/(0 + ε)`).
+        let grad = draw(10f64.powi(step as i32 - 2)).mask_fill(draw(1.0).greater_elem(0.9), 0.0);
+        let (p, s) = optim.step(0.01, param, grad, state);
+        let s = s.expect("Adam keeps a state");
+        trace.extend(tensor_values(p.clone()));
+        trace.extend(tensor_values(s.momentum.moment_1.clone()));
+        trace.extend(tensor_values(s.momentum.moment_2.clone()));
+        (param, state) = (p, Some(s));
+    }
+    trace
+}
+
+fn assert_adam_fused_equals_burn(backend: Backend) {
+    let device = nerf_cli::backend::device(backend);
+    // instant-ngp's β₂ and ε; 10 000 rows: 70 000 values, three of the host pass's tasks.
+    let fused = FusedAdam { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15 };
+    let burn = AdamConfig::new().with_beta_2(0.99).with_epsilon(1e-15).build();
+    for rows in [1, 10_000] {
+        let (a, b) = (adam_trace(&burn, &device, rows, 6), adam_trace(&fused, &device, rows, 6));
+        assert_eq!(a.len(), rows * 7 * 3 * 6);
+        // The same f32 operations in the same order: equal to rounding (flex's composed ops
+        // and the fused loop may contract differently), relative to the values' size.
+        let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-3)).fold(0.0f32, f32::max);
+        assert!(worst <= 1e-6, "{backend:?}, {rows} rows: fused Adam is {worst} from Burn's (relative)");
+    }
+}
+
+#[test]
+fn the_fused_adam_step_equals_burns_adam_on_the_cpu_backends() {
+    for backend in [Backend::Flex, Backend::Ndarray] {
+        assert_adam_fused_equals_burn(backend);
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_fused_adam_step_equals_burns_adam_on_wgpu() {
+    require_wgpu("the_fused_adam_step_equals_burns_adam_on_wgpu");
+    assert_adam_fused_equals_burn(Backend::Wgpu);
+}
+
+/// On flex the op writes the parameter and the moments in place, which it may only do when
+/// nothing else holds them: a clone taken before the step keeps its values, and the step's
+/// results are the closed-form first step.
+#[test]
+fn the_fused_adam_step_overwrites_only_unshared_tensors() {
+    let device = Device::flex();
+    let values: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
+    let tensor = || Tensor::<1>::from_data(TensorData::new(values.clone(), [1000]), &device);
+    let step = AdamStep { lr: 0.1, beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, time: 1 };
+    let param = tensor();
+    let held = param.clone();
+    let (moved, m, v) = adam_step(param, tensor(), tensor().zeros_like(), tensor().zeros_like(), step);
+    assert_eq!(tensor_values(held), values, "a clone of the parameter was overwritten");
+    // From zero moments each value moves by lr (g/|g|), except the zero gradient at index 0.
+    let moved = tensor_values(moved);
+    assert_eq!(moved[0], 0.0);
+    assert!(moved.iter().zip(&values).skip(1).all(|(p, x)| (x - p - 0.1).abs() < 1e-6), "θ − lr·sign(g)");
+    assert!(max_abs_diff(&tensor_values(m), &values.iter().map(|g| 0.1 * g).collect::<Vec<_>>()) < 1e-7);
+    assert!(tensor_values(v).iter().zip(&values).all(|(v, g)| (v - 0.01 * g * g).abs() < 1e-7));
 }

@@ -25,8 +25,9 @@ pub struct NerfSection {
     pub spacing: Spacing,
     /// Std of noise added to raw density in training.
     pub raw_noise_std: f32,
-    /// The positional encoding's implementation: `"fused"` (one backend-extension op,
-    /// `kernels/frequency_encode.rs`) or `"tensor"` (Burn tensor ops: the oracle).
+    /// The implementation of the positional encoding, the dense layers and the Adam step:
+    /// `"fused"` (backend-extension ops, `kernels/`) or `"tensor"` (Burn tensor ops, Burn's
+    /// `Linear` and `Adam`: the oracle).
     pub kernels: Kernels,
 }
 

@@ -55,9 +55,9 @@ pub struct NgpSection {
     /// Unbounded scenes: `"mipnerf360"` contracts the world beyond the inner half of `aabb`
     /// into its outer half (`models/ngp/contraction.rs`); `"none"` keeps to the box.
     pub contraction: Contraction,
-    /// The hash encoding's implementation: `"fused"` (one backend-extension op with a
-    /// hand-written backward, `kernels/hash_encode.rs`) or `"tensor"` (Burn tensor ops: the
-    /// oracle).
+    /// The implementation of the ops with a fused one (the hash encoding, the composite, the
+    /// dense layers, the Adam step): `"fused"` (backend-extension ops with hand-written
+    /// backwards, `kernels/`) or `"tensor"` (Burn tensor ops and Burn's `Adam`: the oracle).
     pub kernels: Kernels,
     /// Where rays are marched: `"auto"` (on the device for the `Cube` backends, wgpu and
     /// CUDA, on the host for the CPU ones), `"host"` (`models/ngp/ray_marcher.rs`) or

@@ -179,9 +179,15 @@ impl HashGeometry {
 
     /// The 8 corner rows of level `level` around the unit-cube point `u`, and their trilinear
     /// weights (corner bit `a` set: `+1` along axis `a`, weight `frac`, else `1 − frac`).
+    ///
+    /// The rows are [`vertex_row`](Self::vertex_row)'s, computed per axis first: the dense
+    /// index `x + n·y + n²·z` and the hash `x·π₁ ⊕ y·π₂ ⊕ z·π₃` both split into one term per
+    /// axis, two values each, so a corner is two adds or two xors (the fused kernels compute
+    /// this for every point and level, the largest arithmetic of an encoding).
     #[inline]
     pub fn corners(&self, level: usize, u: [f32; 3]) -> ([usize; 8], [f32; 8]) {
-        let res = self.levels[level].resolution;
+        let lv = &self.levels[level];
+        let res = lv.resolution;
         let mut base = [0u32; 3];
         let mut frac = [0f32; 3];
         for a in 0..3 {
@@ -191,22 +197,32 @@ impl HashGeometry {
             base[a] = i as u32;
             frac[a] = x - i as f32;
         }
-        let mut rows = [0usize; 8];
-        let mut weights = [0f32; 8];
-        for corner in 0..8u32 {
-            let mut w = 1.0f32;
-            let mut v = base;
-            for a in 0..3 {
-                if corner >> a & 1 == 1 {
-                    v[a] += 1;
-                    w *= frac[a];
-                } else {
-                    w *= 1.0 - frac[a];
-                }
-            }
-            rows[corner as usize] = self.vertex_row(level, v);
-            weights[corner as usize] = w;
-        }
+        // Per axis, the lower and the upper vertex: their weights and their terms of the row.
+        let axis_weights: [[f32; 2]; 3] = std::array::from_fn(|a| [1.0 - frac[a], frac[a]]);
+        let terms: [[u32; 2]; 3] = if lv.dense {
+            let n = res as u32 + 1;
+            let stride = [1, n, n * n];
+            std::array::from_fn(|a| [base[a] * stride[a], (base[a] + 1) * stride[a]])
+        } else {
+            std::array::from_fn(|a| [base[a].wrapping_mul(PRIMES[a]), (base[a] + 1).wrapping_mul(PRIMES[a])])
+        };
+        let bits = |corner: usize| [corner & 1, corner >> 1 & 1, corner >> 2 & 1];
+        let weights: [f32; 8] = std::array::from_fn(|corner| {
+            let [x, y, z] = bits(corner);
+            axis_weights[0][x] * axis_weights[1][y] * axis_weights[2][z]
+        });
+        let local: [u32; 8] = std::array::from_fn(|corner| {
+            let [x, y, z] = bits(corner);
+            let (x, y, z) = (terms[0][x], terms[1][y], terms[2][z]);
+            if lv.dense { x + y + z } else { x ^ y ^ z }
+        });
+        // Hashed levels hold 2^T rows: the modulo is a mask (a division costs more than the
+        // rest of the hash).
+        let rows = match (lv.dense, lv.rows.is_power_of_two()) {
+            (true, _) => local.map(|i| lv.offset + i as usize),
+            (false, true) => local.map(|h| lv.offset + (h as usize & (lv.rows - 1))),
+            (false, false) => local.map(|h| lv.offset + h as usize % lv.rows),
+        };
         (rows, weights)
     }
 }
@@ -397,6 +413,42 @@ mod tests {
         assert_eq!(lv[1].rows, 16384);
         assert_eq!(lv[2].offset, 4913 + 16384);
         assert_eq!(c.table_rows(), 4913 + 4 * 16384);
+    }
+
+    /// `corners` splits the row and the weight per axis; the oracle is their definition: the
+    /// row of each corner vertex by `vertex_row`, the weight as the product of the axes'
+    /// `frac` or `1 − frac`, multiplied in axis order (so equal bit for bit), on dense and
+    /// hashed levels, at the box's faces too (`u = 0`, `u = 1`: the last cell, `frac = 1`).
+    #[test]
+    fn corners_are_the_vertex_rows_and_weights_by_definition() {
+        let g = HashEncodingConfig::new()
+            .with_levels(6)
+            .with_base_resolution(4)
+            .with_finest_resolution(200)
+            .with_log2_table(12)
+            .init(&Device::flex())
+            .geometry();
+        assert!(g.levels[0].dense && !g.levels[5].dense);
+        let mut rng = Rng::new(5, 6);
+        let mut units: Vec<[f32; 3]> = (0..400).map(|_| std::array::from_fn(|_| rng.uniform() as f32)).collect();
+        units.extend([[0.0; 3], [1.0; 3], [0.0, 1.0, 0.5]]);
+        for (level, lv) in g.levels.iter().enumerate() {
+            for u in &units {
+                let (rows, weights) = g.corners(level, *u);
+                let x = u.map(|c| c * lv.resolution as f32);
+                let base = x.map(|c| (c as usize).min(lv.resolution - 1) as u32);
+                for corner in 0..8 {
+                    let v: [u32; 3] = std::array::from_fn(|a| base[a] + (corner >> a & 1) as u32);
+                    assert_eq!(rows[corner], g.vertex_row(level, v), "level {level} u {u:?} corner {corner}");
+                    let mut w = 1.0f32;
+                    for a in 0..3 {
+                        let frac = x[a] - base[a] as f32;
+                        w *= if corner >> a & 1 == 1 { frac } else { 1.0 - frac };
+                    }
+                    assert_eq!(weights[corner].to_bits(), w.to_bits(), "level {level} u {u:?} corner {corner}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -43,7 +43,7 @@ use burn::prelude::*;
 use burn::tensor::DType;
 use rayon::prelude::*;
 
-use crate::kernels::host::{dims2, flex_f32};
+use crate::kernels::host::{dims2, flex_f32, par_zeros};
 
 /// Rows per task on the CPU: a block's input and output (`64` columns: 512 KiB together) stay in
 /// a core's L2 cache between the product and the activation. The blocks are fixed, not sized to
@@ -166,7 +166,7 @@ fn matmul_into(out: &mut [f32], m: usize, n: usize, k: usize, a: View<'_>, b: Vi
 pub fn dense_host(x: &[f32], w: &[f32], b: &[f32], n: usize, activation: DenseActivation) -> Vec<f32> {
     let out_dim = b.len();
     let input = x.len().checked_div(n).unwrap_or(0);
-    let mut out = vec![0f32; n * out_dim];
+    let mut out = par_zeros(n * out_dim);
     if out_dim == 0 {
         return out;
     }
@@ -248,7 +248,7 @@ pub fn weight_grad_host(x: &[f32], gz: &[f32], input: usize, out_dim: usize) -> 
 /// `g_z·Wᵀ` on the host: `g_z` `[N · out]`, `w` `[in · out]` → `[N · in]`.
 pub fn input_grad_host(gz: &[f32], w: &[f32], input: usize, out_dim: usize) -> Vec<f32> {
     let n = gz.len().checked_div(out_dim).unwrap_or(0);
-    let mut out = vec![0f32; n * input];
+    let mut out = par_zeros(n * input);
     if input == 0 || out_dim == 0 {
         return out;
     }

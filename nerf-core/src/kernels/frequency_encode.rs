@@ -42,7 +42,7 @@ use burn::prelude::*;
 use rayon::prelude::*;
 
 use crate::kernels::cube::{self, all_f32};
-use crate::kernels::host::{dims2, flex_f32, read_f32, write_f32};
+use crate::kernels::host::{dims2, flex_f32, par_zeros, read_f32, write_f32};
 
 /// Points per task.
 const POINTS_PER_TASK: usize = 2048;
@@ -129,7 +129,7 @@ pub fn encode_host(x: &[f32], d: usize, layout: FrequencyLayout) -> Vec<f32> {
     let width = layout.width(d);
     let raw = if layout.include_input { d } else { 0 };
     let n = x.len().checked_div(d).unwrap_or(0);
-    let mut out = vec![0f32; n * width];
+    let mut out = par_zeros(n * width);
     if width == 0 {
         return out;
     }
@@ -154,7 +154,7 @@ pub fn encode_host(x: &[f32], d: usize, layout: FrequencyLayout) -> Vec<f32> {
 pub fn encode_backward_host(x: &[f32], grad: &[f32], d: usize, layout: FrequencyLayout) -> Vec<f32> {
     let width = layout.width(d);
     let raw = if layout.include_input { d } else { 0 };
-    let mut out = vec![0f32; x.len()];
+    let mut out = par_zeros(x.len());
     if d == 0 || width == 0 {
         return out;
     }

@@ -40,7 +40,7 @@ use rayon::prelude::*;
 use crate::encoding::HashGeometry;
 use crate::kernels::AtomicAdd;
 use crate::kernels::cube::{self, all_f32};
-use crate::kernels::host::{dims2, flex_f32, read_f32, write_f32};
+use crate::kernels::host::{dims2, flex_f32, par_zeros, read_f32, write_f32};
 
 /// Points per task of the forward pass.
 const POINTS_PER_TASK: usize = 1024;
@@ -108,22 +108,26 @@ fn encode_fixed<const F: usize>(geometry: &HashGeometry, table: &[f32], position
     let width = levels * F;
     let n = positions.len() / 3;
     let (rows, _) = table.as_chunks::<F>();
-    let mut out = vec![0f32; n * width];
+    let mut out = par_zeros(n * width);
     out.par_chunks_mut(POINTS_PER_TASK * width).zip(positions.par_chunks(POINTS_PER_TASK * 3)).for_each(
         |(out, positions)| {
-            for (dst, p) in out.chunks_exact_mut(width).zip(positions.chunks_exact(3)) {
-                let u = geometry.normalise([p[0], p[1], p[2]]);
-                let (dst, _) = dst.as_chunks_mut::<F>();
-                for (level, dst) in dst.iter_mut().enumerate() {
-                    let (corners, weights) = geometry.corners(level, u);
+            let units: Vec<[f32; 3]> =
+                positions.chunks_exact(3).map(|p| geometry.normalise([p[0], p[1], p[2]])).collect();
+            let mut corners = CornerBlock::new(units.len());
+            // Level by level, and each level in two passes: the block's corner rows first, then
+            // their reads, which no longer wait on the arithmetic (on the 2-core VM no faster than
+            // point by point, within its noise; the backward's blocks were: kernels.md).
+            for level in 0..levels {
+                corners.fill(geometry, level, &units);
+                for (dst, (r, w)) in out.chunks_exact_mut(width).zip(corners.rows.iter().zip(&corners.weights)) {
                     let mut acc = [0f32; F];
-                    for (row, w) in corners.iter().zip(weights) {
+                    for (row, w) in r.iter().zip(w) {
                         let src = &rows[*row];
                         for k in 0..F {
                             acc[k] += w * src[k];
                         }
                     }
-                    *dst = acc;
+                    dst[level * F..(level + 1) * F].copy_from_slice(&acc);
                 }
             }
         },
@@ -131,11 +135,30 @@ fn encode_fixed<const F: usize>(geometry: &HashGeometry, table: &[f32], position
     out
 }
 
+/// One level's corner rows and trilinear weights for a block of points.
+struct CornerBlock {
+    rows: Vec<[usize; 8]>,
+    weights: Vec<[f32; 8]>,
+}
+
+impl CornerBlock {
+    fn new(points: usize) -> Self {
+        Self { rows: vec![[0; 8]; points], weights: vec![[0.0; 8]; points] }
+    }
+
+    /// The corners of `level` around each unit-cube point of `units` (as many as the block).
+    fn fill(&mut self, geometry: &HashGeometry, level: usize, units: &[[f32; 3]]) {
+        for ((r, w), u) in self.rows.iter_mut().zip(&mut self.weights).zip(units) {
+            (*r, *w) = geometry.corners(level, *u);
+        }
+    }
+}
+
 fn encode_any(geometry: &HashGeometry, table: &[f32], positions: &[f32]) -> Vec<f32> {
     let (levels, f) = (geometry.levels.len(), geometry.features);
     let width = levels * f;
     let n = positions.len() / 3;
-    let mut out = vec![0f32; n * width];
+    let mut out = par_zeros(n * width);
     out.par_chunks_mut(POINTS_PER_TASK * width).zip(positions.par_chunks(POINTS_PER_TASK * 3)).for_each(
         |(out, positions)| {
             for (dst, p) in out.chunks_exact_mut(width).zip(positions.chunks_exact(3)) {
@@ -181,18 +204,26 @@ fn level_slices<'a>(geometry: &HashGeometry, out: &'a mut [f32]) -> Vec<&'a mut 
 
 fn encode_backward_fixed<const F: usize>(geometry: &HashGeometry, positions: &[f32], grad: &[f32]) -> Vec<f32> {
     let width = geometry.levels.len() * F;
-    let mut out = vec![0f32; geometry.table_rows() * F];
+    let mut out = par_zeros(geometry.table_rows() * F);
     level_slices(geometry, &mut out).into_par_iter().enumerate().for_each(|(level, dst)| {
         let offset = geometry.levels[level].offset;
         let (dst, _) = dst.as_chunks_mut::<F>();
-        for (p, g) in positions.chunks_exact(3).zip(grad.chunks_exact(width)) {
-            let u = geometry.normalise([p[0], p[1], p[2]]);
-            let (corners, weights) = geometry.corners(level, u);
-            let g: [f32; F] = std::array::from_fn(|k| g[level * F + k]);
-            for (row, w) in corners.iter().zip(weights) {
-                let d = &mut dst[row - offset];
-                for k in 0..F {
-                    d[k] += w * g[k];
+        let mut corners = CornerBlock::new(POINTS_PER_TASK);
+        let mut units = Vec::with_capacity(POINTS_PER_TASK);
+        // Blocks of points in order, each in two passes as in the forward pass: the corners,
+        // then the adds (in point order, so the sums do not depend on the blocking).
+        for (positions, grad) in positions.chunks(POINTS_PER_TASK * 3).zip(grad.chunks(POINTS_PER_TASK * width)) {
+            units.clear();
+            units.extend(positions.chunks_exact(3).map(|p| geometry.normalise([p[0], p[1], p[2]])));
+            corners.fill(geometry, level, &units);
+            let blocks = corners.rows.iter().zip(&corners.weights);
+            for (g, (r, w)) in grad.chunks_exact(width).zip(blocks) {
+                let g: [f32; F] = std::array::from_fn(|k| g[level * F + k]);
+                for (row, w) in r.iter().zip(w) {
+                    let d = &mut dst[row - offset];
+                    for k in 0..F {
+                        d[k] += w * g[k];
+                    }
                 }
             }
         }
@@ -203,7 +234,7 @@ fn encode_backward_fixed<const F: usize>(geometry: &HashGeometry, positions: &[f
 fn encode_backward_any(geometry: &HashGeometry, positions: &[f32], grad: &[f32]) -> Vec<f32> {
     let (levels, f) = (geometry.levels.len(), geometry.features);
     let width = levels * f;
-    let mut out = vec![0f32; geometry.table_rows() * f];
+    let mut out = par_zeros(geometry.table_rows() * f);
     level_slices(geometry, &mut out).into_par_iter().enumerate().for_each(|(level, dst)| {
         let offset = geometry.levels[level].offset;
         for (p, g) in positions.chunks_exact(3).zip(grad.chunks_exact(width)) {

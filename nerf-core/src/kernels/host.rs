@@ -8,6 +8,7 @@ use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Backend, TensorMetadata};
 use burn::tensor::{DType, TensorData};
+use rayon::prelude::*;
 
 /// Drives a backend's read future to completion on this thread (the CPU backends' futures are
 /// ready at once; a GPU backend's when its queue has run).
@@ -31,6 +32,15 @@ pub(crate) fn read_f32<B: Backend>(tensor: FloatTensor<B>) -> Vec<f32> {
 /// A float tensor of `shape` holding `values` on `device`.
 pub(crate) fn write_f32<B: Backend>(values: Vec<f32>, shape: [usize; 2], device: &B::Device) -> FloatTensor<B> {
     B::float_from_data(TensorData::new(values, shape), device)
+}
+
+/// `len` zeros written on rayon's threads: a large `vec![0.0; len]` is one thread's `memset`
+/// (allocator memory is reused, so the pages are not fresh), which left the other core idle
+/// for a few percent of a fused ngp step. For the outputs the ops then overwrite.
+pub(crate) fn par_zeros(len: usize) -> Vec<f32> {
+    let mut out = Vec::new();
+    (0..len).into_par_iter().map(|_| 0f32).collect_into_vec(&mut out);
+    out
 }
 
 /// The dimensions of a 2D float tensor.

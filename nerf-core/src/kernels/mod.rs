@@ -4,6 +4,7 @@
 //!
 //! | op | what |
 //! |---|---|
+//! | [`adam`] | one Adam step of a parameter in one pass (the optimiser's), in place on flex |
 //! | [`dense`] | a fully connected layer, `act(x·W + b)`, its ReLU fused; on flex `gemm` in place |
 //! | [`frequency_encode`] | NeRF's positional encoding in one pass; one `sin_cos` per input on the CPU |
 //! | [`hash_encode`] | the hash encoding of device positions in one pass; its backward a scatter-add |
@@ -15,6 +16,7 @@
 //! The tensor-op paths stay beside them as their oracle and fallback (`model.ngp.kernels =
 //! "tensor"`); the tests compare the two in values and gradients on every backend.
 
+pub mod adam;
 pub mod cube;
 pub mod dense;
 pub mod frequency_encode;
@@ -23,6 +25,7 @@ pub(crate) mod host;
 pub mod packed_composite;
 pub mod ray_march;
 
+pub use adam::{AdamOps, AdamStep, adam_step};
 pub use dense::{DenseActivation, DenseOps, dense};
 pub use frequency_encode::{FrequencyEncodeOps, FrequencyLayout, frequency_encode};
 pub use hash_encode::{HashEncodeOps, hash_encode, hash_encode_table_grad};
