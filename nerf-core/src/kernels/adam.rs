@@ -159,7 +159,10 @@ impl AdamOps for burn::backend::Flex {
         step: AdamStep,
     ) -> (FloatTensor<Self>, FloatTensor<Self>, FloatTensor<Self>) {
         let n = grad.shape().num_elements();
-        let same = [&param, &moment_1, &moment_2].iter().all(|t| t.shape().num_elements() == n);
+        // The host pass for `f32`s of one size only (a copy in `exclusive` must not change a
+        // tensor's dtype); anything else goes to the composed ops.
+        let same =
+            [&param, &moment_1, &moment_2].iter().all(|t| t.shape().num_elements() == n && t.dtype() == DType::F32);
         let Some(g) = (grad.dtype() == DType::F32 && same).then(|| grad.as_slice::<f32>()).flatten() else {
             return composed::<Self>(param, grad, moment_1, moment_2, step);
         };
