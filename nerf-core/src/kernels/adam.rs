@@ -28,7 +28,7 @@ use burn::prelude::*;
 use burn::tensor::{DType, Scalar};
 use rayon::prelude::*;
 
-use crate::kernels::host::read_f32;
+use crate::kernels::host::{flex_f32, read_f32};
 
 /// Values per task of the host pass.
 const VALUES_PER_TASK: usize = 1 << 15;
@@ -163,7 +163,7 @@ impl AdamOps for burn::backend::Flex {
         // tensor's dtype); anything else goes to the composed ops.
         let same =
             [&param, &moment_1, &moment_2].iter().all(|t| t.shape().num_elements() == n && t.dtype() == DType::F32);
-        let Some(g) = (grad.dtype() == DType::F32 && same).then(|| grad.as_slice::<f32>()).flatten() else {
+        let Some(g) = flex_f32(&grad).filter(|_| same) else {
             return composed::<Self>(param, grad, moment_1, moment_2, step);
         };
         let (mut p, mut m, mut v) = (exclusive(param), exclusive(moment_1), exclusive(moment_2));
