@@ -11,7 +11,7 @@
 #   DATA      the NeRF-synthetic lego folder [../shared/data/nerf_synthetic/lego_400]; a GPU
 #             machine without ../shared needs a copy of it in an ignored folder
 #   BUDGET    training budget in seconds [120]
-#   KERNELS   model.ngp.kernels, "fused" or "tensor" [fused]
+#   KERNELS   model.kernels, "fused" or "tensor" [fused]
 #   MARCHER   model.ngp.marcher, "auto" (the device marcher on wgpu), "host" or "device" [auto]
 #   VAL       val images scored at the end, evenly spaced through the split [20]
 #   PROFILE   cargo profile [gpu: the GPU stack fully optimised]; FEATURES [gpu: Burn's
@@ -53,7 +53,7 @@ rm -rf "$OUT"
 echo "== fit $DATA, $BUDGET s, kernels $KERNELS, marcher $MARCHER, wgpu"
 "$cli" fit --config configs/lego-ngp.toml --out "$OUT" --quiet \
   --set "data.path=\"$DATA\"" --set 'backend="wgpu"' --set "train.max_seconds=$BUDGET" \
-  --set "model.ngp.kernels=\"$KERNELS\"" --set "model.ngp.marcher=\"$MARCHER\"" --set eval.every=0 --set "eval.val_images=$VAL"
+  --set "model.kernels=\"$KERNELS\"" --set "model.ngp.marcher=\"$MARCHER\"" --set eval.every=0 --set "eval.val_images=$VAL"
 python3 - "$OUT" <<'PY'
 import json, sys
 s = json.load(open(f"{sys.argv[1]}/summary.json"))

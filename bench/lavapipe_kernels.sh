@@ -24,7 +24,7 @@ run() { # label binary kernels
   rm -rf "$out" && mkdir -p "$OUT"
   if ! "$2" fit --config configs/lego-ngp.toml --out "$out" --quiet --set 'backend="wgpu"' \
     --set "data.path=\"$DATA\"" --set "train.steps=$STEPS" --set train.max_seconds=0 \
-    --set eval.every=0 --set eval.val_images=2 --set "model.ngp.kernels=\"$3\"" > "$out.log" 2>&1; then
+    --set eval.every=0 --set eval.val_images=2 --set "model.kernels=\"$3\"" > "$out.log" 2>&1; then
     echo "$1: the fit failed (the end of $out.log says why)"
     return
   fi

@@ -4,8 +4,9 @@
 // lists every skip by name and counts them in its summary ("N ignored"), instead of a message
 // on stderr that a passing run hides.
 //
-// - `nerf_no_wgpu`: no Vulkan driver manifest (`*.json` in the Vulkan ICD folders, or
-//   `VK_ICD_FILENAMES`) on Linux; macOS (Metal) and Windows (DX12) are assumed to have one.
+// - `nerf_no_wgpu`: no Vulkan driver manifest where the Vulkan loader looks on Linux (the
+//   detector of `nerf-cli/src/vulkan_icd.rs`, which `nerf-cli` refuses wgpu's GL fallback by);
+//   macOS (Metal) and Windows (DX12) are assumed to have one.
 // - `nerf_no_data`: `../shared/data` is absent beside the checkout.
 // - `nerf_no_fonts`: DejaVu Sans (the bench charts' font) is absent.
 // - `nerf_no_plyfile`: `python3 -c "import plyfile"` fails (the exports' independent PLY
@@ -25,11 +26,8 @@ fn required(var: &str) -> bool {
     std::env::var(var).as_deref() == Ok("1")
 }
 
-fn has_json(dir: &str) -> bool {
-    std::fs::read_dir(dir)
-        .map(|entries| entries.filter_map(Result::ok).any(|e| e.path().extension().is_some_and(|x| x == "json")))
-        .unwrap_or(false)
-}
+// `vulkan_driver_present`: the detector `nerf-cli/src/backend.rs` refuses GL by.
+include!("../nerf-cli/src/vulkan_icd.rs");
 
 fn detect_skips(repo_root: &Path) {
     for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser"] {
@@ -46,11 +44,11 @@ fn detect_skips(repo_root: &Path) {
     ] {
         println!("cargo::rerun-if-env-changed={var}");
     }
-    let vulkan = std::env::var_os("VK_ICD_FILENAMES").is_some()
-        || std::env::var_os("VK_DRIVER_FILES").is_some()
-        || ["/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d"]
-            .iter()
-            .any(|d| has_json(d));
+    println!("cargo::rerun-if-changed={}", repo_root.join("nerf-cli/src/vulkan_icd.rs").display());
+    for var in ["HOME", "XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_DATA_DIRS"] {
+        println!("cargo::rerun-if-env-changed={var}");
+    }
+    let vulkan = vulkan_driver_present();
     let native = matches!(std::env::var("CARGO_CFG_TARGET_OS").as_deref(), Ok("macos" | "windows"));
     if !(vulkan || native || required("NERF_REQUIRE_WGPU")) {
         println!("cargo::rustc-cfg=nerf_no_wgpu");

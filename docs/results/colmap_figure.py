@@ -1,5 +1,5 @@
 """Builds docs/results/colmap-lego.png: four held-out views of lego_100 written as a COLMAP
-capture, the target (top) above colmap-fast's render after the bench's 3 minutes (bottom).
+capture, the target (top) above colmap-ngp's render after the bench's 3 minutes (bottom).
 
     cargo run --release -p nerf-tests --bin lego-as-colmap -- ../shared/data/nerf_synthetic/lego_100 runs/lego-colmap
     nerf-cli bench --suite configs/bench/colmap_lego.toml --out runs/bench-colmap

@@ -1,9 +1,9 @@
 """Builds docs/results/unbounded-fox.jpg: held-out fox views, the photo (downscaled 8x with an
 area filter, as the loader does) beside the contracted model's render and the box-only one's.
 
-    nerf-cli fit --config configs/fox-fast.toml --set train.max_seconds=150 \
+    nerf-cli fit --config configs/fox-ngp.toml --set train.max_seconds=150 \
       --set 'model.ngp.contraction="mipnerf360"' --out runs/fox-c
-    nerf-cli fit --config configs/fox-fast.toml --set train.max_seconds=150 --out runs/fox-box
+    nerf-cli fit --config configs/fox-ngp.toml --set train.max_seconds=150 --out runs/fox-box
     nerf-cli eval --run runs/fox-c --split val
     nerf-cli eval --run runs/fox-box --split val
     python3 docs/results/unbounded_figure.py ../shared/data/instant_ngp/fox runs/fox-c runs/fox-box \

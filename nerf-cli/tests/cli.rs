@@ -254,7 +254,7 @@ fn a_colmap_capture_is_inspected_with_its_framing_and_fitted_from_the_preset() {
     let img = nerf_data::ImageData::load(&png).expect("png written").to_rgb8();
     assert!(img.chunks(3).any(|p| p == [170, 120, 70]), "the sparse points are drawn");
 
-    let preset = configs().join("colmap-fast.toml");
+    let preset = configs().join("colmap-ngp.toml");
     let out = cli(&["fit", "--config", s(&preset), "--out", s(&dir.join("run0"))]);
     assert_one_line_error(&out, "needs data.path");
     let run = dir.join("run");

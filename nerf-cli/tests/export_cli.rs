@@ -282,7 +282,7 @@ fn bad_export_arguments_get_one_clear_line_and_write_nothing() {
     assert_one_line_error(&cli(&["export", "--run", run, "--mesh", o, "--min-opacity", "0"]), "--min-opacity");
     assert_one_line_error(&cli(&["export", "--run", s(&dir.join("missing")), "--mesh", o]), "missing");
     let elsewhere = cli(&["export", "--run", run, "--mesh", o, "--data", s(&dir)]);
-    assert_one_line_error(&elsewhere, "the procedural scene has no files");
+    assert_one_line_error(&elsewhere, "the procedural scene, which has no files");
     assert!(!out.exists());
     // Neither --mesh nor --pointcloud: clap's usage error.
     let none = cli(&["export", "--run", run]);

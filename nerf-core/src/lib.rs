@@ -8,12 +8,12 @@
 //! | [`encoding`] | identity, frequency, Gaussian Fourier, multiresolution hash, spherical harmonics |
 //! | [`field`] | the MLP, activations and [`field::FieldOutput`], the coordinate field |
 //! | [`render`] | ray batches, samplers, volume rendering (padded and packed), losses |
-//! | [`models`] | [`models::SceneModel`]: NeRF, instant-ngp, NeRF-W, multiplane images |
+//! | [`models`] | scene methods behind [`models::SceneMethod`]: NeRF, instant-ngp, NeRF-W, MPIs |
 //! | [`train`] | step reports, schedules, the image, scene and stereo trainers |
 //! | [`eval`] | metrics, frame rendering and scoring, the test-time appearance fit |
 //! | [`export`] | meshes and point clouds from a trained field, PLY and OBJ |
 //! | [`ops`] | tensor operations Burn lacks as needed (chunked `select`) |
-//! | [`kernels`] | fused ops as Burn backend extensions with hand-written backwards (the hash encoding) |
+//! | [`kernels`] | fused ops with hand-written backwards: hash encoding, composite, ray march, PE, dense, Adam |
 
 pub mod config;
 pub mod encoding;

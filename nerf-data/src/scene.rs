@@ -49,6 +49,11 @@ impl Aabb {
         }
         Some(b)
     }
+
+    /// The box's centre.
+    pub fn centre(&self) -> [f32; 3] {
+        std::array::from_fn(|k| 0.5 * (self.min[k] + self.max[k]))
+    }
 }
 
 /// The similarity that takes a loader's world coordinates back to the frame the scene's poses
@@ -110,6 +115,14 @@ impl NdcSpace {
         let (w2, h2) = (self.width as f32 / 2.0, self.height as f32 / 2.0);
         let z = 2.0 * self.near / (q[2] - 1.0);
         [-q[0] * z * w2 / self.fx, -q[1] * z * h2 / self.fy, z]
+    }
+
+    /// LLFF's focus depth for render paths (`render_path_spiral` in the NeRF code): the
+    /// harmonic blend `1 / (0.25/close + 0.75/inf)` of 0.9 × the nearest depth bound and 5 ×
+    /// the farthest.
+    pub fn focus_depth(&self) -> f32 {
+        let (close, inf) = (self.depth_bounds.0 * 0.9, self.depth_bounds.1 * 5.0);
+        1.0 / (0.25 / close + 0.75 / inf)
     }
 }
 

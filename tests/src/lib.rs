@@ -3,4 +3,4 @@
 pub mod colmap_writer;
 mod support;
 
-pub use support::{max_abs_diff, repo_root, require_wgpu, shared_data, tensor_values};
+pub use support::{files_under, max_abs_diff, repo_root, require_wgpu, shared_data, tensor_values};

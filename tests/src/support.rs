@@ -1,4 +1,4 @@
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use nerf_core::config::Backend;
@@ -34,4 +34,25 @@ pub fn shared_data(test: &str, sub: &str) -> PathBuf {
     let path = repo_root().join("../shared/data").join(sub);
     assert!(path.exists(), "{test}: {} is missing", path.display());
     path
+}
+
+/// Every file under `dir` with one of `extensions`, in no set order, skipping build output and
+/// VCS folders (`target`, `.git`, `runs`, `out`, `bench-results`, `gpu-carry`).
+pub fn files_under(dir: &Path, extensions: &[&str]) -> Vec<PathBuf> {
+    fn walk(dir: &Path, extensions: &[&str], out: &mut Vec<PathBuf>) {
+        for entry in std::fs::read_dir(dir).expect("readable folder").flatten() {
+            let path = entry.path();
+            let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            if path.is_dir() {
+                if !matches!(name.as_str(), "target" | ".git" | "runs" | "out" | "bench-results" | "gpu-carry") {
+                    walk(&path, extensions, out);
+                }
+            } else if path.extension().is_some_and(|e| extensions.iter().any(|x| e == *x)) {
+                out.push(path);
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(dir, extensions, &mut out);
+    out
 }

@@ -57,11 +57,11 @@ fn documented_errors() {
     );
 
     // The positional encoding's implementation key, added with the fused op.
-    let e = load_config_str("[model.nerf]\nkernels = \"cuda\"\n", "k.toml", &[]).expect_err("kernels");
+    let e = load_config_str("[model]\nkernels = \"cuda\"\n", "k.toml", &[]).expect_err("kernels");
     assert!(matches!(e, ConfigError::WrongType { .. }));
     assert_eq!(
         e.to_string(),
-        "k.toml line 2: wrong type for `model.nerf.kernels`: unknown variant `cuda`, expected `fused` or `tensor`"
+        "k.toml line 2: wrong type for `model.kernels`: unknown variant `cuda`, expected `fused` or `tensor`"
     );
 }
 
@@ -115,7 +115,7 @@ fn the_device_marcher_is_refused_where_it_cannot_march_saying_why() {
     let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n";
     let device = "[model.ngp]\nmarcher = \"device\"\n";
     let cases = [
-        ("kernels = \"tensor\"\n", "set model.ngp.kernels = \"fused\""),
+        ("kernels = \"tensor\"\n", "set model.kernels = \"fused\""),
         ("contraction = \"mipnerf360\"\n", "set model.ngp.contraction = \"none\""),
         ("[model.nerfw]\ntransient_dim = 8\n", "set model.nerfw.transient_dim = 0"),
     ];
@@ -327,6 +327,29 @@ fn the_old_model_wild_table_is_read_as_model_nerfw_with_a_warning() {
     // A typo under the old name is still caught, under the new name.
     let e = load_config_str(&format!("{base}[model.wild]\nbeta_mn = 0.3\n"), "t.toml", &[]).expect_err("typo");
     assert!(e.to_string().contains("`model.nerfw.beta_mn`") && e.to_string().contains("model.nerfw.beta_min"), "{e}");
+}
+
+#[test]
+fn the_old_method_kernels_keys_are_read_as_model_kernels_from_the_selected_method() {
+    use nerf_core::kernels::Kernels;
+    let scene = "[train]\nbatch_size = 64\n[data]\nkind = \"procedural\"\n";
+    // A resolved config of an older release holds both method tables: its own method's wins.
+    let both = "[model.nerf]\nkernels = \"tensor\"\n[model.ngp]\nkernels = \"fused\"\n";
+    for (kind, want) in [("nerf", Kernels::Tensor), ("ngp", Kernels::Fused)] {
+        let text = format!("{scene}[model]\nkind = \"{kind}\"\n{both}");
+        let old = load_config_str(&text, "old.toml", &[]).expect("old keys load");
+        assert_eq!(old.config.model.kernels, want, "model.kind = {kind}");
+        assert!(old.warnings.iter().any(|w| w.contains("`model.kernels`")), "{:?}", old.warnings);
+        let rewritten = load_config_str(&old.to_toml(), "resolved.toml", &[]).expect("written out");
+        assert!(rewritten.warnings.is_empty(), "written under the new name: {:?}", rewritten.warnings);
+        assert_eq!(rewritten.config.model.kernels, want);
+    }
+    let ngp = format!("{scene}[model]\nkind = \"ngp\"\n");
+    let set = load_config_str(&ngp, "s.toml", &["model.ngp.kernels=\"tensor\"".into()]).expect("old --set");
+    assert_eq!(set.config.model.kernels, Kernels::Tensor);
+    let new = load_config_str(&format!("{ngp}kernels = \"tensor\"\n"), "n.toml", &[]).expect("new");
+    assert!(new.warnings.is_empty());
+    assert_eq!(new.config.model.kernels, Kernels::Tensor);
 }
 
 #[test]

@@ -2,24 +2,7 @@
 //! `max_width` (rustfmt leaves long string literals and comments alone), and no document that
 //! cites material outside the repository instead of stating it.
 
-use std::path::{Path, PathBuf};
-
-use nerf_tests::repo_root;
-
-/// Every file under `dir` with one of `extensions`, skipping build output and VCS folders.
-fn files(dir: &Path, extensions: &[&str], out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).expect("readable folder") {
-        let path = entry.expect("entry").path();
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        if path.is_dir() {
-            if !matches!(name.as_str(), "target" | ".git" | "runs" | "out" | "bench-results" | "gpu-carry") {
-                files(&path, extensions, out);
-            }
-        } else if path.extension().is_some_and(|e| extensions.iter().any(|x| e == *x)) {
-            out.push(path);
-        }
-    }
-}
+use nerf_tests::{files_under, repo_root};
 
 fn max_width() -> usize {
     let text = std::fs::read_to_string(repo_root().join("rustfmt.toml")).expect("rustfmt.toml");
@@ -30,8 +13,7 @@ fn max_width() -> usize {
 #[test]
 fn no_source_line_is_wider_than_rustfmt_allows() {
     let width = max_width();
-    let mut sources = Vec::new();
-    files(&repo_root(), &["rs"], &mut sources);
+    let sources = files_under(&repo_root(), &["rs"]);
     assert!(sources.len() > 50, "found only {} sources", sources.len());
     let mut long = Vec::new();
     for path in &sources {
@@ -48,8 +30,7 @@ fn no_source_line_is_wider_than_rustfmt_allows() {
 
 #[test]
 fn documents_state_their_facts_instead_of_citing_files_outside_the_repository() {
-    let mut docs = Vec::new();
-    files(&repo_root(), &["md", "rs", "toml", "py"], &mut docs);
+    let docs = files_under(&repo_root(), &["md", "rs", "toml", "py"]);
     // Data folders beside the checkout are read by tests and benches; documents about them
     // are fine. What may not be cited is another document as the source of a fact.
     let outside = ["cli-contract.md", "burn-0.22-notes.md", "DEVELOPERS.md"];

@@ -265,7 +265,7 @@ fn the_ngp_model_fits_the_procedural_scene() {
     // The same fit with the tensor-op hash encoding (the fused kernel's oracle) lands within
     // 0.3 dB: the two differ only in float summation order. Measured: 21.96 dB with either.
     assert_eq!(ngp.field.position_encoding.kernels(), Kernels::Fused);
-    let tensor = fit_quickstart_ngp(&["model.ngp.kernels=\"tensor\""]);
+    let tensor = fit_quickstart_ngp(&["model.kernels=\"tensor\""]);
     eprintln!("ngp model, tensor kernels: val PSNR {:.2} dB", tensor.final_psnr);
     assert!(
         (fit.final_psnr - tensor.final_psnr).abs() < 0.3,

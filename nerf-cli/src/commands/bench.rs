@@ -26,11 +26,11 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use serde::{Deserialize, Serialize};
-
-use crate::charts::bench_chart::{Series, draw_charts};
-use crate::run::slug::slug;
-use crate::run::summary::Summary;
+use nerf_run::bench::{BenchPoint, eval_times, load_suite};
+use nerf_run::charts::bench_chart::{Series, draw_charts};
+use nerf_run::run::metrics_line::read_metrics;
+use nerf_run::run::slug::slug;
+use nerf_run::run::summary::Summary;
 
 /// Arguments of `bench`.
 #[derive(Debug, clap::Args)]
@@ -41,36 +41,6 @@ pub struct BenchArgs {
     /// Output folder (default: bench-results/<suite name>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-}
-
-/// A bench suite.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Suite {
-    pub name: String,
-    #[serde(default)]
-    pub description: String,
-    pub budget_seconds: f64,
-    #[serde(default = "default_points")]
-    pub eval_points: usize,
-    pub runs: Vec<SuiteRun>,
-}
-
-fn default_points() -> usize {
-    6
-}
-
-/// One run of a suite.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SuiteRun {
-    pub label: String,
-    pub config: String,
-    #[serde(default)]
-    pub set: Vec<String>,
-    pub budget_seconds: Option<f64>,
-    /// A reference script to run on this run's resolved config instead of nerf-cli.
-    pub reference: Option<String>,
 }
 
 /// The Python that runs reference scripts, if it can import torch; else why not.
@@ -84,43 +54,6 @@ fn reference_python() -> std::result::Result<String, String> {
         )),
         Err(e) => Err(format!("cannot run {python}: {e}")),
     }
-}
-
-/// One line of `results.jsonl`: a validation point of one run.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
-pub struct BenchPoint {
-    pub suite: String,
-    pub label: String,
-    /// Training seconds (validation excluded).
-    pub elapsed_s: f64,
-    pub step: u64,
-    pub val_psnr: f64,
-    pub val_ssim: Option<f64>,
-    pub params: usize,
-    pub peak_rss_mib: Option<f64>,
-    /// Samples (rays or pixels) per training second.
-    pub samples_per_s: Option<f64>,
-    /// Seconds spent validating over the whole run.
-    pub eval_seconds: f64,
-}
-
-/// Reads and checks a suite file.
-pub fn load_suite(path: &Path) -> Result<Suite> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read suite {}", path.display()))?;
-    let suite: Suite =
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!(crate::sweep::suite::toml_error(path, &text, &e)))?;
-    if suite.runs.is_empty() {
-        bail!("{}: the suite has no [[runs]]", path.display());
-    }
-    if !(suite.budget_seconds.is_finite() && suite.budget_seconds > 0.0) || suite.eval_points == 0 {
-        bail!("{}: budget_seconds must be > 0 and eval_points ≥ 1", path.display());
-    }
-    Ok(suite)
-}
-
-/// Log-spaced evaluation times: `budget / 2^(k−1−i)` for `i < k`.
-pub fn eval_times(budget: f64, points: usize) -> Vec<f64> {
-    (0..points).map(|i| budget / 2f64.powi((points - 1 - i) as i32)).collect()
 }
 
 pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
@@ -185,20 +118,18 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
             &std::fs::read_to_string(run_dir.join("summary.json"))
                 .with_context(|| format!("no summary in {}", run_dir.display()))?,
         )?;
-        let metrics = std::fs::read_to_string(run_dir.join("metrics.jsonl"))?;
-        for line in metrics.lines() {
-            let v: serde_json::Value = serde_json::from_str(line)?;
-            let Some(psnr) = v["val_psnr"].as_f64() else { continue };
+        for m in read_metrics(&run_dir) {
+            let Some(psnr) = m.val_psnr else { continue };
             points.push(BenchPoint {
                 suite: suite.name.clone(),
                 label: run.label.clone(),
-                elapsed_s: v["elapsed_s"].as_f64().unwrap_or(0.0),
-                step: v["step"].as_u64().unwrap_or(0),
+                elapsed_s: if m.elapsed_s.is_nan() { 0.0 } else { m.elapsed_s },
+                step: m.step,
                 val_psnr: psnr,
-                val_ssim: v["val_ssim"].as_f64(),
+                val_ssim: m.val_ssim,
                 params: summary.params,
                 peak_rss_mib: summary.peak_rss_mib,
-                samples_per_s: v["samples_per_s"].as_f64().or(v["rays_per_s"].as_f64()),
+                samples_per_s: m.throughput(),
                 eval_seconds: summary.eval_seconds,
             });
         }

@@ -3,16 +3,17 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{DataKind, EvalAppearance, ModelKind, load_config};
+use nerf_core::config::{EvalAppearance, ModelKind};
 use nerf_core::eval::{image_quality, render_image, score_frame};
 use nerf_data::{Split, load_split};
+use nerf_run::run::image_checkpoint::load_checkpoint_model;
+use nerf_run::run::image_target::load_image;
+use nerf_run::run::open::run_config;
+use nerf_run::run::scene_checkpoint::load_scene_model;
 use serde::{Deserialize, Serialize};
 
 use crate::args::{AppearanceArg, SplitArg};
 use crate::backend;
-use crate::run::image_checkpoint::load_checkpoint_model;
-use crate::run::image_target::load_image;
-use crate::run::scene_checkpoint::load_scene_model;
 
 /// Arguments of `eval`.
 #[derive(Debug, clap::Args)]
@@ -74,17 +75,7 @@ fn file_name(name: &str) -> String {
 
 pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     let started = std::time::Instant::now();
-    let mut config = load_config(&args.run.join("config.toml"), &[])?.config;
-    if let Some(d) = &args.data {
-        if config.data.kind == DataKind::Procedural {
-            bail!(
-                "--data points a run at another copy of its scene, but {} fits the procedural scene, which has no \
-                 files",
-                args.run.display()
-            );
-        }
-        config.data.path = d.display().to_string();
-    }
+    let mut config = run_config(&args.run, args.data.as_deref())?;
     if let Some(a) = args.appearance {
         config.eval.appearance = a.into();
     }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{DataKind, ModelKind, load_config};
+use nerf_core::config::ModelKind;
 use nerf_core::export::error::ExportError;
 use nerf_core::export::obj::mesh_obj;
 use nerf_core::export::ply::{mesh_ply, points_ply};
@@ -19,10 +19,11 @@ use nerf_core::export::{
     MeshOptions, ModelProbe, PointCloudOptions, Threshold, ToWorld, auto_threshold, mesh_box, mesh_field, point_cloud,
 };
 use nerf_data::{Split, load_split};
+use nerf_run::run::open::scene_run_config;
+use nerf_run::run::scene_checkpoint::load_scene_model;
 
 use crate::args::BackendArg;
 use crate::backend;
-use crate::run::scene_checkpoint::load_scene_model;
 
 /// Expected-depth points that `--threshold auto` reads the density at.
 pub const AUTO_THRESHOLD_POINTS: usize = 4096;
@@ -104,18 +105,9 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
     if !(args.min_opacity > 0.0 && args.min_opacity <= 1.0) {
         bail!("--min-opacity {} must lie in (0, 1]", args.min_opacity);
     }
-    let mut config = load_config(&args.run.join("config.toml"), &[])?.config;
-    if !config.model.kind.is_scene() {
-        bail!("export reads scene runs (NeRF, ngp); {} is an image fit", args.run.display());
-    }
+    let config = scene_run_config(&args.run, args.data.as_deref(), "export")?;
     if config.model.kind == ModelKind::Mpi {
         bail!("{}: {}", args.run.display(), ExportError::NoDensityField);
-    }
-    if let Some(d) = &args.data {
-        if config.data.kind == DataKind::Procedural {
-            bail!("--data points a run at another copy of its scene; the procedural scene has no files");
-        }
-        config.data.path = d.display().to_string();
     }
     let backend = args.backend.map_or(config.backend, Into::into);
     let device = backend::usable_device(backend)?;

@@ -9,23 +9,25 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
 use nerf_core::models::SceneModelConfig;
+use nerf_core::train::memory::PER_PARAMETER;
 use nerf_core::train::{
     FitError, ImageEvent, ImageFit, MemoryEstimate, SceneEvent, TrainState, available_memory, data_memory, fit_image,
-    fit_scene, training_memory,
+    fit_scene, human_bytes, training_memory,
 };
 use nerf_data::{SceneSplit, Split, load_split, load_val_split};
+use nerf_run::run::image_checkpoint::{check_stored_config, write_checkpoint};
+use nerf_run::run::image_target::load_image;
+use nerf_run::run::metrics_line::MetricsLine;
+use nerf_run::run::resume::{config_differences, shape_differences};
+use nerf_run::run::run_dir::RunDir;
+use nerf_run::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
+use nerf_run::run::summary::{NgpSummary, Summary};
+use nerf_run::view::server::WeightSource;
+use nerf_run::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 use crate::backend;
 use crate::cli::FitArgs;
 use crate::progress::Progress;
-use crate::run::image_checkpoint::{check_stored_config, write_checkpoint};
-use crate::run::image_target::load_image;
-use crate::run::metrics_line::metrics_line;
-use crate::run::run_dir::RunDir;
-use crate::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
-use crate::run::summary::{NgpSummary, Summary};
-use crate::view::server::WeightSource;
-use crate::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 /// A finished fit: the run directory and its summary.
 #[derive(Debug)]
@@ -121,7 +123,7 @@ pub fn run_fit(
     limit.check(&data_memory(config))?;
     if config.model.kind.is_scene() {
         let train = load_split(&config.data, Split::Train)?;
-        return run_scene_fit(config, train, Target::New { out, stem }, None, quiet, limit, view);
+        return run_scene_fit(config, train, RunPlace::New { out, stem }, None, quiet, limit, view);
     }
     if view.is_some() {
         bail!("--view shows scene (NeRF, NGP, MPI) fits; an image fit's result is its render.png");
@@ -141,10 +143,14 @@ pub fn run_fit(
         let written = match event {
             ImageEvent::Step(r) => {
                 progress.update(&r);
-                run.log_metrics(&metrics_line(&r, false))
+                run.log_metrics(&MetricsLine::from_report(&r, false))
             }
             ImageEvent::Checkpoint { step, model } => {
                 write_checkpoint(&run, step, config, model).with_context(|| format!("checkpoint at step {step}"))
+            }
+            ImageEvent::Rollback { at_step, to_step, lr_scale, reason } => {
+                progress.println(&rollback_warning(&reason, at_step, to_step, lr_scale));
+                Ok(())
             }
         };
         stop_on_error(written, &mut failure)
@@ -175,6 +181,7 @@ pub fn run_fit(
         params: fit.params,
         samples_per_s: fit.samples_per_s,
         stopped_by: fit.stop.to_string(),
+        rollbacks: fit.rollbacks,
         width: target.width,
         height: target.height,
         ..Summary::for_run(config)
@@ -201,6 +208,13 @@ fn record_divergence<T>(run: &RunDir, fit: &Result<T, FitError>) -> Result<()> {
     Ok(())
 }
 
+/// The warning a divergence-guard rollback prints.
+fn rollback_warning(reason: &str, at_step: usize, to_step: usize, lr_scale: f64) -> String {
+    format!(
+        "warning: {reason} at step {at_step}; rolled back to step {to_step} with the learning rate scaled by {lr_scale}"
+    )
+}
+
 /// Keeps the first error and stops the trainer on it.
 fn stop_on_error(result: Result<()>, failure: &mut Option<anyhow::Error>) -> ControlFlow<()> {
     match result {
@@ -221,7 +235,9 @@ fn image_checkpoint_state(run: &RunDir) -> String {
     }
 }
 
-enum Target<'a> {
+/// Where a scene fit writes its run: a new run directory (under `out`, named from `stem`) or
+/// the existing one it resumes.
+enum RunPlace<'a> {
     New { out: Option<&'a Path>, stem: &'a str },
     Existing(&'a Path),
 }
@@ -229,7 +245,7 @@ enum Target<'a> {
 fn run_scene_fit(
     config: &RunConfig,
     train: SceneSplit,
-    target: Target<'_>,
+    place: RunPlace<'_>,
     resume: Option<TrainState>,
     quiet: bool,
     limit: &MemoryLimit,
@@ -241,21 +257,21 @@ fn run_scene_fit(
         eprintln!("warning: {w}");
     }
     let device = backend::usable_device(config.backend)?;
-    let mut run = match target {
-        Target::New { out, stem } => RunDir::create(out, stem)?,
-        Target::Existing(path) => RunDir::open_existing(path)?,
+    let mut run = match place {
+        RunPlace::New { out, stem } => RunDir::create(out, stem)?,
+        RunPlace::Existing(path) => RunDir::open_existing(path)?,
     };
     run.write("config.toml", config.to_toml().as_bytes())?;
     let shape = SceneModelConfig::from_run(config, &train);
-    let params = shape.init(&device).num_params();
+    let params = shape.num_params();
     if !quiet {
         eprintln!(
-            "{} train frames ({} rays, {:.1} MiB), {} params ({:.1} MiB with Adam's moments)",
+            "{} train frames ({} rays, {}), {} params ({} with their gradients and Adam's moments)",
             train.frames.len(),
             train.num_rays(),
-            train.memory_bytes() as f64 / (1024.0 * 1024.0),
+            human_bytes(train.memory_bytes() as f64),
             params,
-            params as f64 * 12.0 / (1024.0 * 1024.0)
+            human_bytes(params as f64 * PER_PARAMETER)
         );
         if config.data.wild.enabled {
             let w = &config.data.wild;
@@ -288,7 +304,7 @@ fn run_scene_fit(
         let written = match event {
             SceneEvent::Step(r) => {
                 progress.update(&r);
-                run.log_metrics(&metrics_line(&r, true))
+                run.log_metrics(&MetricsLine::from_report(&r, true))
             }
             SceneEvent::Weights { step, model } => {
                 if let Some(v) = &viewer {
@@ -299,10 +315,7 @@ fn run_scene_fit(
             SceneEvent::Checkpoint(state) => write_scene_checkpoint(&run, config, state)
                 .with_context(|| format!("checkpoint at step {}", state.step)),
             SceneEvent::Rollback { at_step, to_step, lr_scale, reason } => {
-                progress.println(&format!(
-                    "warning: {reason} at step {at_step}; rolled back to step {to_step} with the learning rate \
-                     scaled by {lr_scale}"
-                ));
+                progress.println(&rollback_warning(&reason, at_step, to_step, lr_scale));
                 Ok(())
             }
         };
@@ -374,31 +387,6 @@ fn run_scene_fit(
     Ok(FitOutcome { run_dir: run.path.clone(), summary, viewer })
 }
 
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
-    match v {
-        toml::Value::Table(t) => {
-            for (k, v) in t {
-                let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                flatten(&p, v, out);
-            }
-        }
-        other => out.push((prefix.to_owned(), other.to_string())),
-    }
-}
-
-/// Keys whose values differ between two configs, except those a resume may change.
-pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
-    let (mut a, mut b) = (Vec::new(), Vec::new());
-    flatten("", &toml::Value::try_from(old).unwrap_or(toml::Value::Boolean(false)), &mut a);
-    flatten("", &toml::Value::try_from(new).unwrap_or(toml::Value::Boolean(false)), &mut b);
-    let allowed = ["train.steps", "train.max_seconds"];
-    a.iter()
-        .zip(&b)
-        .filter(|((ka, va), (_, vb))| va != vb && !allowed.contains(&ka.as_str()))
-        .map(|((k, va), (_, vb))| format!("{k}: {va} -> {vb}"))
-        .collect()
-}
-
 fn resume(
     run: &Path,
     sets: &[String],
@@ -433,10 +421,8 @@ fn resume(
     // belong to its own model, and training them under another config would be a lie.
     limit.check(&data_memory(&new))?;
     let train = load_split(&new.data, Split::Train)?;
-    let shape = |c: &SceneModelConfig| serde_json::to_value(c).unwrap_or_default();
-    let (was, now) = (shape(&info.model), shape(&SceneModelConfig::from_run(&new, &train)));
-    if was != now {
-        let changed = json_differences("", &was, &now);
+    let changed = shape_differences(&info.model, &new, &train);
+    if !changed.is_empty() {
         bail!(
             "the new config changes the model the checkpoint holds ({}), which no resume can do, even with --force; \
              start a new run with --config instead",
@@ -458,7 +444,7 @@ fn resume(
         state.lr_horizon = new.train.lr_decay_steps;
     }
     truncate_metrics(run, state.step)?;
-    run_scene_fit(&new, train, Target::Existing(run), Some(state), quiet, limit, view)
+    run_scene_fit(&new, train, RunPlace::Existing(run), Some(state), quiet, limit, view)
 }
 
 /// Drops the lines of `metrics.jsonl` past `step` (a crash after the last checkpoint logged
@@ -466,12 +452,7 @@ fn resume(
 fn truncate_metrics(run: &Path, step: usize) -> Result<()> {
     let path = run.join("metrics.jsonl");
     let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
-    let keep = |line: &str| {
-        serde_json::from_str::<serde_json::Value>(line)
-            .ok()
-            .and_then(|v| v["step"].as_u64())
-            .is_some_and(|s| s as usize <= step)
-    };
+    let keep = |line: &str| serde_json::from_str::<MetricsLine>(line).is_ok_and(|m| m.step as usize <= step);
     let kept: Vec<&str> = text.lines().filter(|l| keep(l)).collect();
     if kept.len() == text.lines().count() {
         return Ok(());
@@ -484,24 +465,4 @@ fn truncate_metrics(run: &Path, step: usize) -> Result<()> {
     }
     nerf_data::atomic_write(&path, out.as_bytes())?;
     Ok(())
-}
-
-/// The leaves of two JSON values that differ, as `path: old -> new`.
-fn json_differences(prefix: &str, a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
-    use serde_json::Value;
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
-            keys.sort();
-            keys.dedup();
-            keys.into_iter()
-                .flat_map(|k| {
-                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
-                    json_differences(&p, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null))
-                })
-                .collect()
-        }
-        _ if a == b => Vec::new(),
-        _ => vec![format!("{prefix}: {a} -> {b}")],
-    }
 }

@@ -7,9 +7,10 @@ use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{DataKind, DataSection, RunConfig, load_config};
 use nerf_core::models::SceneModelConfig;
+use nerf_core::train::human_bytes;
 use nerf_data::{SceneSplit, Split, detect_kind, load_split};
 
-use crate::charts::camera_plot::{SPLIT_COLORS, plot_cameras};
+use nerf_run::charts::camera_plot::{SPLIT_COLORS, plot_cameras};
 
 /// Arguments of `inspect`.
 #[derive(Debug, clap::Args)]
@@ -69,7 +70,7 @@ fn describe(s: &SceneSplit) -> String {
         if s.ndc.is_some() { " (NDC)" } else { "" },
         fmt(b.min),
         fmt(b.max),
-        human_bytes(s.memory_bytes()),
+        human_bytes(s.memory_bytes() as f64),
         s.num_rays(),
     )
 }
@@ -96,11 +97,6 @@ fn source_frame(s: &SceneSplit) -> Option<String> {
         lines.push(format!("  {} sparse points, {} inside the scene box", s.points.len(), inside.count()));
     }
     (!lines.is_empty()).then(|| lines.join("\n"))
-}
-
-fn human_bytes(b: usize) -> String {
-    let b = b as f64;
-    if b >= 1024.0 * 1024.0 { format!("{:.1} MiB", b / (1024.0 * 1024.0)) } else { format!("{:.1} KiB", b / 1024.0) }
 }
 
 pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {

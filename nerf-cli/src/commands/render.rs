@@ -7,7 +7,7 @@
 //! (two turns around the recentred average camera, radii = the 90th percentile of the camera
 //! offsets, looking at the focus depth `1 / (0.25/close + 0.75/inf)`); `split:NAME` renders the
 //! cameras of a split; `FILE.json` is a camera path in nerfstudio's format (as the viewer saves
-//! it: [`crate::view::camera_path`]), rendered at its own size and frame rate. Depth images map
+//! it: [`nerf_run::view::camera_path`]), rendered at its own size and frame rate. Depth images map
 //! `[near, far]` to white … black. NeRF-W models render
 //! `split:train` with each image's own latents and transient field (also written alone as
 //! `static_*.png` and `transient_*.png`), every other camera with the mean appearance.
@@ -17,16 +17,16 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use image::codecs::gif::{GifEncoder, Repeat};
 use image::{Delay, Frame, RgbaImage};
-use nerf_core::config::load_config;
 use nerf_core::eval::render_batch;
 use nerf_core::models::nerfw::Appearance;
 use nerf_data::vector::{cross, dot, normalize};
 use nerf_data::{Camera, SceneSplit, Split, camera_rays, load_split, look_at};
+use nerf_run::run::open::scene_run_config;
+use nerf_run::run::scene_checkpoint::load_scene_model;
+use nerf_run::view::camera_path::CameraPath;
+use nerf_run::view::png::grey_map;
 
 use crate::backend;
-use crate::run::scene_checkpoint::load_scene_model;
-use crate::view::camera_path::CameraPath;
-use crate::view::png::grey_map;
 
 /// Arguments of `render`.
 #[derive(Debug, clap::Args)]
@@ -59,8 +59,7 @@ fn mean(v: impl Iterator<Item = [f32; 3]>) -> [f32; 3] {
 }
 
 fn orbit(train: &SceneSplit, count: usize) -> Vec<Camera> {
-    let b = train.scene_box;
-    let centre = [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0);
+    let centre = train.scene_box.centre();
     let up = mean(train.frames.iter().map(|f| [f.camera.c2w[0][1], f.camera.c2w[1][1], f.camera.c2w[2][1]]));
     let n = dot(up, up).sqrt().max(1e-6);
     let up = up.map(|v| v / n);
@@ -93,8 +92,7 @@ fn spiral(train: &SceneSplit, count: usize) -> Result<Vec<Camera>> {
     let Some(ndc) = &train.ndc else {
         bail!("--path spiral is for forward-facing (NDC) scenes; use orbit");
     };
-    let (close, inf) = (ndc.depth_bounds.0 * 0.9, ndc.depth_bounds.1 * 5.0);
-    let focus = 1.0 / (0.25 / close + 0.75 / inf);
+    let focus = ndc.focus_depth();
     let mut rads = [0.0f32; 3];
     for (k, r) in rads.iter_mut().enumerate() {
         let mut v: Vec<f32> = train.frames.iter().map(|f| f.camera.centre()[k].abs()).collect();
@@ -112,13 +110,7 @@ fn spiral(train: &SceneSplit, count: usize) -> Result<Vec<Camera>> {
 }
 
 pub(crate) fn render_command(args: &RenderArgs) -> Result<()> {
-    let config = load_config(&args.run.join("config.toml"), &[])?.config;
-    if !config.model.kind.is_scene() {
-        bail!(
-            "render draws scene (NeRF, NGP) runs; {} is an image fit (its render.png is the result)",
-            args.run.display()
-        );
-    }
+    let config = scene_run_config(&args.run, None, "render")?;
     let device = backend::usable_device(config.backend)?;
     let (model, _) = load_scene_model(&args.run, &device)?;
     let train = load_split(&config.data, Split::Train)?;

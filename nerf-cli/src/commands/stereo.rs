@@ -13,12 +13,12 @@ use nerf_core::config::{ModelKind, load_config};
 use nerf_core::models::mpi::MpiNetConfig;
 use nerf_core::train::fit_stereo;
 use nerf_data::{Split, load_split, load_val_split};
+use nerf_run::run::metrics_line::MetricsLine;
+use nerf_run::run::run_dir::RunDir;
 use serde::{Deserialize, Serialize};
 
 use crate::backend;
 use crate::progress::Progress;
-use crate::run::metrics_line::metrics_line;
-use crate::run::run_dir::RunDir;
 
 /// Arguments of `stereo`.
 #[derive(Debug, clap::Args)]
@@ -95,7 +95,7 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
     let mut failure = None;
     let fit = fit_stereo(config, &train, val.as_ref(), &device, &mut |r| {
         progress.update(&r);
-        if let Err(e) = run.log_metrics(&metrics_line(&r, true)) {
+        if let Err(e) = run.log_metrics(&MetricsLine::from_report(&r, true)) {
             failure.get_or_insert(e);
         }
     });

@@ -1,6 +1,6 @@
 //! `nerf-cli sweep --suite FILE [--jobs N] [--out DIR]`: a bench suite run over seeds and
 //! grids of hyperparameters, each run judged ok, collapsed, slow, diverged, degraded or
-//! stalled from its own metrics ([`crate::sweep`]); writes `plan.json`, `runs/`, `logs/`,
+//! stalled from its own metrics ([`nerf_run::sweep`]); writes `plan.json`, `runs/`, `logs/`,
 //! `results.jsonl`, `table.md` and the pictures (`psnr_vs_time`, `failure_rate`, `final_psnr`, SVG and PNG).
 //! Re-run with the same `--out`, it skips finished runs and restarts unfinished ones.
 //!
@@ -12,17 +12,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
 
-use crate::charts::sweep_charts::draw_sweep_charts;
-use crate::sweep::execute::{log_path, run_plan, run_task};
-use crate::sweep::outcome::Outcome;
-use crate::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
-use crate::sweep::slurm::{sbatch_script, tasks_tsv};
-use crate::sweep::suite::{Plan, load_sweep_suite, plan};
+use nerf_run::charts::sweep_charts::draw_sweep_charts;
+use nerf_run::sweep::execute::{log_path, run_plan, run_task};
+use nerf_run::sweep::outcome::Outcome;
+use nerf_run::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
+use nerf_run::sweep::slurm::{sbatch_script, tasks_tsv};
+use nerf_run::sweep::suite::{Plan, load_sweep_suite, plan};
 
 /// Arguments of `sweep`.
 #[derive(Debug, clap::Args)]
 pub struct SweepArgs {
-    /// The sweep suite (TOML): a bench suite plus `seeds` and `[runs.grid]` (configs/bench/README.md).
+    /// The sweep suite (TOML): a bench suite plus `seeds` and `[runs.grid]` (configs/README.md).
     #[arg(long, value_name = "FILE", required_unless_present_any = ["collect", "run_task"])]
     pub suite: Option<PathBuf>,
     /// Runs at once, each its own process (default 1; with --emit slurm, the array's cap on

@@ -1,20 +1,20 @@
 //! `nerf-cli view --run RUN_DIR [--port N] [--host H] [--backend B]`: serves the viewer's page
-//! for a trained scene run (see [`crate::view`]) until stopped. The weights are read from the
+//! for a trained scene run (see [`nerf_run::view`]) until stopped. The weights are read from the
 //! run's checkpoint, and read again when it changes, so a run that another process is training
 //! (or resuming) is followed as its checkpoints land.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{Result, bail};
-use nerf_core::config::load_config;
+use anyhow::Result;
 use nerf_data::{Split, load_split, load_val_split};
+use nerf_run::run::open::scene_run_config;
+use nerf_run::run::scene_checkpoint::load_scene_model;
+use nerf_run::view::server::{Reloader, WeightSource};
+use nerf_run::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 use crate::args::BackendArg;
 use crate::backend;
-use crate::run::scene_checkpoint::load_scene_model;
-use crate::view::server::{Reloader, WeightSource};
-use crate::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 /// Arguments of `view`.
 #[derive(Debug, clap::Args)]
@@ -35,10 +35,7 @@ pub struct ViewArgs {
 }
 
 pub(crate) fn view_command(args: &ViewArgs) -> Result<()> {
-    let config = load_config(&args.run.join("config.toml"), &[])?.config;
-    if !config.model.kind.is_scene() {
-        bail!("view shows scene (NeRF, NGP, MPI) runs; {} is an image fit (see its render.png)", args.run.display());
-    }
+    let config = scene_run_config(&args.run, None, "view")?;
     let device = backend::usable_device(args.backend.map_or(config.backend, Into::into))?;
     // Fail now on a missing or broken checkpoint rather than on the first frame; the weights read
     // here are the first ones served (the time is taken first, so a checkpoint that lands

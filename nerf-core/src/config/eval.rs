@@ -17,7 +17,7 @@ pub struct EvalSection {
     /// Also validate once training time (seconds, validation excluded) passes each of these
     /// (ascending): the bench's log-spaced evaluation points.
     pub at_seconds: Vec<f64>,
-    /// Which appearance latent scores a held-out image (models with `[model.wild]`
+    /// Which appearance latent scores a held-out image (models with `[model.nerfw]`
     /// appearance): `"mean"` or `"left-half"` (NeRF-W's protocol).
     pub appearance: EvalAppearance,
     /// `"left-half"`: Adam steps and learning rate of the latent fit, rays per step.

@@ -29,6 +29,24 @@ pub(crate) fn schema() -> toml::Table {
     toml::Table::try_from(RunConfig::default()).expect("the default config serialises to a table")
 }
 
+/// The schema, built once.
+fn root_schema() -> &'static toml::Table {
+    static SCHEMA: std::sync::OnceLock<toml::Table> = std::sync::OnceLock::new();
+    SCHEMA.get_or_init(schema)
+}
+
+/// The schema's table at the dotted `path` (`""`: the top level; empty where there is none).
+fn table_at(root: &toml::Table, path: &str) -> toml::Table {
+    let mut t = root.clone();
+    for part in path.split('.').filter(|p| !p.is_empty()) {
+        t = match t.get(part) {
+            Some(toml::Value::Table(sub)) => sub.clone(),
+            _ => return toml::Table::new(),
+        };
+    }
+    t
+}
+
 fn join(prefix: &str, name: &str) -> String {
     if prefix.is_empty() { name.to_owned() } else { format!("{prefix}.{name}") }
 }
@@ -87,6 +105,15 @@ fn walk_table(
                 (new.rsplit('.').next().unwrap_or(written), new.to_owned())
             }
             None => (written, join(prefix, written)),
+        };
+        // A renamed key is checked against the table its new name lives in (`model.ngp.kernels`
+        // is `model.kernels`, a key of `[model]`).
+        let moved;
+        let schema = if path == join(prefix, name) {
+            schema
+        } else {
+            moved = table_at(root_schema(), path.rsplit_once('.').map_or("", |(parent, _)| parent));
+            &moved
         };
         let leaf = KeyInfo { path: path.clone(), line, value_span: value.span() };
         if prefix.is_empty() && name == "extends" {

@@ -9,9 +9,10 @@ use crate::config::key_check::{self, schema, suggest};
 use crate::config::run::RunConfig;
 use crate::config::validate::validate;
 
-/// Keys renamed in this release: a table written under the old dotted name is read as the new
-/// one, with a warning. The old names go in the next release.
-pub const RENAMED_KEYS: &[(&str, &str)] = &[("model.wild", "model.nerfw")];
+/// Keys renamed in this release: a table or key written under the old dotted name is read as
+/// the new one, with a warning. The old names go in the next release.
+pub const RENAMED_KEYS: &[(&str, &str)] =
+    &[("model.wild", "model.nerfw"), ("model.nerf.kernels", "model.kernels"), ("model.ngp.kernels", "model.kernels")];
 
 /// The current name of a renamed table `path`, if it is one.
 pub(crate) fn renamed(path: &str) -> Option<&'static str> {
@@ -25,8 +26,12 @@ fn current_key(key: &str) -> Option<String> {
     })
 }
 
-/// Moves tables written under renamed names to their current names.
+/// Moves tables and keys written under renamed names to their current names. A method's key
+/// folded into one shared key (`model.ngp.kernels` → `model.kernels`) is taken from the method
+/// the same file selects (`model.kind`), so a resolved config that holds both method tables
+/// keeps its own method's value; in a file that selects none, the last in [`RENAMED_KEYS`] wins.
 fn rename_tables(table: &mut toml::Table) {
+    let kind = table.get("model").and_then(|m| m.get("kind")).and_then(toml::Value::as_str).map(str::to_owned);
     for (old, new) in RENAMED_KEYS {
         let (old_parts, new_parts): (Vec<&str>, Vec<&str>) = (old.split('.').collect(), new.split('.').collect());
         let Some((old_last, old_parents)) = old_parts.split_last() else { continue };
@@ -35,6 +40,11 @@ fn rename_tables(table: &mut toml::Table) {
             parent = parent.and_then(|t| t.get_mut(*p)).and_then(toml::Value::as_table_mut);
         }
         let Some(value) = parent.and_then(|t| t.remove(*old_last)) else { continue };
+        let method = old.strip_prefix("model.").and_then(|rest| rest.split_once('.')).map(|(m, _)| m);
+        let folded = old_parts.len() == 3 && new_parts.len() == 2;
+        if folded && kind.is_some() && method != kind.as_deref() {
+            continue;
+        }
         insert_path(table, &new_parts, value);
     }
 }
@@ -82,7 +92,12 @@ impl RunConfig {
 /// FNV-1a 64 of `text`'s bytes ([`RunConfig::hash`] is that of its TOML; a checkpoint checks
 /// the config text it stores against the hash it stores with it).
 pub fn fnv1a(text: &str) -> u64 {
-    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+    fnv1a_bytes(text.as_bytes())
+}
+
+/// FNV-1a 64 of `bytes`: the one hash of configs and checkpoint files.
+pub fn fnv1a_bytes(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 /// Loads `path`, resolving `extends` and applying `sets` (`KEY=VALUE`, dotted keys, TOML values;

@@ -8,6 +8,7 @@ use crate::config::nerf::NerfSection;
 use crate::config::nerfw::NerfwSection;
 use crate::config::ngp::NgpSection;
 use crate::field::activation::{Activation, OutputActivation};
+use crate::kernels::Kernels;
 
 /// Which model `nerf-cli fit` trains.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -48,6 +49,12 @@ pub struct ModelSection {
     pub activation: Activation,
     pub output_activation: OutputActivation,
     pub encoding: EncodingSection,
+    /// The implementation of a scene method's ops that have a fused one (NeRF's positional
+    /// encoding; ngp's hash encoding, composite and ray marcher; both methods' dense layers and
+    /// Adam step): `"fused"` (backend-extension ops with hand-written backwards, `kernels/`) or
+    /// `"tensor"` (Burn tensor ops, Burn's `Linear` and `Adam`: the oracle). One key for every
+    /// method (`model.nerf.kernels` and `model.ngp.kernels` are read as it, with a warning).
+    pub kernels: Kernels,
     pub nerf: NerfSection,
     pub ngp: NgpSection,
     /// `[model.nerfw]`; `[model.wild]` is read as this (deprecated spelling, with a warning).
@@ -65,6 +72,7 @@ impl Default for ModelSection {
             activation: Activation::Relu,
             output_activation: OutputActivation::Sigmoid,
             encoding: EncodingSection::default(),
+            kernels: Kernels::Fused,
             nerf: NerfSection::default(),
             ngp: NgpSection::default(),
             nerfw: NerfwSection::default(),

@@ -25,10 +25,10 @@ pub struct NerfSection {
     pub spacing: Spacing,
     /// Std of noise added to raw density in training.
     pub raw_noise_std: f32,
-    /// The implementation of the positional encoding, the dense layers and the Adam step:
-    /// `"fused"` (backend-extension ops, `kernels/`) or `"tensor"` (Burn tensor ops, Burn's
-    /// `Linear` and `Adam`: the oracle).
-    pub kernels: Kernels,
+    /// The old spelling of `model.kernels`, read for this release only: the loader moves it to
+    /// `model.kernels` before the config is built, so it is always `None` here and never written.
+    #[serde(default, skip_serializing, rename = "kernels")]
+    pub old_kernels: Option<Kernels>,
 }
 
 impl Default for NerfSection {
@@ -45,7 +45,7 @@ impl Default for NerfSection {
             fine_samples: 128,
             spacing: Spacing::Depth,
             raw_noise_std: 0.0,
-            kernels: Kernels::Fused,
+            old_kernels: None,
         }
     }
 }

@@ -2,9 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::kernels::Kernels;
+
 use crate::config::auto::Auto;
 use crate::field::activation::DensityActivation;
-use crate::kernels::Kernels;
 
 /// `[model.ngp]`: the instant-ngp model (used with `model.kind = "ngp"`). `"auto"` values follow
 /// from the scene box and the training images' resolution (see `NgpModelConfig::from_run`).
@@ -55,10 +56,10 @@ pub struct NgpSection {
     /// Unbounded scenes: `"mipnerf360"` contracts the world beyond the inner half of `aabb`
     /// into its outer half (`models/ngp/contraction.rs`); `"none"` keeps to the box.
     pub contraction: Contraction,
-    /// The implementation of the ops with a fused one (the hash encoding, the composite, the
-    /// dense layers, the Adam step): `"fused"` (backend-extension ops with hand-written
-    /// backwards, `kernels/`) or `"tensor"` (Burn tensor ops and Burn's `Adam`: the oracle).
-    pub kernels: Kernels,
+    /// The old spelling of `model.kernels`, read for this release only: the loader moves it to
+    /// `model.kernels` before the config is built, so it is always `None` here and never written.
+    #[serde(default, skip_serializing, rename = "kernels")]
+    pub old_kernels: Option<Kernels>,
     /// Where rays are marched: `"auto"` (on the device for the `Cube` backends, wgpu and
     /// CUDA, on the host for the CPU ones), `"host"` (`models/ngp/ray_marcher.rs`) or
     /// `"device"` (the backend-extension marcher of `kernels/ray_march.rs` on any backend).
@@ -129,7 +130,7 @@ impl Default for NgpSection {
             early_stop: 1e-4,
             sample_budget: 65536,
             contraction: Contraction::None,
-            kernels: Kernels::Fused,
+            old_kernels: None,
             marcher: Marcher::Auto,
         }
     }

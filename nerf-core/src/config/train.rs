@@ -13,8 +13,9 @@ pub struct TrainSection {
     /// Learning rate after `lr_decay_steps` steps divided by `lr`: `lr·ratio^(step/decay_steps)`
     /// (exponential decay as in NeRF; 1 = constant).
     pub lr_final_ratio: f64,
-    /// Steps over which the learning rate falls by `lr_final_ratio`; 0 = `steps`. Set it to
-    /// keep the schedule when a resumed run extends `steps`.
+    /// Steps over which the learning rate falls by `lr_final_ratio`; 0 = `steps − 1` (the last
+    /// step then runs at `lr·ratio`). Set it to keep the schedule when a resumed run extends
+    /// `steps`.
     pub lr_decay_steps: usize,
     /// Samples (pixels or rays) per step; 0 = all pixels of the image.
     pub batch_size: usize,

@@ -2,28 +2,42 @@
 
 use nerf_data::{Background, DataKind};
 
-use crate::config::auto::Auto;
 use crate::config::encoding::EncodingKind;
 use crate::config::error::ConfigError;
 use crate::config::eval::EvalAppearance;
 use crate::config::model::ModelKind;
-use crate::config::ngp::{Contraction, Marcher};
 use crate::config::run::RunConfig;
-use crate::kernels::Kernels;
+use crate::models::SceneModelConfig;
 
-/// The finest hash grid a config may ask for (cells per axis); the vertex coordinates are
-/// 32-bit, and instant-ngp's largest scenes use a few thousand.
-pub const MAX_HASH_RESOLUTION: usize = 1 << 16;
+/// The range checks every section's validation shares; each error names the key and where
+/// its value was set (file and line, or the `--set` that set it).
+pub struct Checks<'a> {
+    origin: &'a dyn Fn(&str) -> String,
+}
+
+impl Checks<'_> {
+    /// An error on `key`.
+    pub fn bad(&self, key: &str, message: String) -> ConfigError {
+        ConfigError::Invalid { origin: (self.origin)(key), key: key.to_owned(), message }
+    }
+
+    /// `v` must be finite and above 0.
+    pub fn positive(&self, key: &str, v: f64) -> Result<(), ConfigError> {
+        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(self.bad(key, format!("{v} must be a finite number > 0"))) }
+    }
+
+    /// `v` must be at least `min`.
+    pub fn at_least(&self, key: &str, v: usize, min: usize) -> Result<(), ConfigError> {
+        if v >= min { Ok(()) } else { Err(self.bad(key, format!("{v} must be at least {min}"))) }
+    }
+}
 
 /// Checks ranges; `origin(key)` names where the offending value was set.
 pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result<(), ConfigError> {
-    let bad = |key: &str, message: String| ConfigError::Invalid { origin: origin(key), key: key.to_owned(), message };
-    let positive = |key: &str, v: f64| -> Result<(), ConfigError> {
-        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(bad(key, format!("{v} must be a finite number > 0"))) }
-    };
-    let at_least = |key: &str, v: usize, min: usize| -> Result<(), ConfigError> {
-        if v >= min { Ok(()) } else { Err(bad(key, format!("{v} must be at least {min}"))) }
-    };
+    let checks = Checks { origin };
+    let bad = |key: &str, message: String| checks.bad(key, message);
+    let positive = |key: &str, v: f64| checks.positive(key, v);
+    let at_least = |key: &str, v: usize, min: usize| checks.at_least(key, v, min);
     positive("train.lr", c.train.lr)?;
     positive("train.lr_final_ratio", c.train.lr_final_ratio)?;
     pairing(c, &bad)?;
@@ -63,145 +77,7 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
     {
         return Err(bad("data.background", format!("colour {rgb:?} must lie in [0, 1]")));
     }
-    if c.model.kind == ModelKind::Nerf {
-        let n = &c.model.nerf;
-        at_least("model.nerf.width", n.width, 1)?;
-        at_least("model.nerf.depth", n.depth, 1)?;
-        at_least("model.nerf.color_width", n.color_width, 1)?;
-        at_least("model.nerf.coarse_samples", n.coarse_samples, if n.fine_samples > 0 { 3 } else { 2 })?;
-        if let Some(s) = n.skips.iter().find(|s| **s >= n.depth) {
-            return Err(bad("model.nerf.skips", format!("layer {s} does not exist (depth {})", n.depth)));
-        }
-        if !(n.raw_noise_std.is_finite() && n.raw_noise_std >= 0.0) {
-            return Err(bad("model.nerf.raw_noise_std", format!("{} must be finite and ≥ 0", n.raw_noise_std)));
-        }
-    }
-    if c.model.kind == ModelKind::Ngp {
-        let n = &c.model.ngp;
-        let auto_at_least = |key: &str, v: Auto<usize>, min: usize| match v {
-            Auto::Value(v) => at_least(key, v, min),
-            Auto::Auto => Ok(()),
-        };
-        auto_at_least("model.ngp.levels", n.levels, 1)?;
-        if let Auto::Value(l) = n.levels
-            && l > 32
-        {
-            return Err(bad("model.ngp.levels", format!("{l} must be at most 32")));
-        }
-        for (key, v) in
-            [("model.ngp.log2_table", n.log2_table), ("model.ngp.max_log2_table", Auto::Value(n.max_log2_table))]
-        {
-            if let Auto::Value(t) = v
-                && !(10..=24).contains(&t)
-            {
-                return Err(bad(key, format!("{t} must lie in 10..=24")));
-            }
-        }
-        at_least("model.ngp.features_per_level", n.features_per_level, 1)?;
-        at_least("model.ngp.base_resolution", n.base_resolution, 1)?;
-        auto_at_least("model.ngp.finest_resolution", n.finest_resolution, n.base_resolution)?;
-        for (key, v) in [
-            ("model.ngp.base_resolution", Auto::Value(n.base_resolution)),
-            ("model.ngp.finest_resolution", n.finest_resolution),
-        ] {
-            if let Auto::Value(r) = v
-                && r > MAX_HASH_RESOLUTION
-            {
-                return Err(bad(key, format!("{r} must be at most {MAX_HASH_RESOLUTION} cells per axis")));
-            }
-        }
-        auto_at_least("model.ngp.grid_resolution", n.grid_resolution, 1)?;
-        if let Auto::Value(g) = n.grid_resolution
-            && g > 512
-        {
-            return Err(bad("model.ngp.grid_resolution", format!("{g} must be at most 512")));
-        }
-        for (key, v) in [
-            ("model.ngp.density_width", n.density_width),
-            ("model.ngp.color_width", n.color_width),
-            ("model.ngp.grid_update_every", n.grid_update_every),
-            ("model.ngp.max_samples", n.max_samples),
-        ] {
-            at_least(key, v, 1)?;
-        }
-        if !(n.aabb.is_empty()
-            || (n.aabb.len() == 6
-                && (0..3).all(|a| n.aabb[a].is_finite() && n.aabb[a + 3].is_finite() && n.aabb[a] < n.aabb[a + 3])))
-        {
-            return Err(bad(
-                "model.ngp.aabb",
-                format!("{:?} must be [] or [xmin, ymin, zmin, xmax, ymax, zmax] with min < max", n.aabb),
-            ));
-        }
-        positive("model.ngp.grid_threshold", f64::from(n.grid_threshold))?;
-        if !(n.grid_decay > 0.0 && n.grid_decay <= 1.0) {
-            return Err(bad("model.ngp.grid_decay", format!("{} must lie in (0, 1]", n.grid_decay)));
-        }
-        if !(0.0..=1.0).contains(&n.grid_fraction) {
-            return Err(bad("model.ngp.grid_fraction", format!("{} must lie in [0, 1]", n.grid_fraction)));
-        }
-        if let Auto::Value(step) = n.step {
-            positive("model.ngp.step", f64::from(step))?;
-        }
-        if !(0.0..1.0).contains(&n.early_stop) {
-            return Err(bad("model.ngp.early_stop", format!("{} must lie in [0, 1)", n.early_stop)));
-        }
-        if n.contraction == Contraction::Mipnerf360 && c.data.kind == DataKind::Llff && c.data.ndc {
-            return Err(bad(
-                "model.ngp.contraction",
-                "\"mipnerf360\" contracts world space, and LLFF with data.ndc = true is already bounded \
-                 (NDC): set data.ndc = false"
-                    .to_owned(),
-            ));
-        }
-        if n.marcher == Marcher::Device {
-            let why = if n.kernels == Kernels::Tensor {
-                Some("the tensor kernels look the hash rows up from host positions: set model.ngp.kernels = \"fused\"")
-            } else if n.contraction != Contraction::None {
-                Some("an unbounded (contracted) scene marches on the host: set model.ngp.contraction = \"none\"")
-            } else if c.model.nerfw.transient_dim > 0 {
-                Some("the transient field's composite reads the samples on the host: set model.nerfw.transient_dim = 0")
-            } else {
-                None
-            };
-            if let Some(why) = why {
-                return Err(bad(
-                    "model.ngp.marcher",
-                    format!("\"device\" cannot run here: {why} (or marcher = \"auto\")"),
-                ));
-            }
-        }
-    }
-    if c.model.kind == ModelKind::Mpi {
-        let m = &c.model.mpi;
-        at_least("model.mpi.planes", m.planes, 2)?;
-        for (key, v) in [("model.mpi.width", m.width), ("model.mpi.height", m.height)] {
-            if let Auto::Value(v) = v {
-                at_least(key, v, 2)?;
-            }
-        }
-        if !(m.padding.is_finite() && (0.0..=2.0).contains(&m.padding)) {
-            return Err(bad("model.mpi.padding", format!("{} must lie in [0, 2]", m.padding)));
-        }
-        if let Auto::Value(near) = m.near {
-            positive("model.mpi.near", f64::from(near))?;
-        }
-        if let Auto::Value(far) = m.far {
-            if !(far > 0.0) {
-                return Err(bad("model.mpi.far", format!("{far} must be > 0")));
-            }
-            if let Auto::Value(near) = m.near
-                && !(far > near)
-            {
-                return Err(bad("model.mpi.far", format!("{far} must be beyond model.mpi.near ({near})")));
-            }
-        }
-        at_least("model.mpi.net_width", m.net_width, 1)?;
-        at_least("model.mpi.net_neighbours", m.net_neighbours, 2)?;
-        if !(m.tv_weight.is_finite() && m.tv_weight >= 0.0) {
-            return Err(bad("model.mpi.tv_weight", format!("{} must be finite and ≥ 0", m.tv_weight)));
-        }
-    }
+    SceneModelConfig::validate_method(c, &checks)?;
     let w = &c.model.nerfw;
     if (w.appearance_dim > 0 || w.transient_dim > 0) && c.model.kind != ModelKind::Ngp {
         let key = if w.appearance_dim > 0 { "model.nerfw.appearance_dim" } else { "model.nerfw.transient_dim" };

@@ -2,7 +2,7 @@ use burn::prelude::*;
 
 use super::{
     FrequencyEncoding, FrequencyEncodingConfig, GaussianEncoding, GaussianEncodingConfig, IdentityEncoding,
-    IdentityEncodingConfig,
+    IdentityEncodingConfig, frequency_width, gaussian_width,
 };
 
 /// Any of the encodings, chosen by the config at runtime.
@@ -25,11 +25,10 @@ impl EncodingConfig {
 
     /// The output dimension of the encoding it builds (without building it).
     pub fn output_dim(&self) -> usize {
-        let raw = |include: bool, d: usize| if include { d } else { 0 };
         match self {
             Self::Identity(c) => c.input_dim,
-            Self::Frequency(c) => raw(c.include_input, c.input_dim) + 2 * c.num_frequencies * c.input_dim,
-            Self::Gaussian(c) => raw(c.include_input, c.input_dim) + 2 * c.num_features,
+            Self::Frequency(c) => frequency_width(c.input_dim, c.num_frequencies, c.include_input),
+            Self::Gaussian(c) => gaussian_width(c.input_dim, c.num_features, c.include_input),
         }
     }
 }

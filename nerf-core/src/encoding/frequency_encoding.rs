@@ -51,11 +51,18 @@ pub struct FrequencyEncoding {
     kernels: Kernels,
 }
 
+/// The output width of γ on `input_dim` inputs with `num_frequencies` octaves: a sine and a
+/// cosine per octave and input, plus the input itself when it is included. The one formula
+/// the module, its config and the memory estimate share.
+pub fn frequency_width(input_dim: usize, num_frequencies: usize, include_input: bool) -> usize {
+    let raw = if include_input { input_dim } else { 0 };
+    raw + 2 * num_frequencies * input_dim
+}
+
 impl FrequencyEncoding {
     /// Output dimension.
     pub fn output_dim(&self) -> usize {
-        let raw = if self.include_input { self.input_dim } else { 0 };
-        raw + 2 * self.num_frequencies * self.input_dim
+        frequency_width(self.input_dim, self.num_frequencies, self.include_input)
     }
 
     /// # Shapes

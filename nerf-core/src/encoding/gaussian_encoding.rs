@@ -50,10 +50,17 @@ pub struct GaussianEncoding {
     include_input: bool,
 }
 
+/// The output width of the Gaussian Fourier features: a sine and a cosine per feature, plus
+/// the input itself when it is included (shared by the module, its config and the memory
+/// estimate).
+pub fn gaussian_width(input_dim: usize, num_features: usize, include_input: bool) -> usize {
+    2 * num_features + if include_input { input_dim } else { 0 }
+}
+
 impl GaussianEncoding {
     /// Output dimension.
     pub fn output_dim(&self) -> usize {
-        2 * self.num_features + if self.include_input { self.input_dim } else { 0 }
+        gaussian_width(self.input_dim, self.num_features, self.include_input)
     }
 
     /// # Shapes

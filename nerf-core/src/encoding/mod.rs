@@ -9,8 +9,8 @@ mod identity_encoding;
 mod spherical_harmonics;
 
 pub use any_encoding::{Encoding, EncodingConfig};
-pub use frequency_encoding::{FrequencyEncoding, FrequencyEncodingConfig};
-pub use gaussian_encoding::{GaussianEncoding, GaussianEncodingConfig};
+pub use frequency_encoding::{FrequencyEncoding, FrequencyEncodingConfig, frequency_width};
+pub use gaussian_encoding::{GaussianEncoding, GaussianEncodingConfig, gaussian_width};
 pub use hash_encoding::{HashEncoding, HashEncodingConfig, HashGeometry, HashLevel, HashLookup, HashPoints};
 pub use identity_encoding::{IdentityEncoding, IdentityEncodingConfig};
 pub use spherical_harmonics::{SH_COEFFICIENTS, spherical_harmonics, spherical_harmonics_rows};

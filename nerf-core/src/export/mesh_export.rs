@@ -67,11 +67,11 @@ pub struct MeshReport {
     pub unseen: usize,
 }
 
-/// The box a mesh of `model` covers, in its coordinates: ngp's occupancy-grid box (where its
-/// field is defined), else the scene box; for forward-facing scenes (NDC) the depth range of
+/// The box a mesh of `model` covers, in its coordinates: the box its field is defined on
+/// (ngp's occupancy-grid box), else the scene box; for forward-facing scenes (NDC) the depth range of
 /// the scene's bounds only, since NDC's far plane is at infinity.
 pub fn mesh_box(model: &SceneModel, split: &SceneSplit) -> Aabb {
-    let mut b = model.ngp().map_or(split.scene_box, |m| m.grid.aabb);
+    let mut b = model.field_box().unwrap_or(split.scene_box);
     if let Some(ndc) = &split.ndc {
         let z = |depth: f32| ndc.from_world([0.0, 0.0, -depth])[2];
         b.min[2] = b.min[2].max(z(ndc.depth_bounds.0));

@@ -41,9 +41,10 @@ pub struct ModelProbe<'a> {
 }
 
 impl<'a> ModelProbe<'a> {
-    /// Refuses an MPI: its planes hold colour and alpha per camera ray, not a density in space.
+    /// Refuses a model with no density in space (an MPI: its planes hold colour and alpha
+    /// per camera ray).
     pub fn new(model: &'a SceneModel, device: &Device, chunk: usize) -> Result<Self, ExportError> {
-        if model.mpi().is_some() {
+        if model.density_at(&[], device).is_none() {
             return Err(ExportError::NoDensityField);
         }
         Ok(Self { model, device: device.clone(), chunk: chunk.max(1) })
@@ -51,17 +52,9 @@ impl<'a> ModelProbe<'a> {
 }
 
 impl FieldProbe for ModelProbe<'_> {
+    /// The method's [`export_density`](crate::models::SceneMethod::export_density).
     fn density(&self, points: &[f32]) -> Vec<f32> {
-        let Some(ngp) = self.model.ngp() else {
-            return self.model.density_at(points, &self.device).unwrap_or_default();
-        };
-        // Only the points in occupied cells go through the field.
-        let occupied: Vec<bool> =
-            points.chunks_exact(3).map(|p| ngp.grid.is_occupied(ngp.field_position([p[0], p[1], p[2]]))).collect();
-        let kept: Vec<f32> =
-            points.chunks_exact(3).zip(&occupied).filter(|(_, o)| **o).flat_map(|(p, _)| p.iter().copied()).collect();
-        let mut sigma = ngp.density_at(&kept).into_iter();
-        occupied.iter().map(|&o| if o { sigma.next().unwrap_or(0.0) } else { 0.0 }).collect()
+        self.model.export_density(points, &self.device).unwrap_or_default()
     }
 
     fn render(&self, rays: &RayBatchCpu) -> RenderedRays {

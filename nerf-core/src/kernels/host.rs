@@ -1,8 +1,6 @@
 //! Plain-Rust access to backend tensors, for the CPU implementations of the fused ops.
 
 use std::future::Future;
-use std::pin::pin;
-use std::task::{Context, Poll, Waker};
 
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
@@ -11,16 +9,9 @@ use burn::tensor::{DType, TensorData};
 use rayon::prelude::*;
 
 /// Drives a backend's read future to completion on this thread (the CPU backends' futures are
-/// ready at once; a GPU backend's when its queue has run).
+/// ready at once; a GPU backend's when its queue has run, the thread parked meanwhile).
 pub(crate) fn block_on<F: Future>(future: F) -> F::Output {
-    let mut future = pin!(future);
-    let mut context = Context::from_waker(Waker::noop());
-    loop {
-        if let Poll::Ready(value) = future.as_mut().poll(&mut context) {
-            return value;
-        }
-        std::thread::yield_now();
-    }
+    pollster::block_on(future)
 }
 
 /// The values of a float tensor, as `f32`, in row-major order.

@@ -13,7 +13,7 @@
 //! | `host` | reading and writing backend tensors from plain Rust, for the CPU implementations |
 //! | [`cube`] | the CubeCL kernels the `Cube` backend (wgpu, CUDA, …) runs |
 //!
-//! The tensor-op paths stay beside them as their oracle and fallback (`model.ngp.kernels =
+//! The tensor-op paths stay beside them as their oracle and fallback (`model.kernels =
 //! "tensor"`); the tests compare the two in values and gradients on every backend.
 
 pub mod adam;
@@ -37,7 +37,7 @@ pub use ray_march::{
 
 use serde::{Deserialize, Serialize};
 
-/// `model.ngp.kernels`: which implementation runs the ops that have a fused one.
+/// `model.kernels`: which implementation runs the ops that have a fused one.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Kernels {

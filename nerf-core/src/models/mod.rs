@@ -1,8 +1,11 @@
-//! The scene models behind one interface ([`SceneModel`]): plain NeRF ([`nerf`]), instant-ngp
-//! ([`ngp`], with its occupancy grid and ray marcher), NeRF in the Wild's additions to it
-//! ([`nerfw`]) and the multiplane image with Stereo Magnification's network ([`mpi`]).
+//! The scene methods, each a folder behind the two traits of [`method`] and registered once
+//! in [`scene_model`] ([`SceneModel`], [`SceneModelConfig`]): plain NeRF ([`nerf`]),
+//! instant-ngp ([`ngp`], with its occupancy grid and ray marcher), NeRF in the Wild's
+//! additions to it ([`nerfw`]) and the multiplane image with Stereo Magnification's network
+//! ([`mpi`]).
 
 pub mod forward_options;
+pub mod method;
 pub mod model_state;
 pub mod mpi;
 pub mod nerf;
@@ -12,6 +15,7 @@ pub mod scene_model;
 pub mod scene_output;
 
 pub use forward_options::ForwardOptions;
+pub use method::{AdamSettings, GroupSchedule, MethodConfig, ParamGroup, SceneMethod};
 pub use model_state::{ModelState, StateError};
 pub use scene_model::{RecordError, SceneModel, SceneModelConfig};
 pub use scene_output::SceneOutput;

@@ -1,7 +1,9 @@
 //! Fits a [`CoordinateField`] to one image: `(x, y) ↦ (r, g, b)` by Adam on the MSE.
 //!
 //! The fitter prints nothing: it reports progress as [`ImageEvent`] values to an observer, and
-//! returns a typed [`ImageFit`]. Pixel batches are drawn on the CPU from the config's seed.
+//! returns a typed [`ImageFit`]. Pixel batches are drawn on the CPU from the config's seed. The
+//! divergence guard checks the loss and every gradient after each backward pass and stops or
+//! rolls back as `train.divergence` says (`train/divergence.rs`), as the scene trainer does.
 
 use std::ops::ControlFlow;
 use std::time::Instant;
@@ -17,6 +19,7 @@ use crate::eval::baseline::constant_image_psnr;
 use crate::eval::image_render::{image_quality, psnr_on, render_image};
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::coordinate_field::{CoordinateField, CoordinateFieldConfig};
+use crate::train::divergence::{DivergenceGuard, divergence};
 use crate::train::report::{FitError, StepReport, StopReason};
 
 /// What the fitter reports while it runs. The observer returns `ControlFlow::Break` to stop
@@ -27,6 +30,9 @@ pub enum ImageEvent<'a> {
     Step(StepReport),
     /// A checkpoint is due (every `train.checkpoint_every` steps and at the end).
     Checkpoint { step: usize, model: &'a CoordinateField },
+    /// Training went back to the state at `to_step` with a lower learning rate
+    /// (`train.divergence = "rollback"`).
+    Rollback { at_step: usize, to_step: usize, lr_scale: f64, reason: String },
 }
 
 /// The result of a fit.
@@ -53,6 +59,8 @@ pub struct ImageFit {
     pub params: usize,
     pub samples_per_s: f64,
     pub stop: StopReason,
+    /// Divergence-guard rollbacks (`train.divergence = "rollback"`).
+    pub rollbacks: usize,
 }
 
 /// Fits the field `config` describes to `target` on `device` (a plain device; the fitter
@@ -102,7 +110,12 @@ pub fn fit_image(
     let mut steps_done = 0;
     let mut stop = StopReason::Steps;
     let mut next_eval = 0;
-    for step in 0..t.steps {
+    // The divergence guard's last good state: the last checkpoint, or the start.
+    let mut guard = DivergenceGuard::new(t.divergence);
+    let mut lr_scale = 1.0;
+    let mut good = (model.clone(), optim.clone(), rng.clone(), 0usize, lr_scale);
+    while steps_done < t.steps {
+        let step = steps_done;
         let started = Instant::now();
         let (x, y) = if full_batch {
             (full_x.clone(), full_y.clone())
@@ -119,14 +132,22 @@ pub fn fit_image(
                 Tensor::<2>::from_data(TensorData::new(ys, [batch, 3]), &train_device),
             )
         };
-        let lr = config.train.learning_rate(step);
+        let lr = config.train.learning_rate(step) * lr_scale;
         let pred = model.forward(x); // [batch, 3]
         let loss = (pred - y).powf_scalar(2.0).mean(); // [1]
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        let raw_grads = loss.backward();
         let loss_value = f64::from(loss.into_scalar::<f32>());
-        if !loss_value.is_finite() {
-            return Err(FitError::Diverged { step: step + 1, reason: format!("the loss is {loss_value}"), lr });
+        if let Some(reason) = divergence(loss_value, &model, Some(&raw_grads)) {
+            lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.4)?;
+            good.4 = lr_scale;
+            (model, optim, rng, steps_done) = (good.0.clone(), good.1.clone(), good.2.clone(), good.3);
+            let event = ImageEvent::Rollback { at_step: step + 1, to_step: steps_done, lr_scale, reason };
+            if observer(event).is_break() {
+                return Err(FitError::Stopped { step });
+            }
+            continue;
         }
+        let grads = GradientsParams::from_grads(raw_grads, &model);
         model = optim.step(lr, model, grads);
         train_seconds += started.elapsed().as_secs_f64();
         steps_done = step + 1;
@@ -162,12 +183,11 @@ pub fn fit_image(
                 return Err(FitError::Stopped { step: steps_done });
             }
         }
-        if t.checkpoint_every > 0
-            && steps_done % t.checkpoint_every == 0
-            && !last
-            && observer(ImageEvent::Checkpoint { step: steps_done, model: &model }).is_break()
-        {
-            return Err(FitError::Stopped { step: steps_done });
+        if t.checkpoint_every > 0 && steps_done % t.checkpoint_every == 0 && !last {
+            if observer(ImageEvent::Checkpoint { step: steps_done, model: &model }).is_break() {
+                return Err(FitError::Stopped { step: steps_done });
+            }
+            good = (model.clone(), optim.clone(), rng.clone(), steps_done, lr_scale);
         }
         if last {
             break;
@@ -197,5 +217,6 @@ pub fn fit_image(
         val_pixels: val_idx.len(),
         final_ssim,
         stop,
+        rollbacks: guard.rollbacks,
     })
 }

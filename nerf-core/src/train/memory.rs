@@ -12,14 +12,15 @@
 use nerf_data::{DataKind, SceneSplit};
 
 use crate::config::{EncodingKind, ModelKind, RunConfig};
+use crate::encoding::{frequency_width, gaussian_width};
 use crate::models::SceneModelConfig;
 
 /// Bytes of one f32.
-const F32: f64 = 4.0;
+pub const F32: f64 = 4.0;
 /// A parameter in training: its value, its gradient and Adam's two moments.
-const PER_PARAMETER: f64 = 4.0 * F32;
+pub const PER_PARAMETER: f64 = 4.0 * F32;
 /// An activation kept for the backward pass, and its gradient while the backward runs.
-const PER_ACTIVATION: f64 = 2.0 * F32;
+pub const PER_ACTIVATION: f64 = 2.0 * F32;
 
 /// One part of an estimate.
 #[derive(Debug, Clone, PartialEq)]
@@ -38,7 +39,8 @@ pub struct MemoryEstimate {
 }
 
 impl MemoryEstimate {
-    fn add(&mut self, what: impl Into<String>, keys: &str, bytes: f64) {
+    /// Adds a part: `what` it holds, the config `keys` that size it, its `bytes`.
+    pub fn add(&mut self, what: impl Into<String>, keys: &str, bytes: f64) {
         self.parts.push(MemoryPart { what: what.into(), keys: keys.to_owned(), bytes });
     }
 
@@ -84,7 +86,7 @@ pub fn human_bytes(bytes: f64) -> String {
 }
 
 /// Parameters of an MLP `input → [width] × depth → output` (weights and biases).
-fn mlp_params(input: f64, width: f64, depth: f64, output: f64) -> f64 {
+pub fn mlp_params(input: f64, width: f64, depth: f64, output: f64) -> f64 {
     if depth == 0.0 {
         return (input + 1.0) * output;
     }
@@ -126,12 +128,10 @@ pub fn training_memory(config: &RunConfig, train: Option<&SceneSplit>, pixels: u
             let input = 2.0;
             let encoded = match e.kind {
                 EncodingKind::None => input,
-                EncodingKind::Frequency => {
-                    input * (if e.include_input { 1.0 } else { 0.0 } + 2.0 * e.num_frequencies as f64)
-                }
+                EncodingKind::Frequency => frequency_width(2, e.num_frequencies, e.include_input) as f64,
                 EncodingKind::Gaussian => {
                     m.add("the Gaussian features", "model.encoding.num_features", input * e.num_features as f64 * F32);
-                    2.0 * e.num_features as f64 + if e.include_input { input } else { 0.0 }
+                    gaussian_width(2, e.num_features, e.include_input) as f64
                 }
             };
             let (width, depth) = (config.model.width as f64, config.model.depth as f64);
@@ -146,100 +146,7 @@ pub fn training_memory(config: &RunConfig, train: Option<&SceneSplit>, pixels: u
             );
             m.add("the target and its coordinates", "data.image_size", pixels as f64 * 5.0 * F32 * 2.0);
         }
-        (ModelKind::Nerf, Some(_)) => {
-            let n = &config.model.nerf;
-            let pe = 3.0 + 6.0 * n.position_frequencies as f64;
-            let de = 3.0 + 6.0 * n.direction_frequencies as f64;
-            let (w, depth, cw) = (n.width as f64, n.depth as f64, n.color_width as f64);
-            // Layer i + 1 (and the heads after the last layer) also read γ(x) after a skip at i.
-            let last = n.depth.saturating_sub(1);
-            let inner_skips = n.skips.iter().filter(|s| **s < last).count() as f64;
-            let head_input = if n.skips.contains(&last) { w + pe } else { w };
-            let trunk = (pe + 1.0) * w + (depth - 1.0).max(0.0) * (w + 1.0) * w + inner_skips * pe * w;
-            let heads = (head_input + 1.0) * (1.0 + w) + mlp_params(w + de, cw, 1.0, 3.0);
-            let fields = if n.fine_samples > 0 { 2.0 } else { 1.0 };
-            let keys = "model.nerf.width, model.nerf.depth, model.nerf.color_width";
-            m.add("the NeRF fields' parameters", keys, fields * (trunk + heads) * PER_PARAMETER);
-            let (coarse, fine) = (n.coarse_samples as f64, n.fine_samples as f64);
-            let samples = if n.fine_samples > 0 { 2.0 * coarse + fine } else { coarse };
-            let per_sample = pe + de + 2.0 * w * (depth + 2.0) + 2.0 * cw + 16.0;
-            m.add(
-                "one step's activations",
-                "train.batch_size, model.nerf.coarse_samples, model.nerf.fine_samples, model.nerf.width, \
-                 model.nerf.depth",
-                batch * samples * per_sample * PER_ACTIVATION,
-            );
-        }
-        (ModelKind::Ngp, Some(train)) => {
-            let SceneModelConfig::Ngp(c) = SceneModelConfig::from_run(config, train) else { unreachable!() };
-            let n = &config.model.ngp;
-            let f = c.field.hash.features as f64;
-            let levels = c.field.hash.levels as f64;
-            let table = c.field.hash.table_rows() as f64 * f;
-            m.add(
-                "the hash table",
-                "model.ngp.levels, model.ngp.log2_table, model.ngp.features_per_level",
-                table * PER_PARAMETER,
-            );
-            let grid = (c.grid_resolution as f64).powi(3);
-            m.add("the occupancy grid", "model.ngp.grid_resolution", grid * 5.0);
-            // The MLPs (ngp/field.rs): density `L·F → [density_width] × density_depth → 1 + geo`,
-            // colour `1 + geo + 16 (SH) + appearance_dim → [color_width] × color_depth → 3`, and
-            // NeRF-W's latents and transient head `L·F + transient_dim → … → 5`.
-            let fc = &c.field;
-            let w = &fc.nerfw;
-            let geo = fc.geo_features as f64;
-            let (dw, dd) = (fc.density_width as f64, fc.density_depth as f64);
-            let (cw, cd) = (fc.color_width as f64, fc.color_depth as f64);
-            let (images, adim, tdim) = (w.images as f64, w.appearance_dim as f64, w.transient_dim as f64);
-            let (tw, td) = (w.transient_width.max(1) as f64, w.transient_depth as f64);
-            let mut mlps = mlp_params(levels * f, dw, dd, 1.0 + geo) + mlp_params(1.0 + geo + 16.0 + adim, cw, cd, 3.0);
-            if w.transient_dim > 0 {
-                mlps += mlp_params(levels * f + tdim, tw, td, 5.0);
-            }
-            const MLP_KEYS: &str = "model.ngp.density_width, model.ngp.density_depth, model.ngp.geo_features, \
-                                    model.ngp.color_width, model.ngp.color_depth, model.nerfw.appearance_dim, \
-                                    model.nerfw.transient_dim, model.nerfw.transient_width, \
-                                    model.nerfw.transient_depth";
-            m.add("the MLPs' parameters", MLP_KEYS, mlps * PER_PARAMETER);
-            m.add(
-                "the per-image latents",
-                "model.nerfw.appearance_dim, model.nerfw.transient_dim",
-                images * (adim + tdim) * PER_PARAMETER,
-            );
-            let samples = if n.sample_budget > 0 {
-                n.sample_budget as f64 + n.max_samples as f64
-            } else {
-                batch * n.max_samples as f64
-            };
-            // Per sample: 8 corners per level (row index, weight and the features read), every
-            // MLP layer's input and output, the spherical harmonics and the packed layout.
-            let mut layers = levels * f + dw * dd + 1.0 + geo + (1.0 + geo + 16.0 + adim) + cw * cd + 3.0;
-            if w.transient_dim > 0 {
-                layers += levels * f + tdim + tw * td + 5.0;
-            }
-            let per_sample = levels * 8.0 * (2.0 + f) + 2.0 * layers + 64.0;
-            m.add(
-                "one step's samples",
-                &format!(
-                    "model.ngp.sample_budget (or train.batch_size × model.ngp.max_samples), model.ngp.levels, \
-                     {MLP_KEYS}"
-                ),
-                samples * per_sample * PER_ACTIVATION,
-            );
-        }
-        (ModelKind::Mpi, Some(train)) => {
-            // The plane sizes from a two-plane copy: the model's own geometry holds one depth per
-            // plane, which an absurd `model.mpi.planes` must not allocate just to be refused.
-            let mut two = config.clone();
-            two.model.mpi.planes = 2;
-            let SceneModelConfig::Mpi(c) = SceneModelConfig::from_run(&two, train) else { unreachable!() };
-            let planes = config.model.mpi.planes as f64;
-            let texels = planes * c.geometry.width as f64 * c.geometry.height as f64;
-            m.add("the planes", "model.mpi.planes, model.mpi.width, model.mpi.height", texels * 4.0 * PER_PARAMETER);
-            let reads = batch * planes * 4.0 * 4.0;
-            m.add("one step's plane reads", "train.batch_size, model.mpi.planes", reads * 3.0 * PER_ACTIVATION);
-        }
+        (_, Some(train)) => SceneModelConfig::method_memory(config, train, &mut m),
     }
     if let Some(t) = train {
         m.add("the training images", "data.path, data.downscale", t.memory_bytes() as f64);

@@ -1,27 +1,58 @@
 //! The optimiser each scene model trains with.
 
-use burn::optim::{AdamConfig, AdamState, AdaptiveMomentumState, LearningRate, ModuleOptimizer, Optimizer};
+use burn::optim::{
+    AdamConfig, AdamState, AdaptiveMomentumState, GradientsParams, LearningRate, ModuleOptimizer, Optimizer,
+};
 use burn::prelude::*;
+use burn::tensor::Gradients;
 
-use crate::config::{ModelKind, RunConfig};
+use crate::config::RunConfig;
 use crate::kernels::Kernels;
 use crate::kernels::adam::{AdamStep, adam_step};
+use crate::models::{AdamSettings, ParamGroup, SceneModelConfig};
 
-/// The optimiser for `config`'s model: Adam with Burn's defaults for NeRF, and instant-ngp's
-/// `β₂ = 0.99, ε = 1e-15` for the hash grid (whose rows see sparse, bursty gradients). With
-/// the model's `kernels = "fused"` each parameter's step is the one-pass op of
+/// The optimiser for `config`'s model: Adam with the settings its method asks for
+/// ([`MethodConfig::adam`](crate::models::MethodConfig::adam): Burn's defaults for NeRF and
+/// the MPI, instant-ngp's `β₂ = 0.99, ε = 1e-15` for the hash grid). With the method's
+/// `kernels = "fused"` each parameter's step is the one-pass op of
 /// `kernels/adam.rs` ([`FusedAdam`]); with `"tensor"`, Burn's `Adam`. Both keep Burn's
 /// `AdamState`, so an optimiser checkpoint resumes under either.
 pub fn optimizer(config: &RunConfig) -> ModuleOptimizer {
-    let (beta_2, epsilon, kernels) = match config.model.kind {
-        ModelKind::Ngp => (0.99, 1e-15, config.model.ngp.kernels),
-        ModelKind::Nerf => (0.999, 1e-5, config.model.nerf.kernels),
-        ModelKind::Mpi | ModelKind::Mlp => (0.999, 1e-5, Kernels::Tensor),
-    };
+    let AdamSettings { beta_1, beta_2, epsilon, kernels } = SceneModelConfig::adam(config);
     match kernels {
-        Kernels::Fused => ModuleOptimizer::from(FusedAdam { beta_1: 0.9, beta_2, epsilon }),
-        Kernels::Tensor => AdamConfig::new().with_beta_2(beta_2).with_epsilon(epsilon).init(),
+        Kernels::Fused => ModuleOptimizer::from(FusedAdam { beta_1, beta_2, epsilon }),
+        Kernels::Tensor => AdamConfig::new().with_beta_1(beta_1).with_beta_2(beta_2).with_epsilon(epsilon).init(),
     }
+}
+
+/// One optimiser step of `model` on the raw gradients `grads`: the parameters of each of
+/// `groups` at the group's rate at `step` (times `lr_scale`, the divergence guard's), every
+/// other parameter at `lr`. Without groups this is one `optim.step(lr, …)`, as before groups
+/// existed. Adam's state is per parameter, so stepping the groups one after another is the
+/// same as one step with per-parameter rates.
+pub fn step_groups<M: Module>(
+    optim: &mut ModuleOptimizer,
+    model: M,
+    mut grads: Gradients,
+    groups: &[ParamGroup],
+    lr: f64,
+    step: usize,
+    lr_scale: f64,
+) -> M {
+    if groups.is_empty() {
+        let grads = GradientsParams::from_grads(grads, &model);
+        return optim.step(lr, model, grads);
+    }
+    let grouped: Vec<(f64, GradientsParams)> = groups
+        .iter()
+        .map(|g| (g.schedule.lr_at(step) * lr_scale, GradientsParams::from_params(&mut grads, &model, &g.params)))
+        .collect();
+    let rest = GradientsParams::from_module(&mut grads, &model);
+    let mut model = optim.step(lr, model, rest);
+    for (group_lr, g) in grouped {
+        model = optim.step(group_lr, model, g);
+    }
+    model
 }
 
 /// Adam (no weight decay, no AMSGrad) with each parameter's step fused into one pass
@@ -57,5 +88,74 @@ impl Optimizer for FusedAdam {
     fn to_device<const D: usize>(mut state: Self::State<D>, device: &Device) -> Self::State<D> {
         state.momentum = state.momentum.to_device(device);
         state
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::module::Module;
+    use burn::nn::{Linear, LinearConfig};
+
+    use super::*;
+    use crate::models::GroupSchedule;
+
+    #[derive(Module, Debug)]
+    struct Two {
+        a: Linear,
+        b: Linear,
+    }
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().convert::<f32>().try_to_vec::<f32>().expect("f32")
+    }
+
+    /// Adam's first step from zero moments is `θ − lr·g/(|g| + ε)` per entry: a group at lr 0
+    /// keeps its weights, one at 0.5 moves by (nearly) 0.5 where its gradient is not 0, the
+    /// rest moves at the run's rate; without groups the step is Burn's single step.
+    #[test]
+    fn groups_step_at_their_own_rates_and_no_groups_is_one_plain_step() {
+        let device = Device::flex().autodiff();
+        let model = Two { a: LinearConfig::new(3, 2).init(&device), b: LinearConfig::new(2, 1).init(&device) };
+        let x = Tensor::<2>::from_data(TensorData::new(vec![0.3f32, -0.7, 1.1, 0.5, 0.2, -0.4], [2, 3]), &device);
+        let loss = |m: &Two| m.b.forward(m.a.forward(x.clone())).powf_scalar(2.0).sum();
+        let config = RunConfig::default();
+        let lr = 0.01;
+        let ids_a = vec![model.a.weight.id];
+        let frozen = GroupSchedule { lr: 0.0, final_ratio: 1.0, decay_steps: 1 };
+        let groups = vec![ParamGroup { name: "a.weight".into(), params: ids_a, schedule: frozen }];
+        let before_a = values(model.a.weight.val());
+        let before_b = values(model.b.weight.val());
+        let g_b = values(model.b.weight.val().grad(&loss(&model).backward()).expect("grad"));
+        let mut optim = optimizer(&config);
+        let stepped = step_groups(&mut optim, model.clone(), loss(&model).backward(), &groups, lr, 0, 1.0);
+        assert_eq!(values(stepped.a.weight.val()), before_a, "the lr-0 group does not move");
+        let eps = 1e-5f64;
+        for ((new, old), g) in values(stepped.b.weight.val()).iter().zip(&before_b).zip(&g_b) {
+            let want = f64::from(*old) - lr * f64::from(*g) / (f64::from(g.abs()) + eps);
+            assert!((f64::from(*new) - want).abs() < 1e-6, "{new} against {want}");
+        }
+        // A group at 0.5, halved by the guard's scale 0.5: moves by 0.25.
+        let fast = GroupSchedule { lr: 0.5, final_ratio: 1.0, decay_steps: 1 };
+        let groups = vec![ParamGroup { name: "a.weight".into(), params: vec![model.a.weight.id], schedule: fast }];
+        let mut optim = optimizer(&config);
+        let stepped = step_groups(&mut optim, model.clone(), loss(&model).backward(), &groups, lr, 0, 0.5);
+        for (new, old) in values(stepped.a.weight.val()).iter().zip(&before_a) {
+            assert!(((new - old).abs() - 0.25).abs() < 1e-3, "{old} → {new}");
+        }
+        // No groups: the same as Burn's one step over every parameter.
+        let mut one = optimizer(&config);
+        let plain = one.step(lr, model.clone(), GradientsParams::from_grads(loss(&model).backward(), &model));
+        let mut two = optimizer(&config);
+        let grouped = step_groups(&mut two, model.clone(), loss(&model).backward(), &[], lr, 0, 1.0);
+        assert_eq!(values(plain.a.weight.val()), values(grouped.a.weight.val()));
+        assert_eq!(values(plain.b.bias.expect("bias").val()), values(grouped.b.bias.expect("bias").val()));
+    }
+
+    #[test]
+    fn a_group_schedule_decays_exponentially() {
+        let s = GroupSchedule { lr: 1e-3, final_ratio: 0.1, decay_steps: 5000 };
+        assert_eq!(s.lr_at(0), 1e-3);
+        assert!((s.lr_at(5000) - 1e-4).abs() < 1e-12);
+        assert!((s.lr_at(2500) - 1e-3 * 0.1f64.sqrt()).abs() < 1e-12);
     }
 }

@@ -13,18 +13,18 @@ use std::ops::ControlFlow;
 use std::time::Instant;
 
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
 use nerf_data::{Background, BatchOptions, Rng, SceneSplit};
 
-use crate::config::{DivergencePolicy, RunConfig};
+use crate::config::RunConfig;
 use crate::eval::baseline::constant_scene_psnr;
 use crate::eval::frame_score::validate;
 use crate::eval::metrics::psnr_from_mse;
 use crate::models::scene_model::{SceneModel, SceneModelConfig};
 use crate::render::losses::mse;
-use crate::train::divergence::{MAX_ROLLBACKS, gradients_finite};
-use crate::train::optimizer::optimizer;
+use crate::train::divergence::{DivergenceGuard, divergence};
+use crate::train::optimizer::{optimizer, step_groups};
 use crate::train::report::{FitError, StepReport, StopReason};
 
 /// Steps in a row with no sample on any ray before the fit gives up ([`FitError::NoSamples`]).
@@ -136,8 +136,9 @@ pub fn fit_scene(
         )));
     }
     let params = state.model.num_params();
+    let groups = state.model.param_groups(config);
     let mut good = state.clone();
-    let mut rollbacks = 0;
+    let mut guard = DivergenceGuard::new(config.train.divergence);
     let t = &config.train;
     let batch_size = t.batch_size.max(1);
     let random_background = config.data.background == Background::Random;
@@ -163,7 +164,7 @@ pub fn fit_scene(
             Tensor::<2>::from_data(TensorData::new(cpu.colors[..out.rays * 3].to_vec(), [out.rays, 3]), &train_device);
         let fine_mse = mse(out.render.rgb.clone(), target.clone());
         let out_rays = out.rays;
-        let loss = out.loss(target);
+        let loss = state.model.loss(&out, target);
         // No ray took a sample: the loss does not depend on a parameter. Such a step counts, is
         // logged and validated, but changes nothing (Adam's moments included); a run that keeps
         // doing it is refused.
@@ -178,31 +179,18 @@ pub fn fit_scene(
             None
         };
         let loss_value = f64::from(loss.into_scalar::<f32>());
-        let problem = if !loss_value.is_finite() {
-            Some(format!("the loss is {loss_value}"))
-        } else if raw_grads.as_ref().is_some_and(|g| !gradients_finite(&state.model, g)) {
-            Some("a gradient is not finite".to_owned())
-        } else {
-            None
-        };
-        if let Some(reason) = problem {
-            if config.train.divergence == DivergencePolicy::Rollback && rollbacks < MAX_ROLLBACKS {
-                rollbacks += 1;
-                let lr_scale = good.lr_scale * 0.5;
-                state = TrainState { lr_scale, ..good.clone() };
-                good.lr_scale = lr_scale;
-                if observer(SceneEvent::Rollback { at_step: step + 1, to_step: state.step, lr_scale, reason })
-                    .is_break()
-                {
-                    return Err(FitError::Stopped { step });
-                }
-                continue;
+        if let Some(reason) = divergence(loss_value, &state.model, raw_grads.as_ref()) {
+            let lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.lr_scale)?;
+            state = TrainState { lr_scale, ..good.clone() };
+            good.lr_scale = lr_scale;
+            if observer(SceneEvent::Rollback { at_step: step + 1, to_step: state.step, lr_scale, reason }).is_break() {
+                return Err(FitError::Stopped { step });
             }
-            return Err(FitError::Diverged { step: step + 1, reason, lr });
+            continue;
         }
         if let Some(raw_grads) = raw_grads {
-            let grads = GradientsParams::from_grads(raw_grads, &state.model);
-            state.model = state.optim.step(lr, state.model, grads);
+            let model = state.model;
+            state.model = step_groups(&mut state.optim, model, raw_grads, &groups, lr, step, state.lr_scale);
         }
         state.step += 1;
         let psnr_value = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
@@ -269,7 +257,7 @@ pub fn fit_scene(
         final_psnr,
         final_ssim,
         baseline_psnr: val.map(|v| constant_scene_psnr(v, &config.eval)),
-        rollbacks,
+        rollbacks: guard.rollbacks,
         params,
         rays_per_s: rays_done as f64 / train_seconds.max(1e-9),
         samples_per_ray: samples_done as f64 / rays_done.max(1) as f64,

@@ -30,6 +30,7 @@ use crate::models::mpi::plane_sweep::plane_sweep_volume;
 use crate::models::mpi::planes::sample_planes;
 use crate::models::mpi::stereo_net::{MpiNet, MpiNetConfig};
 use crate::render::volume::RenderOutput;
+use crate::train::divergence::{DivergenceGuard, divergence};
 use crate::train::report::{FitError, StepReport};
 use nerf_data::Rng;
 
@@ -167,6 +168,9 @@ pub fn fit_stereo(
     let t = &config.train;
     let neighbours = m.net_neighbours.clamp(2, train.frames.len() - 1);
     let (mut seconds, mut steps) = (0.0, 0);
+    let mut guard = DivergenceGuard::new(t.divergence);
+    let mut lr_scale = 1.0;
+    let mut good = (net.clone(), optim.clone(), rng.clone(), lr_scale, steps);
     while steps < t.steps {
         let started = Instant::now();
         let i = rng.below(train.frames.len());
@@ -194,18 +198,22 @@ pub fn fit_stereo(
         let colors: Vec<f32> = pixels.iter().flat_map(|&p| target.image.rgb(p, background)).collect();
         let goal = Tensor::<2>::from_data(TensorData::new(colors, [pixels.len(), 3]), &train_device);
         let loss = (rgb - goal).powf_scalar(2.0).mean();
-        let grads = GradientsParams::from_grads(loss.backward(), &net);
+        let raw_grads = loss.backward();
         let loss_value = f64::from(loss.into_scalar::<f32>());
-        if !loss_value.is_finite() {
-            return Err(FitError::Diverged {
-                step: steps + 1,
-                reason: format!("the loss is {loss_value}"),
-                lr: t.learning_rate(steps),
-            });
+        let lr = t.learning_rate(steps) * lr_scale;
+        if let Some(reason) = divergence(loss_value, &net, Some(&raw_grads)) {
+            // No checkpoints here: the good state is the one kept every `checkpoint_every` steps.
+            lr_scale = guard.roll_back(reason, steps + 1, lr, good.3)?;
+            good.3 = lr_scale;
+            (net, optim, rng, steps) = (good.0.clone(), good.1.clone(), good.2.clone(), good.4);
+            continue;
         }
-        let lr = t.learning_rate(steps);
+        let grads = GradientsParams::from_grads(raw_grads, &net);
         net = optim.step(lr, net, grads);
         steps += 1;
+        if t.checkpoint_every > 0 && steps.is_multiple_of(t.checkpoint_every) {
+            good = (net.clone(), optim.clone(), rng.clone(), lr_scale, steps);
+        }
         seconds += started.elapsed().as_secs_f64();
         let last = steps == t.steps || (t.max_seconds > 0.0 && seconds >= t.max_seconds);
         if steps % t.log_every.max(1) == 0 || steps == 1 || last {

@@ -4,6 +4,7 @@
 
 pub mod compositor;
 pub mod geometry;
+pub mod method;
 pub mod model;
 pub mod plane_sweep;
 pub mod planes;

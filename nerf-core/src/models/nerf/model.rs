@@ -50,7 +50,7 @@ impl NerfModelConfig {
                 .with_skips(n.skips.clone())
                 .with_color_width(n.color_width)
                 .with_density_activation(n.density_activation)
-                .with_kernels(n.kernels)
+                .with_kernels(config.model.kernels)
                 .with_seed(config.seed),
             coarse_samples: n.coarse_samples,
             fine_samples: n.fine_samples,

@@ -9,7 +9,7 @@
 //! and hides the static field; at `softplus(−4) ≈ 0.018` it is ~5 % opaque and has to grow
 //! where the static field keeps failing. The shift alone does not stop the transient from
 //! taking over at the start (measured on the procedural scene with β_min = 0.03: 10.2 dB with
-//! or without it); the static-only warm-up (`model.wild.transient_warmup`) does (21.3 dB).
+//! or without it); the static-only warm-up (`model.nerfw.transient_warmup`) does (21.3 dB).
 
 use burn::prelude::*;
 use burn::tensor::activation::{sigmoid, softplus};

@@ -28,7 +28,7 @@ pub struct SceneContraction {
 impl SceneContraction {
     /// The contraction into `outer`: the inner box is its centre half.
     pub fn new(outer: &Aabb) -> Self {
-        let centre = std::array::from_fn(|a| 0.5 * (outer.min[a] + outer.max[a]));
+        let centre = outer.centre();
         let half = std::array::from_fn(|a| (0.25 * (outer.max[a] - outer.min[a])).max(1e-6));
         Self { centre, half }
     }

@@ -4,6 +4,7 @@
 
 pub mod contraction;
 pub mod field;
+pub mod method;
 pub mod model;
 pub mod occupancy_grid;
 pub mod ray_marcher;

@@ -12,7 +12,6 @@ use burn::prelude::*;
 use nerf_data::{Aabb, RayBatchCpu, Rng};
 use serde::{Deserialize, Serialize};
 
-use crate::config::RunConfig;
 use crate::config::ngp::{Contraction, Marcher};
 use crate::encoding::HashPoints;
 use crate::encoding::spherical_harmonics_rows;
@@ -21,7 +20,6 @@ use crate::kernels::{
     ray_transmittance_count, rays_tensor, starts_within_budget,
 };
 use crate::models::forward_options::ForwardOptions;
-use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
 use crate::models::nerfw::composite::render_packed_nerfw;
 use crate::models::nerfw::transient_render::TransientRender;
@@ -33,7 +31,7 @@ use crate::models::ngp::sizing::NgpSizing;
 use crate::render::packed::render_packed;
 use crate::render::volume::RenderOutput;
 
-/// [`ModelState`] names: the occupancy grid's densities (a blob), its update count and
+/// [`ModelState`](crate::models::ModelState) names: the occupancy grid's densities (a blob), its update count and
 /// [`NgpModel::culled`] (values).
 pub const OCCUPANCY: &str = "occupancy";
 pub const OCCUPANCY_UPDATES: &str = "occupancy_updates";
@@ -291,52 +289,6 @@ impl NgpModel {
         let r = packed_composite_on(out.sigma, out.rgb, background, samples.t_delta, &samples.ray_start);
         let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
         NgpOutput { render, rays: n_rays, marched, samples: count, transient: None }
-    }
-
-    /// The training hook before step `step`: an occupancy grid update every
-    /// `grid_update_every` steps (drawing from `rng`), and the step's forward options. Early
-    /// termination costs a gradient-free density pass: it runs while it pays (it culled ≥ 20 %
-    /// of the samples the last time) and probes every 8 steps otherwise. With NeRF-W, the first
-    /// `transient_warmup` steps train the static field alone.
-    pub fn before_step(&mut self, step: usize, config: &RunConfig, rng: &mut Rng) -> ForwardOptions {
-        let n = &config.model.ngp;
-        if step.is_multiple_of(n.grid_update_every.max(1)) {
-            self.update_occupancy(rng, n.grid_warmup, n.grid_fraction);
-        }
-        let static_only = step < config.model.nerfw.transient_warmup;
-        ForwardOptions {
-            sample_budget: n.sample_budget,
-            early_stop: self.culled >= 0.2 || step.is_multiple_of(8),
-            appearance: if static_only { Appearance::PerImageStatic } else { Appearance::PerImage },
-        }
-    }
-
-    /// The training hook after the forward pass: what early termination culled of the
-    /// `marched` samples, leaving `samples`, if it ran.
-    pub fn after_forward(&mut self, options: &ForwardOptions, samples: usize, marched: usize) {
-        if options.early_stop {
-            self.culled = 1.0 - samples as f64 / marched.max(1) as f64;
-        }
-    }
-
-    /// The occupancy grid (densities as a blob, its update count) and `culled`.
-    pub fn state(&self) -> ModelState {
-        let mut s = ModelState::default();
-        s.values.insert(OCCUPANCY_UPDATES.into(), self.grid.updates as f64);
-        s.values.insert(CULLED.into(), self.culled);
-        s.blobs.insert(OCCUPANCY.into(), self.grid.density_bytes());
-        s
-    }
-
-    /// Restores what [`state`](Self::state) saved.
-    pub fn restore_state(&mut self, state: &ModelState) -> Result<(), StateError> {
-        let updates = state.value(OCCUPANCY_UPDATES)?;
-        self.grid.restore(state.blob(OCCUPANCY)?, updates as usize).ok_or_else(|| StateError::Mismatch {
-            name: OCCUPANCY.into(),
-            reason: format!("it does not hold a {}³ occupancy grid", self.grid.resolution),
-        })?;
-        self.culled = state.value(CULLED)?;
-        Ok(())
     }
 
     /// Renders a batch (see the module doc). `options.sample_budget` caps the samples per

@@ -97,7 +97,7 @@ impl NgpModelConfig {
             .with_finest_resolution(finest)
             .with_aabb_min(aabb.min)
             .with_aabb_max(aabb.max)
-            .with_kernels(n.kernels);
+            .with_kernels(config.model.kernels);
         let field = NgpFieldConfig {
             hash,
             geo_features: n.geo_features,

@@ -30,7 +30,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use nerf_core::config::load_config;
 use serde::{Deserialize, Serialize};
 
-use crate::commands::bench::eval_times;
+use crate::bench::{MAX_EVAL_POINTS, eval_times};
 use crate::run::slug::slug;
 use crate::sweep::outcome::Thresholds;
 
@@ -42,7 +42,20 @@ pub enum Seeds {
     List(Vec<i64>),
 }
 
+/// The most seeds one run of a sweep may list or count.
+pub const MAX_SEEDS: usize = 10_000;
+/// The most runs a sweep suite may expand into.
+pub const MAX_TASKS: usize = 100_000;
+
 impl Seeds {
+    /// How many seeds, without listing them.
+    fn len(&self) -> usize {
+        match self {
+            Seeds::Count(n) => *n as usize,
+            Seeds::List(v) => v.len(),
+        }
+    }
+
     fn list(&self) -> Vec<i64> {
         match self {
             Seeds::Count(n) => (0..i64::from(*n)).collect(),
@@ -205,9 +218,10 @@ pub fn load_sweep_suite(path: &Path) -> Result<SweepSuite> {
     if suite.runs.is_empty() {
         bail!("{at}: the suite has no [[runs]]");
     }
-    if suite.eval_points == 0 {
-        bail!("{at}: eval_points must be ≥ 1");
+    if !(1..=MAX_EVAL_POINTS).contains(&suite.eval_points) {
+        bail!("{at}: eval_points = {} must lie in 1..={MAX_EVAL_POINTS}", suite.eval_points);
     }
+    let mut tasks = 0usize;
     suite.outcomes.check().map_err(|e| anyhow!("{at}: [outcomes] {e}"))?;
     let default = budget_of(suite.budget_seconds, suite.budget_steps, &at.to_string())?;
     for run in &suite.runs {
@@ -224,8 +238,18 @@ pub fn load_sweep_suite(path: &Path) -> Result<SweepSuite> {
             }
         }
         let seeds = run.seeds.as_ref().or(suite.seeds.as_ref());
-        if seeds.is_some_and(|s| s.list().is_empty()) {
+        let count = seeds.map_or(1, Seeds::len);
+        if count == 0 {
             bail!("{at}: run `{}`: no seeds", run.label);
+        }
+        if count > MAX_SEEDS {
+            bail!("{at}: run `{}`: {count} seeds; at most {MAX_SEEDS}", run.label);
+        }
+        // Counted before the plan expands them (saturating: a product of file-given counts).
+        let cells = run.grid.values().fold(1usize, |n, v| n.saturating_mul(v.len()));
+        tasks = tasks.saturating_add(cells.saturating_mul(count));
+        if tasks > MAX_TASKS {
+            bail!("{at}: the suite expands into more than {MAX_TASKS} runs (grid cells × seeds): split it");
         }
     }
     Ok(suite)

@@ -8,8 +8,7 @@ use anyhow::{Context, Result, bail};
 
 /// The checksum of `bytes`.
 pub fn checksum(bytes: &[u8]) -> String {
-    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ u64::from(*b)).wrapping_mul(0x0000_0100_0000_01b3));
-    format!("{h:016x}")
+    format!("{:016x}", nerf_core::config::fnv1a_bytes(bytes))
 }
 
 /// Reads `dir/name`, checking it against `expected` (when a checksum was recorded).

@@ -2,4 +2,5 @@
 
 pub mod bench_chart;
 pub mod camera_plot;
+pub mod log_ticks;
 pub mod sweep_charts;

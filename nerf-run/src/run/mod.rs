@@ -7,6 +7,8 @@ pub mod image_checkpoint;
 pub mod image_target;
 pub mod legacy_checkpoint;
 pub mod metrics_line;
+pub mod open;
+pub mod resume;
 pub mod run_dir;
 pub mod scene_checkpoint;
 pub mod slug;

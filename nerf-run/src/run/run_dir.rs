@@ -5,6 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
+use crate::run::metrics_line::MetricsLine;
+
 /// Removes what killed writes left behind in `dir` (see `nerf_data::remove_stale_temporaries`).
 fn remove_stale(dir: &Path) {
     let removed = nerf_data::remove_stale_temporaries(dir);
@@ -78,8 +80,8 @@ impl RunDir {
     }
 
     /// Appends one JSON line to `metrics.jsonl` and flushes it.
-    pub fn log_metrics(&mut self, line: &serde_json::Value) -> Result<()> {
-        writeln!(self.metrics, "{line}").context("cannot write metrics.jsonl")?;
+    pub fn log_metrics(&mut self, line: &MetricsLine) -> Result<()> {
+        writeln!(self.metrics, "{}", line.to_json()).context("cannot write metrics.jsonl")?;
         self.metrics.flush().context("cannot write metrics.jsonl")?;
         Ok(())
     }

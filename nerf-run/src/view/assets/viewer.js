@@ -301,30 +301,52 @@ function drawOverlay() {
   }
 }
 
-// Curves: training loss (log scale) and validation PSNR against the step.
+// A number as an axis label: three significant digits at most, no trailing zeros (`20`, not
+// `20.0`; `3.2e-3` for small losses).
+function axisLabel(v) {
+  if (!Number.isFinite(v)) return "";
+  const a = Math.abs(v);
+  if (a !== 0 && (a < 1e-2 || a >= 1e5)) return v.toExponential(1).replace(/\.0e/, "e").replace("e+", "e");
+  return String(Number(v.toPrecision(3)));
+}
+
+// Curves: training loss (log scale) and validation PSNR against the step, each panel with its
+// range on the left and the steps below.
 function drawCurves() {
   const canvas = $("curves"), g = canvas.getContext("2d"), W = canvas.width, H = canvas.height;
   g.fillStyle = "#111"; g.fillRect(0, 0, W, H);
   const m = state.metrics;
   if (!m.length) return;
   const maxStep = Math.max(...m.map((l) => l.step), 1);
+  const left = 40, bottom = 12;
+  g.font = "10px sans-serif";
   const panel = (values, top, height, color, label, log) => {
     const pts = values.filter((p) => Number.isFinite(p[1]) && (!log || p[1] > 0));
-    g.fillStyle = "#999"; g.font = "11px sans-serif"; g.fillText(label, 4, top + 11);
+    g.fillStyle = "#999"; g.font = "11px sans-serif"; g.fillText(label, left, top + 11);
     if (!pts.length) return;
     const ys = pts.map((p) => (log ? Math.log10(p[1]) : p[1]));
     let lo = Math.min(...ys), hi = Math.max(...ys);
     if (hi - lo < 1e-9) { lo -= 0.5; hi += 0.5; }
+    const y0 = top + height - 4, span = height - 18;
+    g.fillStyle = "#999"; g.font = "10px sans-serif"; g.textAlign = "right";
+    g.fillText(axisLabel(log ? 10 ** hi : hi), left - 4, y0 - span + 4);
+    g.fillText(axisLabel(log ? 10 ** lo : lo), left - 4, y0);
+    g.textAlign = "left";
+    g.strokeStyle = "#444"; g.beginPath(); g.moveTo(left, y0 - span); g.lineTo(left, y0); g.stroke();
     g.strokeStyle = color; g.beginPath();
     pts.forEach((p, i) => {
-      const x = 4 + ((W - 8) * p[0]) / maxStep, y = top + height - 4 - ((height - 18) * (ys[i] - lo)) / (hi - lo);
+      const x = left + ((W - left - 4) * p[0]) / maxStep, y = y0 - (span * (ys[i] - lo)) / (hi - lo);
       if (i) g.lineTo(x, y); else g.moveTo(x, y);
     });
     g.stroke();
   };
-  panel(m.map((l) => [l.step, l.loss]), 0, H / 2, "#f28b82", "loss (log)", true);
-  panel(m.filter((l) => l.val_psnr !== undefined).map((l) => [l.step, l.val_psnr]), H / 2, H / 2, "#81c995",
+  const half = (H - bottom) / 2;
+  panel(m.map((l) => [l.step, l.loss]), 0, half, "#f28b82", "loss (log)", true);
+  panel(m.filter((l) => l.val_psnr !== undefined).map((l) => [l.step, l.val_psnr]), half, half, "#81c995",
         "val PSNR (dB)", false);
+  g.fillStyle = "#999"; g.font = "10px sans-serif";
+  g.fillText("0", left, H - 2);
+  g.textAlign = "right"; g.fillText(`step ${axisLabel(maxStep)}`, W - 4, H - 2); g.textAlign = "left";
   const last = m[m.length - 1], val = m.filter((l) => l.val_psnr !== undefined).pop();
   const rate = last.rays_per_s ?? last.samples_per_s;
   $("curve-values").textContent = `step ${last.step} · loss ${last.loss.toExponential(2)}` +

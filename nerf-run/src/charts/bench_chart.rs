@@ -7,8 +7,11 @@ use std::path::Path;
 
 use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
+use plotters::coord::combinators::{BindKeyPoints, WithKeyPoints};
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+
+use crate::charts::log_ticks::{log_ticks, tick_label};
 
 /// One run's curve.
 #[derive(Debug, Clone)]
@@ -36,10 +39,11 @@ pub(crate) fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     if lo.is_finite() { (lo, hi.max(lo + 1e-9)) } else { (0.0, 1.0) }
 }
 
-pub(crate) type LogXChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>;
+pub(crate) type LogXChart<'a, DB> = ChartContext<'a, DB, Cartesian2d<WithKeyPoints<LogCoord<f64>>, RangedCoordf64>>;
 
-/// A white chart with a caption, log-scale x over `x` (widened by `pad`) and linear y over `y`
-/// (rounded out to whole dB), axes described.
+/// A white chart with a caption, log-scale x over `x` (widened by `pad`, ticked at 1-2-5 per
+/// decade: [`log_ticks`]) and linear y over `y` (rounded out to whole dB), axes described,
+/// labels without a trailing `.0`.
 pub(crate) fn frame<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, Shift>,
     caption: String,
@@ -49,14 +53,26 @@ pub(crate) fn frame<'a, DB: DrawingBackend>(
     descs: (&str, &str),
 ) -> Result<LogXChart<'a, DB>, String> {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let (lo, hi) = (x.0 * pad.0, x.1 * pad.1);
+    let ticks = log_ticks(lo, hi);
     let mut chart = ChartBuilder::on(root)
         .caption(caption, ("sans-serif", 20))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(50)
-        .build_cartesian_2d((x.0 * pad.0..x.1 * pad.1).log_scale(), (y.0 - 1.0).floor()..(y.1 + 1.0).ceil())
+        .build_cartesian_2d(
+            (lo..hi).log_scale().with_key_points(ticks.clone()).with_light_points(ticks),
+            (y.0 - 1.0).floor()..(y.1 + 1.0).ceil(),
+        )
         .map_err(|e| e.to_string())?;
-    chart.configure_mesh().x_desc(descs.0).y_desc(descs.1).draw().map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(descs.0)
+        .y_desc(descs.1)
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
+        .draw()
+        .map_err(|e| e.to_string())?;
     Ok(chart)
 }
 

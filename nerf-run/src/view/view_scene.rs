@@ -95,7 +95,7 @@ impl ViewScene {
             val,
             initial,
             frustum_depth: 0.1 * distance,
-            home_distance: distance3(initial.eye, box_centre(&train.scene_box)),
+            home_distance: distance3(initial.eye, train.scene_box.centre()),
         }
     }
 
@@ -127,7 +127,7 @@ impl ViewScene {
         }
         let b = &self.scene_box;
         let radius = distance3(b.min, b.max) / 2.0;
-        shifted_range(self.near, self.far, self.home_distance, distance3(eye, box_centre(b)), radius)
+        shifted_range(self.near, self.far, self.home_distance, distance3(eye, b.centre()), radius)
     }
 
     /// The training cameras (`GET /api/cameras`): pose rows and intrinsics.
@@ -142,10 +142,6 @@ impl ViewScene {
                 .collect(),
         )
     }
-}
-
-fn box_centre(b: &Aabb) -> [f32; 3] {
-    [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0)
 }
 
 fn distance3(a: [f32; 3], b: [f32; 3]) -> f32 {
@@ -179,13 +175,10 @@ fn first_view(train: &SceneSplit) -> PageCamera {
     }
     let up = if dot(up, up) > 1e-12 { normalize(up) } else { [c.c2w[0][1], c.c2w[1][1], c.c2w[2][1]] };
     let depth = match &train.ndc {
-        Some(ndc) => {
-            let (close, inf) = (ndc.depth_bounds.0 * 0.9, ndc.depth_bounds.1 * 5.0);
-            1.0 / (0.25 / close + 0.75 / inf)
-        }
+        Some(ndc) => ndc.focus_depth(),
         None => {
             let b = train.scene_box;
-            let centre = [0, 1, 2].map(|k| (b.min[k] + b.max[k]) / 2.0);
+            let centre = b.centre();
             let along = dot([0, 1, 2].map(|k| centre[k] - eye[k]), forward);
             let size = (0..3).map(|k| (b.max[k] - b.min[k]).powi(2)).sum::<f32>().sqrt();
             along.max(0.1 * size.max(1e-3))

@@ -14,6 +14,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow};
 use serde::{Deserialize, Serialize};
 
+use crate::run::metrics_line::read_metrics;
 use crate::run::summary::Summary;
 use crate::sweep::outcome::{Evidence, Outcome, classify};
 use crate::sweep::suite::{Budget, Plan, Task};
@@ -50,10 +51,10 @@ fn read_summary(dir: &Path) -> Option<Summary> {
 
 /// The validations in a run directory's `metrics.jsonl`: `(step, training s, val PSNR)`.
 pub fn read_validations(dir: &Path) -> Vec<(f64, f64, f64)> {
-    let Ok(text) = std::fs::read_to_string(dir.join("metrics.jsonl")) else { return Vec::new() };
-    text.lines()
-        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
-        .filter_map(|v| Some((v["step"].as_f64()?, v["elapsed_s"].as_f64()?, v["val_psnr"].as_f64()?)))
+    read_metrics(dir)
+        .into_iter()
+        .filter(|m| !m.elapsed_s.is_nan())
+        .filter_map(|m| Some((m.step as f64, m.elapsed_s, m.val_psnr?)))
         .collect()
 }
 

@@ -1,0 +1,19 @@
+//! The run library: everything a command reads and writes around a fit, so that `nerf-cli` is a
+//! thin layer of argument parsing over it. Like nerf-core it names no backend: functions take
+//! the runtime `Device` that nerf-cli picks.
+//!
+//! | module | what |
+//! |---|---|
+//! | [`run`] | the run directory, checkpoints, the resume policy, the typed metrics line, the summary |
+//! | [`bench`] | bench suites: the suite file, its validation times, the points a bench writes |
+//! | [`sweep`] | seed and grid sweeps: plans, outcomes, results, Slurm scripts |
+//! | [`charts`] | the bench's and the sweep's charts, inspect's camera plot, axis ticks |
+//! | [`view`] | the browser viewer: its server, page, camera requests and camera paths |
+//! | [`peak_memory`] | the process's peak resident memory |
+
+pub mod bench;
+pub mod charts;
+pub mod peak_memory;
+pub mod run;
+pub mod sweep;
+pub mod view;

@@ -1,0 +1,76 @@
+//! The resume policy: what a `fit --resume` may change. Any key but `train.steps` and
+//! `train.max_seconds` needs `--force`; a change of the model a config describes is refused
+//! even then, since the checkpoint's weights belong to its own model.
+//!
+//! The model check compares the shape the checkpoint stores (`SceneMethod::shape` when it was
+//! written) with the one the new config describes for the training split it will resume on
+//! (`SceneModelConfig::from_run`), so that another scene (another number of training images,
+//! whose latents are part of the shape) is refused too. A method whose shape changes while it
+//! trains (a grid that grows) stores the grown shape; it resumes once `from_run` describes that
+//! growth from the config and the step, which no method here needs yet.
+
+use nerf_core::config::RunConfig;
+use nerf_core::models::SceneModelConfig;
+use nerf_data::SceneSplit;
+use serde_json::Value;
+
+/// Keys a resume may change without `--force`.
+pub const RESUMABLE_KEYS: [&str; 2] = ["train.steps", "train.max_seconds"];
+
+/// `key: a -> b` for each dotted key whose value differs between `a` and `b` (a key one side
+/// lacks reads as `null`), in key order.
+pub fn json_differences(prefix: &str, a: &Value, b: &Value) -> Vec<String> {
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter()
+                .flat_map(|k| {
+                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    json_differences(&p, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null))
+                })
+                .collect()
+        }
+        _ if a == b => Vec::new(),
+        _ => vec![format!("{prefix}: {a} -> {b}")],
+    }
+}
+
+/// Keys whose values differ between two configs, except those a resume may change.
+pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
+    let json = |c: &RunConfig| serde_json::to_value(c).unwrap_or_default();
+    json_differences("", &json(old), &json(new))
+        .into_iter()
+        .filter(|d| !RESUMABLE_KEYS.iter().any(|k| d.starts_with(&format!("{k}: "))))
+        .collect()
+}
+
+/// How the model `new` describes for `train` differs from `stored`, the checkpoint's (empty:
+/// the checkpoint's model may be trained on under `new`).
+pub fn shape_differences(stored: &SceneModelConfig, new: &RunConfig, train: &SceneSplit) -> Vec<String> {
+    let json = |c: &SceneModelConfig| serde_json::to_value(c).unwrap_or_default();
+    json_differences("", &json(stored), &json(&SceneModelConfig::from_run(new, train)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn differences_name_each_changed_key_and_skip_the_resumable_ones() {
+        let old = RunConfig::default();
+        let mut new = old.clone();
+        assert!(config_differences(&old, &new).is_empty());
+        new.train.steps += 100;
+        new.train.max_seconds = 60.0;
+        assert!(config_differences(&old, &new).is_empty(), "steps and the time budget may change");
+        new.train.lr = 1e-2;
+        new.seed = 7;
+        let was = serde_json::json!(old.train.lr);
+        assert_eq!(config_differences(&old, &new), ["seed: 0 -> 7".to_owned(), format!("train.lr: {was} -> 0.01")]);
+        let a = serde_json::json!({ "x": { "y": 1, "z": [1, 2] } });
+        let b = serde_json::json!({ "x": { "y": 2, "w": true, "z": [1, 2] } });
+        assert_eq!(json_differences("", &a, &b), ["x.w: null -> true", "x.y: 1 -> 2"]);
+    }
+}
