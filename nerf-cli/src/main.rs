@@ -12,5 +12,13 @@ fn main() -> std::process::ExitCode {
             std::env::set_var("BURN_DEVICE", "flex");
         }
     }
+    // A closed pipe ends the command quietly, as it ends `ls | head`: Rust ignores SIGPIPE, so
+    // without this a write to a reader that has gone panics in `println!`.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: restoring a signal's default disposition before any thread starts.
+    #[allow(unsafe_code)]
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     nerf_cli::main_with_args(std::env::args_os())
 }

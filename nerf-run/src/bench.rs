@@ -7,6 +7,8 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::run::slug::{checked_name, run_folder};
+
 /// The most validations a suite may ask for per run (`eval_points`): a count read from a file,
 /// bounded before anything is allocated for it.
 pub const MAX_EVAL_POINTS: usize = 64;
@@ -66,6 +68,20 @@ pub fn load_suite(path: &Path) -> Result<Suite> {
         toml::from_str(&text).map_err(|e| anyhow::anyhow!(crate::sweep::suite::toml_error(path, &text, &e)))?;
     if suite.runs.is_empty() {
         bail!("{}: the suite has no [[runs]]", path.display());
+    }
+    checked_name("suite name", &suite.name).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    // Each run writes `runs/<folder>`: two labels with one folder would overwrite each other.
+    let mut folders = std::collections::HashMap::new();
+    for run in &suite.runs {
+        let folder = run_folder(&run.label).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        if let Some(other) = folders.insert(folder.clone(), &run.label) {
+            bail!(
+                "{}: runs {other:?} and {:?} would both write runs/{folder}: give them labels that differ in more \
+                 than case and punctuation",
+                path.display(),
+                run.label
+            );
+        }
     }
     if !(suite.budget_seconds.is_finite() && suite.budget_seconds > 0.0) {
         bail!("{}: budget_seconds must be > 0", path.display());

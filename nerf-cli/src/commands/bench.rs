@@ -29,7 +29,7 @@ use anyhow::{Context, Result, bail};
 use nerf_run::bench::{BenchPoint, eval_times, load_suite};
 use nerf_run::charts::bench_chart::{Series, draw_charts};
 use nerf_run::run::metrics_line::read_metrics;
-use nerf_run::run::slug::slug;
+use nerf_run::run::slug::run_folder;
 use nerf_run::run::summary::Summary;
 
 /// Arguments of `bench`.
@@ -67,7 +67,7 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
     for run in &suite.runs {
         let budget = run.budget_seconds.unwrap_or(suite.budget_seconds);
         let times = eval_times(budget, suite.eval_points);
-        let run_dir = out.join("runs").join(slug(&run.label));
+        let run_dir = out.join("runs").join(run_folder(&run.label)?);
         if run_dir.exists() {
             std::fs::remove_dir_all(&run_dir).with_context(|| format!("cannot clear {}", run_dir.display()))?;
         }

@@ -99,6 +99,11 @@ fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
     let started = Instant::now();
     let format = args.mesh.as_deref().map(mesh_format).transpose()?;
+    if let (Some(mesh), Some(cloud)) = (&args.mesh, &args.pointcloud)
+        && same_file(mesh, cloud)
+    {
+        bail!("--mesh and --pointcloud both name {}: the second would replace the first", mesh.display());
+    }
     if let Some(p) = args.pointcloud.as_deref().filter(|p| p.extension().is_none_or(|e| e != "ply")) {
         bail!("--pointcloud {}: the file name must end in .ply", p.display());
     }
@@ -210,4 +215,14 @@ pub(crate) fn export_command(args: &ExportArgs) -> Result<()> {
     }
     println!("export: done in {:.1} s on {backend}", started.elapsed().as_secs_f64());
     Ok(())
+}
+
+/// Whether two output paths name one file: the same path, or the same name in the same
+/// (existing) folder however it is spelled.
+fn same_file(a: &Path, b: &Path) -> bool {
+    let resolved = |p: &Path| {
+        let parent = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        parent.canonicalize().ok().map(|d| d.join(p.file_name().unwrap_or_default()))
+    };
+    a == b || resolved(a).is_some_and(|r| Some(r) == resolved(b))
 }

@@ -28,6 +28,10 @@ use nerf_run::view::png::grey_map;
 
 use crate::backend;
 
+/// The most cameras `--frames` may ask for (an hour of video at 25 frames a second, ten times
+/// over): the count is bounded before the cameras are made.
+pub const MAX_FRAMES: usize = 1_000_000;
+
 /// Arguments of `render`.
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
@@ -43,7 +47,7 @@ pub struct RenderArgs {
     pub out: Option<PathBuf>,
     /// Cameras on orbit and spiral paths (default 24); with split:NAME, the first N cameras of
     /// the split (default: all). At least 1.
-    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    #[arg(long, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_FRAMES as u64))]
     pub frames: Option<usize>,
 }
 

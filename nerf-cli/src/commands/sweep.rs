@@ -54,7 +54,9 @@ fn read_plan(dir: &Path) -> Result<Plan> {
     let text = std::fs::read_to_string(&path).with_context(|| {
         format!("{} holds no sweep plan (plan.json): run `nerf-cli sweep --suite` first", dir.display())
     })?;
-    serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))
+    let plan: Plan = serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    plan.check().map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    Ok(plan)
 }
 
 fn write_plan(plan: &Plan, dir: &Path) -> Result<()> {
@@ -124,8 +126,17 @@ pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
         if format != "slurm" {
             bail!("--emit {format}: the one format is `slurm`");
         }
-        write_plan(&plan, &dir)?;
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let dir = dir.canonicalize().with_context(|| format!("cannot resolve {}", dir.display()))?;
+        // `#SBATCH` lines are not shell: the folder is pasted there unquoted.
+        let shown = dir.display().to_string();
+        if shown.chars().any(|c| c.is_control() || c.is_whitespace() || "'\"$`\\".contains(c)) {
+            bail!(
+                "--emit slurm {shown:?}: the sweep folder goes into #SBATCH lines, unquoted; use a path without \
+                 spaces, quotes, $, ` or \\"
+            );
+        }
+        write_plan(&plan, &dir)?;
         let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
         let script = dir.join("sweep.sbatch");
         nerf_data::atomic_write(&script, sbatch_script(&plan, &exe, &dir, args.jobs.unwrap_or(0)).as_bytes())?;

@@ -31,7 +31,7 @@ use nerf_core::config::load_config;
 use serde::{Deserialize, Serialize};
 
 use crate::bench::{MAX_EVAL_POINTS, eval_times};
-use crate::run::slug::slug;
+use crate::run::slug::{checked_name, slug};
 use crate::sweep::outcome::Thresholds;
 
 /// Seeds: a count (`8` = seeds 0…7) or a list.
@@ -199,6 +199,26 @@ pub struct Plan {
     pub tasks: Vec<Task>,
 }
 
+impl Plan {
+    /// Checks what a plan read back from `plan.json` names: its name and every task id by the
+    /// rule of [`checked_name`] (each id becomes `runs/<id>` and `logs/<id>.log`, and a run
+    /// directory is cleared before its task runs), the ids distinct, each index its place.
+    pub fn check(&self) -> Result<()> {
+        checked_name("sweep name", &self.name)?;
+        let mut ids = std::collections::HashSet::new();
+        for (i, t) in self.tasks.iter().enumerate() {
+            checked_name("task id", &t.id)?;
+            if !ids.insert(t.id.as_str()) {
+                bail!("task id {:?} appears twice", t.id);
+            }
+            if t.index != i {
+                bail!("task {:?} has index {} at position {i}", t.id, t.index);
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A TOML error on one line: `FILE line N: message`.
 pub fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> String {
     match e.span() {
@@ -218,6 +238,7 @@ pub fn load_sweep_suite(path: &Path) -> Result<SweepSuite> {
     if suite.runs.is_empty() {
         bail!("{at}: the suite has no [[runs]]");
     }
+    checked_name("suite name", &suite.name).map_err(|e| anyhow!("{at}: {e}"))?;
     if !(1..=MAX_EVAL_POINTS).contains(&suite.eval_points) {
         bail!("{at}: eval_points = {} must lie in 1..={MAX_EVAL_POINTS}", suite.eval_points);
     }
@@ -308,6 +329,7 @@ pub fn plan(suite: &SweepSuite, path: &Path) -> Result<Plan> {
                 if let Some(s) = seed {
                     id.push_str(&format!("_s{s}"));
                 }
+                checked_name("task id", &id).map_err(|e| anyhow!("{}: run `{}`: {e}", path.display(), run.label))?;
                 if !ids.insert(id.clone()) {
                     bail!("{}: two runs are both named `{id}`: give them different labels", path.display());
                 }

@@ -1,0 +1,142 @@
+//! Hostile and careless input to the bench, the sweep, render, export and a closed pipe: each
+//! is refused with one clear error line (or ends quietly, for the pipe), before anything is
+//! allocated for it or anything outside the command's folder is written or deleted.
+
+mod common;
+
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Stdio};
+
+use common::{assert_one_line_error, cli, configs, s};
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    common::scratch("hostile", name)
+}
+
+/// A bench or sweep suite in `dir` over the image preset, with `head` (TOML) and `runs`.
+fn suite(dir: &Path, head: &str, runs: &[&str]) -> std::path::PathBuf {
+    let config = configs().join("image-pe.toml");
+    let mut text = format!("{head}\n");
+    for label in runs {
+        text.push_str(&format!("[[runs]]\nlabel = {label:?}\nconfig = {:?}\n", s(&config)));
+    }
+    let path = dir.join("suite.toml");
+    std::fs::write(&path, text).expect("suite");
+    path
+}
+
+#[test]
+fn bench_suites_whose_names_would_collide_or_escape_are_refused() {
+    let dir = scratch("bench");
+    let victim = dir.join("victim");
+    std::fs::create_dir_all(&victim).expect("victim");
+    std::fs::write(victim.join("keep.txt"), "x").expect("keep");
+    let cases = [
+        (
+            r#"name = "b"
+budget_seconds = 1"#,
+            vec!["A", "a"],
+            "would both write runs/a",
+        ),
+        (
+            r#"name = "b"
+budget_seconds = 1"#,
+            vec!["x", ""],
+            "names no folder",
+        ),
+        (&*format!("name = {:?}\nbudget_seconds = 1", s(&victim)), vec!["x"], "cannot name a file"),
+        (
+            r#"name = "b"
+budget_seconds = 1
+eval_points = 1099511627776"#,
+            vec!["x"],
+            "eval_points",
+        ),
+    ];
+    for (head, runs, needle) in cases {
+        let path = suite(&dir, head, &runs);
+        let out = cli(&["bench", "--suite", s(&path), "--out", s(&dir.join("out"))]);
+        assert_one_line_error(&out, needle);
+    }
+    assert!(victim.join("keep.txt").is_file(), "nothing outside the bench folder was touched");
+    assert!(!dir.join("out").join("runs").exists(), "refused before any run started");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sweep_suites_with_escaping_names_or_absurd_counts_are_refused_without_aborting() {
+    let dir = scratch("sweep");
+    let cases = [
+        ("name = \"../../escape\"\nbudget_steps = 5\nseeds = 2", "cannot name a file"),
+        ("name = \"demo\\necho INJECTED > F\\n#\"\nbudget_steps = 5\nseeds = 2", "cannot name a file"),
+        ("name = \"s\"\nbudget_steps = 5\nseeds = 4294967295", "seeds; at most"),
+        ("name = \"s\"\nbudget_steps = 5\nseeds = 2\neval_points = 1099511627776", "eval_points"),
+    ];
+    for (head, needle) in cases {
+        let path = suite(&dir, head, &["x"]);
+        let out = cli(&["sweep", "--suite", s(&path), "--out", s(&dir.join("out"))]);
+        assert_one_line_error(&out, needle);
+        let slurm = cli(&["sweep", "--suite", s(&path), "--emit", "slurm", s(&dir.join("slurm"))]);
+        assert_one_line_error(&slurm, needle);
+    }
+    assert!(!dir.join("F").exists() && !dir.join("slurm").join("sweep.sbatch").exists());
+    // A label with no letter or digit makes an empty task id: `runs/` itself.
+    let path = suite(&dir, "name = \"s\"\nbudget_steps = 5", &["x", ""]);
+    assert_one_line_error(&cli(&["sweep", "--suite", s(&path), "--out", s(&dir.join("out"))]), "cannot name a file");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_plan_whose_task_ids_escape_is_refused_when_read_back() {
+    let dir = scratch("plan");
+    let path = suite(&dir, "name = \"s\"\nbudget_steps = 5\nseeds = 1", &["x"]);
+    let out = dir.join("sweep");
+    let emitted = cli(&["sweep", "--suite", s(&path), "--emit", "slurm", s(&out)]);
+    assert!(emitted.status.success(), "{}", String::from_utf8_lossy(&emitted.stderr));
+    let victim = dir.join("victim2");
+    std::fs::create_dir_all(&victim).expect("victim");
+    std::fs::write(victim.join("keep.txt"), "x").expect("keep");
+    let plan_path = out.join("plan.json");
+    let mut plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plan_path).expect("plan")).expect("json");
+    plan["tasks"][0]["id"] = serde_json::json!("../../victim2");
+    std::fs::write(&plan_path, plan.to_string()).expect("write");
+    let run = cli(&["sweep", "--run-task", "0", "--out", s(&out)]);
+    assert_one_line_error(&run, "cannot name a file");
+    assert!(victim.join("keep.txt").is_file(), "the victim folder is untouched");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn render_frames_are_bounded_and_export_refuses_one_file_for_two_outputs() {
+    let dir = scratch("outputs");
+    let frames = cli(&["render", "--run", s(&dir), "--frames", "1000000000000"]);
+    assert_eq!(frames.status.code(), Some(2), "a usage error, not an abort");
+    assert!(String::from_utf8_lossy(&frames.stderr).contains("--frames"));
+    let f = dir.join("F.ply");
+    let both = cli(&["export", "--run", s(&dir), "--mesh", s(&f), "--pointcloud", s(&f)]);
+    assert_one_line_error(&both, "both name");
+    let spelled = cli(&["export", "--run", s(&dir), "--mesh", s(&f), "--pointcloud", s(&dir.join(".").join("F.ply"))]);
+    assert_one_line_error(&spelled, "both name");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn a_closed_pipe_ends_the_command_quietly() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["inspect", "--data", s(&configs().join("../../shared/data/nerf_llff_data/fern"))])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("nerf-cli runs");
+    // The reader goes away before the command has printed anything (`| head -c 0`).
+    drop(child.stdout.take());
+    let mut stderr = String::new();
+    child.stderr.take().expect("stderr").read_to_string(&mut stderr).expect("read");
+    let status = child.wait().expect("wait");
+    assert!(!stderr.contains("panicked") && !stderr.contains("Broken pipe"), "{stderr}");
+    assert_ne!(status.code(), Some(101), "no panic exit: {stderr}");
+}
