@@ -140,3 +140,25 @@ fn a_closed_pipe_ends_the_command_quietly() {
     assert!(!stderr.contains("panicked") && !stderr.contains("Broken pipe"), "{stderr}");
     assert_ne!(status.code(), Some(101), "no panic exit: {stderr}");
 }
+
+#[test]
+fn a_run_directory_being_written_is_refused_to_a_second_writer() {
+    let dir = scratch("lock");
+    let run = dir.join("run");
+    let preset = configs().join("quickstart-ngp.toml");
+    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
+    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    assert!(!run.join(".lock").exists(), "a finished fit releases its lock");
+    let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    // Process 1 always runs: the lock names a live writer.
+    std::fs::write(run.join(".lock"), "1\n").expect("lock");
+    let second = cli(&["fit", "--resume", s(&run), "--set", "train.steps=8", "--quiet"]);
+    assert_one_line_error(&second, "being written by process 1 ");
+    assert_eq!(std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics"), metrics, "nothing written");
+    // A killed writer's lock (no process has pid 4194304) is taken over.
+    std::fs::write(run.join(".lock"), "4194304\n").expect("lock");
+    let resumed = cli(&["fit", "--resume", s(&run), "--set", "train.steps=8", "--quiet"]);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    assert!(!run.join(".lock").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -17,6 +17,7 @@ use nerf_core::train::{
 use nerf_data::{SceneSplit, Split, load_split, load_val_split};
 use nerf_run::run::image_checkpoint::{check_stored_config, write_checkpoint};
 use nerf_run::run::image_target::load_image;
+use nerf_run::run::lock::RunLock;
 use nerf_run::run::metrics_line::MetricsLine;
 use nerf_run::run::resume::{config_differences, shape_differences};
 use nerf_run::run::run_dir::RunDir;
@@ -398,6 +399,8 @@ fn resume(
     // The checkpoint carries the config it was trained with; config.toml may already show a
     // later (possibly interrupted) resume's settings.
     let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
+    // Held until the resumed fit ends: a second writer would interleave metrics.jsonl.
+    let _lock = RunLock::acquire(run)?;
     let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
     let old = load_config_str(&info.config, &origin, &[])?.config;
     check_stored_config(run, &info.config, &info.config_hash, &old)?;

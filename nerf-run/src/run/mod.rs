@@ -6,6 +6,7 @@ pub mod checksum;
 pub mod image_checkpoint;
 pub mod image_target;
 pub mod legacy_checkpoint;
+pub mod lock;
 pub mod metrics_line;
 pub mod open;
 pub mod resume;

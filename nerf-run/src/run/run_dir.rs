@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
+use crate::run::lock::RunLock;
 use crate::run::metrics_line::MetricsLine;
 
 /// Removes what killed writes left behind in `dir` (see `nerf_data::remove_stale_temporaries`).
@@ -25,6 +26,8 @@ fn remove_stale(dir: &Path) {
 pub struct RunDir {
     pub path: PathBuf,
     metrics: std::io::BufWriter<std::fs::File>,
+    /// The directory's lock, held while it is open for writing.
+    _lock: RunLock,
 }
 
 impl RunDir {
@@ -48,24 +51,27 @@ impl RunDir {
             bail!("{} already holds a run; choose another --out (nothing was overwritten)", path.display());
         }
         std::fs::create_dir_all(&path).with_context(|| format!("cannot create run directory {}", path.display()))?;
+        let lock = RunLock::acquire(&path)?;
         remove_stale(&path);
         let file = std::fs::File::create(path.join("metrics.jsonl"))
             .with_context(|| format!("cannot create {}", path.join("metrics.jsonl").display()))?;
-        Ok(Self { path, metrics: std::io::BufWriter::new(file) })
+        Ok(Self { path, metrics: std::io::BufWriter::new(file), _lock: lock })
     }
 
-    /// Reopens an existing run directory to continue it (`metrics.jsonl` is appended to).
+    /// Reopens an existing run directory to continue it (`metrics.jsonl` is appended to). Both
+    /// constructors take the directory's lock ([`RunLock`]): a second writer is refused.
     pub fn open_existing(path: &Path) -> Result<Self> {
         if !path.join("config.toml").is_file() {
             bail!("{} is not a run directory (no config.toml)", path.display());
         }
+        let lock = RunLock::acquire(path)?;
         remove_stale(path);
         let file = std::fs::OpenOptions::new()
             .append(true)
             .create(true)
             .open(path.join("metrics.jsonl"))
             .with_context(|| format!("cannot open {}", path.join("metrics.jsonl").display()))?;
-        Ok(Self { path: path.to_path_buf(), metrics: std::io::BufWriter::new(file) })
+        Ok(Self { path: path.to_path_buf(), metrics: std::io::BufWriter::new(file), _lock: lock })
     }
 
     /// A path inside the run directory.
