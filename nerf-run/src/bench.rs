@@ -73,6 +73,11 @@ pub fn load_suite(path: &Path) -> Result<Suite> {
     // Each run writes `runs/<folder>`: two labels with one folder would overwrite each other.
     let mut folders = std::collections::HashMap::new();
     for run in &suite.runs {
+        if let Some(b) = run.budget_seconds
+            && !(b.is_finite() && b > 0.0)
+        {
+            bail!("{}: run {:?}: budget_seconds = {b} must be > 0", path.display(), run.label);
+        }
         let folder = run_folder(&run.label).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
         if let Some(other) = folders.insert(folder.clone(), &run.label) {
             bail!(
