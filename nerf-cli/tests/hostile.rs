@@ -162,3 +162,35 @@ fn a_run_directory_being_written_is_refused_to_a_second_writer() {
     assert!(!run.join(".lock").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_edited_model_shape_in_a_checkpoint_is_refused_before_it_is_built() {
+    let dir = scratch("shape");
+    let run = dir.join("run");
+    let preset = configs().join("quickstart-ngp.toml");
+    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
+    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    let path = run.join("checkpoint.json");
+    let original: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("info")).expect("json");
+    assert!(original["model_checksum"].is_string(), "the shape's checksum is recorded");
+    // A grid of 10¹⁵ cells: refused by the shape's checksum, before anything is allocated.
+    let mut edited = original.clone();
+    edited["model"]["grid_resolution"] = serde_json::json!(100_000);
+    std::fs::write(&path, edited.to_string()).expect("write");
+    for args in
+        [vec!["eval", "--run", s(&run)], vec!["export", "--run", s(&run), "--pointcloud", s(&dir.join("p.ply"))]]
+    {
+        assert_one_line_error(&cli(&args), "does not match the checksum");
+    }
+    // A checkpoint from before the checksum (none recorded) is bounded by its parameter count.
+    let mut old = original.clone();
+    old.as_object_mut().expect("object").remove("model_checksum");
+    old["model"]["field"]["density_width"] = serde_json::json!(1_000_000_000u64);
+    std::fs::write(&path, old.to_string()).expect("write");
+    assert_one_line_error(&cli(&["eval", "--run", s(&run)]), "parameters, more than the");
+    // Restored, it loads.
+    std::fs::write(&path, original.to_string()).expect("write");
+    assert!(cli(&["eval", "--run", s(&run)]).status.success());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -73,5 +73,6 @@ pub fn upgrade(value: serde_json::Value) -> Result<SceneCheckpointInfo> {
         state_files,
         lr_horizon: None,
         checksums: Default::default(),
+        model_checksum: None,
     })
 }

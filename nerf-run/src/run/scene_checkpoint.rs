@@ -52,6 +52,16 @@ pub struct SceneCheckpointInfo {
     /// verified when the checkpoint is read. Absent in format 1.
     #[serde(default)]
     pub checksums: BTreeMap<String, String>,
+    /// The checksum of `model` as JSON, verified before the model is built: an edited or
+    /// damaged shape (a `grid_resolution` of 10⁵) is refused instead of allocated. Absent in
+    /// checkpoints written before it (their shape is bounded by its parameter count only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_checksum: Option<String>,
+}
+
+/// The checksum of a resolved shape, as `checkpoint.json` records it.
+fn shape_checksum(model: &SceneModelConfig) -> String {
+    checksum(&serde_json::to_vec(model).unwrap_or_default())
 }
 
 /// A step file of any checkpoint: `<word>-<7 digits>.bpk` or `.bin`.
@@ -125,7 +135,9 @@ fn write_and_verify(run: &RunDir, config: &RunConfig, state: &TrainState, writte
         state_files,
         lr_horizon: Some(state.lr_horizon),
         checksums,
+        model_checksum: None,
     };
+    let info = SceneCheckpointInfo { model_checksum: Some(shape_checksum(&info.model)), ..info };
     // Read the step files back before checkpoint.json names them (the previous checkpoint
     // stays the one on record until they are verified), then checkpoint.json itself.
     for name in info.files() {
@@ -175,6 +187,28 @@ pub fn read_info(run: &Path) -> Result<SceneCheckpointInfo> {
 /// The model a checkpoint holds, on `device`: its shape from `info`, its weights and state
 /// from the run's files.
 fn load_model(run: &Path, info: &SceneCheckpointInfo, device: &Device) -> Result<SceneModel> {
+    let at = run.join("checkpoint.json");
+    if let Some(want) = &info.model_checksum
+        && &shape_checksum(&info.model) != want
+    {
+        bail!(
+            "{}: its model does not match the checksum it records for it: the file is damaged or edited",
+            at.display()
+        );
+    }
+    // Parameters (f32) and their copy while the weights load: bounded before they are allocated.
+    let bytes = info.model.num_params() as f64 * 8.0;
+    if let Some(free) = nerf_core::train::available_memory()
+        && bytes > free
+    {
+        bail!(
+            "{}: its model needs {} for {} parameters, more than the {} available",
+            at.display(),
+            nerf_core::train::human_bytes(bytes),
+            info.model.num_params(),
+            nerf_core::train::human_bytes(free)
+        );
+    }
     let read = |name: &str| read_checked(run, name, info.checksums.get(name));
     let mut model = info
         .model
