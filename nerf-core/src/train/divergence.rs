@@ -58,6 +58,17 @@ pub fn divergence<M: Module>(loss: f64, model: &M, grads: Option<&Gradients>) ->
     }
 }
 
+/// A trainer's last good state, which a rollback returns to: the model, its optimiser, the
+/// batch generator, the steps done and the learning-rate scale.
+#[derive(Debug, Clone)]
+pub struct GoodState<M, O> {
+    pub model: M,
+    pub optim: O,
+    pub rng: nerf_data::Rng,
+    pub step: usize,
+    pub lr_scale: f64,
+}
+
 /// The guard's count of rollbacks and its decision, shared by the trainers.
 #[derive(Debug, Clone)]
 pub struct DivergenceGuard {

@@ -19,7 +19,7 @@ use crate::eval::baseline::constant_image_psnr;
 use crate::eval::image_render::{image_quality, psnr_on, render_image};
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::coordinate_field::{CoordinateField, CoordinateFieldConfig};
-use crate::train::divergence::{DivergenceGuard, divergence};
+use crate::train::divergence::{DivergenceGuard, GoodState, divergence};
 use crate::train::report::{FitError, StepReport, StopReason};
 
 /// What the fitter reports while it runs. The observer returns `ControlFlow::Break` to stop
@@ -113,7 +113,7 @@ pub fn fit_image(
     // The divergence guard's last good state: the last checkpoint, or the start.
     let mut guard = DivergenceGuard::new(t.divergence);
     let mut lr_scale = 1.0;
-    let mut good = (model.clone(), optim.clone(), rng.clone(), 0usize, lr_scale);
+    let mut good = GoodState { model: model.clone(), optim: optim.clone(), rng: rng.clone(), step: 0, lr_scale };
     while steps_done < t.steps {
         let step = steps_done;
         let started = Instant::now();
@@ -138,9 +138,9 @@ pub fn fit_image(
         let raw_grads = loss.backward();
         let loss_value = f64::from(loss.into_scalar::<f32>());
         if let Some(reason) = divergence(loss_value, &model, Some(&raw_grads)) {
-            lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.4)?;
-            good.4 = lr_scale;
-            (model, optim, rng, steps_done) = (good.0.clone(), good.1.clone(), good.2.clone(), good.3);
+            lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.lr_scale)?;
+            good.lr_scale = lr_scale;
+            (model, optim, rng, steps_done) = (good.model.clone(), good.optim.clone(), good.rng.clone(), good.step);
             let event = ImageEvent::Rollback { at_step: step + 1, to_step: steps_done, lr_scale, reason };
             if observer(event).is_break() {
                 return Err(FitError::Stopped { step });
@@ -187,7 +187,8 @@ pub fn fit_image(
             if observer(ImageEvent::Checkpoint { step: steps_done, model: &model }).is_break() {
                 return Err(FitError::Stopped { step: steps_done });
             }
-            good = (model.clone(), optim.clone(), rng.clone(), steps_done, lr_scale);
+            good =
+                GoodState { model: model.clone(), optim: optim.clone(), rng: rng.clone(), step: steps_done, lr_scale };
         }
         if last {
             break;

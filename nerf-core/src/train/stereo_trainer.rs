@@ -30,7 +30,7 @@ use crate::models::mpi::plane_sweep::plane_sweep_volume;
 use crate::models::mpi::planes::sample_planes;
 use crate::models::mpi::stereo_net::{MpiNet, MpiNetConfig};
 use crate::render::volume::RenderOutput;
-use crate::train::divergence::{DivergenceGuard, divergence};
+use crate::train::divergence::{DivergenceGuard, GoodState, divergence};
 use crate::train::report::{FitError, StepReport};
 use nerf_data::Rng;
 
@@ -170,7 +170,7 @@ pub fn fit_stereo(
     let (mut seconds, mut steps) = (0.0, 0);
     let mut guard = DivergenceGuard::new(t.divergence);
     let mut lr_scale = 1.0;
-    let mut good = (net.clone(), optim.clone(), rng.clone(), lr_scale, steps);
+    let mut good = GoodState { model: net.clone(), optim: optim.clone(), rng: rng.clone(), step: steps, lr_scale };
     while steps < t.steps {
         let started = Instant::now();
         let i = rng.below(train.frames.len());
@@ -203,16 +203,16 @@ pub fn fit_stereo(
         let lr = t.learning_rate(steps) * lr_scale;
         if let Some(reason) = divergence(loss_value, &net, Some(&raw_grads)) {
             // No checkpoints here: the good state is the one kept every `checkpoint_every` steps.
-            lr_scale = guard.roll_back(reason, steps + 1, lr, good.3)?;
-            good.3 = lr_scale;
-            (net, optim, rng, steps) = (good.0.clone(), good.1.clone(), good.2.clone(), good.4);
+            lr_scale = guard.roll_back(reason, steps + 1, lr, good.lr_scale)?;
+            good.lr_scale = lr_scale;
+            (net, optim, rng, steps) = (good.model.clone(), good.optim.clone(), good.rng.clone(), good.step);
             continue;
         }
         let grads = GradientsParams::from_grads(raw_grads, &net);
         net = optim.step(lr, net, grads);
         steps += 1;
         if t.checkpoint_every > 0 && steps.is_multiple_of(t.checkpoint_every) {
-            good = (net.clone(), optim.clone(), rng.clone(), lr_scale, steps);
+            good = GoodState { model: net.clone(), optim: optim.clone(), rng: rng.clone(), step: steps, lr_scale };
         }
         seconds += started.elapsed().as_secs_f64();
         let last = steps == t.steps || (t.max_seconds > 0.0 && seconds >= t.max_seconds);
