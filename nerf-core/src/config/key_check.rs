@@ -96,24 +96,25 @@ fn walk_table(
     for (key, value) in table.iter() {
         let written: &str = key.get_ref().as_ref();
         let line = line_of(text, key.span().start);
-        let (name, path) = match renamed(&join(prefix, written)) {
+        let written_path = join(prefix, written);
+        // A key renamed into another table is checked against the table its new name lives in
+        // (`model.ngp.kernels` is `model.kernels`, a key of `[model]`).
+        let moved;
+        let (name, path, schema) = match renamed(&written_path) {
             Some(new) => {
                 warnings.push(format!(
-                    "{origin} line {line}: `{}` is now `{new}`; the old name is read for this release",
-                    join(prefix, written)
+                    "{origin} line {line}: `{written_path}` is now `{new}`; the old name is read for this release"
                 ));
-                (new.rsplit('.').next().unwrap_or(written), new.to_owned())
+                let (parent, name) = new.rsplit_once('.').unwrap_or(("", new));
+                let schema = if parent == prefix {
+                    schema
+                } else {
+                    moved = table_at(root_schema(), parent);
+                    &moved
+                };
+                (name, new.to_owned(), schema)
             }
-            None => (written, join(prefix, written)),
-        };
-        // A renamed key is checked against the table its new name lives in (`model.ngp.kernels`
-        // is `model.kernels`, a key of `[model]`).
-        let moved;
-        let schema = if path == join(prefix, name) {
-            schema
-        } else {
-            moved = table_at(root_schema(), path.rsplit_once('.').map_or("", |(parent, _)| parent));
-            &moved
+            None => (written, written_path, schema),
         };
         let leaf = KeyInfo { path: path.clone(), line, value_span: value.span() };
         if prefix.is_empty() && name == "extends" {

@@ -197,15 +197,15 @@ fn load_model(run: &Path, info: &SceneCheckpointInfo, device: &Device) -> Result
         );
     }
     // Parameters (f32) and their copy while the weights load: bounded before they are allocated.
-    let bytes = info.model.num_params() as f64 * 8.0;
+    let params = info.model.num_params();
+    let bytes = params as f64 * 8.0;
     if let Some(free) = nerf_core::train::available_memory()
         && bytes > free
     {
         bail!(
-            "{}: its model needs {} for {} parameters, more than the {} available",
+            "{}: its model needs {} for {params} parameters, more than the {} available",
             at.display(),
             nerf_core::train::human_bytes(bytes),
-            info.model.num_params(),
             nerf_core::train::human_bytes(free)
         );
     }

@@ -4,6 +4,7 @@ use burn::prelude::*;
 use nerf_data::{RayBatchCpu, Rng, SceneSplit};
 
 use crate::config::{Checks, ConfigError, ModelKind, RunConfig};
+use crate::encoding::frequency_width;
 use crate::models::forward_options::ForwardOptions;
 use crate::models::method::{AdamSettings, MethodConfig, SceneMethod};
 use crate::models::nerf::model::{NerfModel, NerfModelConfig};
@@ -12,11 +13,17 @@ use crate::render::ray_batch::RayBatch;
 use crate::train::memory::{MemoryEstimate, PER_ACTIVATION, PER_PARAMETER, mlp_params};
 
 impl NerfModelConfig {
+    /// The widths of γ(x) and γ(d): NeRF's field keeps the raw input in both (the default of
+    /// `FrequencyEncodingConfig`, which the field builds them with).
+    fn encoded_widths(&self) -> (f64, f64) {
+        let width = |octaves| frequency_width(3, octaves, true) as f64;
+        (width(self.field.position_frequencies), width(self.field.direction_frequencies))
+    }
+
     /// Parameters of one field (coarse or fine), in f64 so that no size overflows it.
     fn field_params(&self) -> f64 {
         let f = &self.field;
-        let pe = 3.0 + 6.0 * f.position_frequencies as f64;
-        let de = 3.0 + 6.0 * f.direction_frequencies as f64;
+        let (pe, de) = self.encoded_widths();
         let (w, depth, cw) = (f.width as f64, f.depth as f64, f.color_width as f64);
         // Layer i + 1 (and the heads after the last layer) also read γ(x) after a skip at i.
         let last = f.depth.saturating_sub(1);
@@ -58,8 +65,7 @@ impl MethodConfig for NerfModelConfig {
         let c = NerfModelConfig::from_run(config);
         let keys = "model.nerf.width, model.nerf.depth, model.nerf.color_width";
         m.add("the NeRF fields' parameters", keys, c.params() * PER_PARAMETER);
-        let pe = 3.0 + 6.0 * n.position_frequencies as f64;
-        let de = 3.0 + 6.0 * n.direction_frequencies as f64;
+        let (pe, de) = c.encoded_widths();
         let (w, depth, cw) = (n.width as f64, n.depth as f64, n.color_width as f64);
         let (coarse, fine) = (n.coarse_samples as f64, n.fine_samples as f64);
         let samples = if n.fine_samples > 0 { 2.0 * coarse + fine } else { coarse };
