@@ -37,6 +37,11 @@ fn each_methods_parameter_count_from_its_shape_is_the_built_modules() {
             "configs/quickstart-ngp.toml",
             &["model.nerfw.appearance_dim=6", "model.nerfw.transient_dim=5", "model.nerfw.transient_depth=2"],
         ),
+        ("configs/quickstart-ngp.toml", &["model.ngp.encoding=\"frequency\"", "model.ngp.frequencies=4"]),
+        (
+            "configs/quickstart-ngp.toml",
+            &["model.ngp.encoding=\"frequency\"", "model.nerfw.appearance_dim=3", "model.nerfw.transient_dim=2"],
+        ),
         ("configs/quickstart.toml", &["model.kind=\"mpi\"", "model.mpi.planes=5"]),
     ];
     let device = Device::flex();
@@ -68,6 +73,32 @@ fn the_registry_resolves_each_kind_and_round_trips_the_checkpoint_tag() {
         let model = shape.init(&Device::flex());
         assert_eq!(serde_json::to_value(model.config()).ok(), serde_json::to_value(&shape).ok());
     }
+}
+
+/// `checkpoint.json`'s `model` as a fit of `configs/quickstart-ngp.toml` wrote it before the
+/// ngp field's encoding became a choice (the hash grid its only one, stored as `"hash"`).
+const NGP_SHAPE_BEFORE_ENCODINGS: &str = r#"{"kind":"ngp","field":{"hash":{"levels":5,"features":2,"log2_table":15,"base_resolution":16,"finest_resolution":64,"aabb_min":[-1.0,-1.0,-1.0],"aabb_max":[1.0,1.0,1.0],"init_scale":0.0001,"seed":0,"kernels":"fused"},"geo_features":15,"density_width":64,"density_depth":1,"color_width":64,"color_depth":2,"density_activation":"trunc_exp","seed":0,"nerfw":{"images":0,"appearance_dim":0,"transient_dim":0,"transient_width":64,"transient_depth":2,"beta_min":0.2,"transient_density_weight":0.01}},"aabb_min":[-1.0,-1.0,-1.0],"aabb_max":[1.0,1.0,1.0],"grid_resolution":16,"grid_density_threshold":0.16,"grid_decay":0.6,"step":0.0625,"max_samples":1024,"early_stop":0.0001,"contraction":"none","marcher":"auto","sizing":{"box_pixels":32.0,"levels":5,"log2_table":15,"finest_resolution":64,"grid_resolution":16,"step":0.0625}}"#;
+
+#[test]
+fn an_ngp_shape_written_before_the_encoding_choice_reads_as_a_hash_grid_and_writes_the_same_bytes() {
+    let shape: SceneModelConfig = serde_json::from_str(NGP_SHAPE_BEFORE_ENCODINGS).expect("the old shape reads");
+    let SceneModelConfig::Ngp(ngp) = &shape else { panic!("an ngp shape: {shape:?}") };
+    let hash = ngp.field.encoding.hash().expect("a hash grid");
+    assert_eq!((hash.levels, hash.log2_table, hash.finest_resolution), (5, 15, 64));
+    // Byte for byte: the checksum checkpoint.json records for its shape still matches.
+    assert_eq!(serde_json::to_string(&shape).expect("json"), NGP_SHAPE_BEFORE_ENCODINGS);
+    // And today's quickstart-ngp resolves to that very shape.
+    let (config, train) = preset("configs/quickstart-ngp.toml", &[]);
+    let SceneModelConfig::Ngp(now) = SceneModelConfig::from_run(&config, &train) else { panic!("ngp") };
+    assert_eq!(&now, ngp);
+    // A frequency-encoded shape round-trips under its own key.
+    let (config, train) = preset("configs/quickstart-ngp.toml", &["model.ngp.encoding=\"frequency\""]);
+    let freq = SceneModelConfig::from_run(&config, &train);
+    let json = serde_json::to_value(&freq).expect("json");
+    assert_eq!(freq.kind(), ModelKind::Ngp);
+    assert!(json["field"]["frequency"]["frequencies"] == 10 && json["field"].get("hash").is_none(), "{json}");
+    let back: SceneModelConfig = serde_json::from_value(json.clone()).expect("back");
+    assert_eq!(serde_json::to_value(&back).expect("json"), json);
 }
 
 #[test]

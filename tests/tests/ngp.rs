@@ -276,6 +276,30 @@ fn the_ngp_model_fits_the_procedural_scene() {
 }
 
 #[test]
+fn the_ngp_field_holds_any_spatial_encoding_and_the_hash_grid_beats_frequencies() {
+    // The same sampler, occupancy grid and MLPs with NeRF's γ (10 octaves of the
+    // box-normalised position) in place of the hash grid: the lecture's ablation.
+    let hash = fit_quickstart_ngp(&[]);
+    let freq = fit_quickstart_ngp(&["model.ngp.encoding=\"frequency\""]);
+    let model = freq.state.model.ngp().expect("an NGP model");
+    let encoding = &model.field.position_encoding;
+    assert!(encoding.hash().is_none());
+    assert_eq!(encoding.output_dim(), 3 + 2 * 10 * 3);
+    assert_eq!(burn::module::Module::num_params(encoding), 0, "γ has no parameters");
+    assert!(model.usage().table_rows.is_empty(), "no table to report");
+    let constant = freq.baseline_psnr.expect("a val split");
+    eprintln!(
+        "ngp field: hash {:.2} dB, frequency {:.2} dB, constant image {constant:.2} dB ({} and {} parameters)",
+        hash.final_psnr, freq.final_psnr, hash.params, freq.params
+    );
+    // Measured (seed 0, 150 steps, flex): hash 21.96 dB with 238 979 parameters, frequency
+    // 21.01 dB with 11 603 (the MLPs alone), the constant image 10.95 dB. The scene's spheres
+    // are smooth: γ gets close; the grid still leads. The bars leave half of each margin.
+    assert!(freq.final_psnr > constant + 5.0, "frequency {} vs constant {constant}", freq.final_psnr);
+    assert!(hash.final_psnr > freq.final_psnr + 0.45, "hash {} vs frequency {}", hash.final_psnr, freq.final_psnr);
+}
+
+#[test]
 fn the_contracted_ngp_model_fits_the_procedural_scene_beyond_its_box() {
     // The box doubled: its inner half is the scene's ±1 box, the world beyond it the shell.
     let fit = fit_quickstart_ngp(&["model.ngp.aabb=[-2, -2, -2, 2, 2, 2]", "model.ngp.contraction=\"mipnerf360\""]);
@@ -375,7 +399,17 @@ fn ngp_probe(backend: Backend) -> (Vec<f32>, Vec<f32>) {
     let grads = loss.backward();
     (
         tensor_values(out.render.rgb),
-        tensor_values(model.field.position_encoding.table.val().grad(&grads).expect("table gradient")),
+        tensor_values(
+            model
+                .field
+                .position_encoding
+                .hash()
+                .expect("a hash grid")
+                .table
+                .val()
+                .grad(&grads)
+                .expect("table gradient"),
+        ),
     )
 }
 

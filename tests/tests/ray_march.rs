@@ -231,7 +231,8 @@ fn model_probe_with(
     let out = model.forward(&rays, &options, Some(&mut Rng::new(6, 0)));
     let target = Tensor::<2>::from_data(TensorData::new(rays.colors.clone(), [rays.len(), 3]), &device);
     let grads = (out.render.rgb.clone() - target).powf_scalar(2.0).mean().backward();
-    let table = model.field.position_encoding.table.val().grad(&grads).expect("table gradient");
+    let table =
+        model.field.position_encoding.hash().expect("a hash grid").table.val().grad(&grads).expect("table gradient");
     (tensor_values(out.render.rgb), tensor_values(table), out.marched, out.samples)
 }
 

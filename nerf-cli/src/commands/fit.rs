@@ -367,18 +367,23 @@ fn run_scene_fit(
     };
     if let (Some(n), false) = (&summary.ngp, quiet) {
         let (rows, used) = (n.table_rows.iter().sum::<usize>(), n.used_rows.iter().sum::<usize>());
+        // The table's use, when the field's encoding is a hash grid.
+        let table = if rows == 0 {
+            String::new()
+        } else {
+            format!(
+                "; {used} of {rows} table rows used ({:.1} %; per level {:?} of {:?})",
+                100.0 * used as f64 / rows as f64,
+                n.used_rows,
+                n.table_rows
+            )
+        };
         eprintln!(
-            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %); {} of {} table rows used \
-             ({:.1} %; per level {:?} of {:?})",
+            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %){table}",
             n.samples_per_ray,
             n.occupied_cells,
             n.grid_cells,
             100.0 * n.occupied_cells as f64 / n.grid_cells.max(1) as f64,
-            used,
-            rows,
-            100.0 * used as f64 / rows.max(1) as f64,
-            n.used_rows,
-            n.table_rows
         );
     }
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;

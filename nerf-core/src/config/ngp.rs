@@ -12,6 +12,12 @@ use crate::field::activation::DensityActivation;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NgpSection {
+    /// The field's position encoding: `"hash"` (instant-ngp's grid, the keys below up to
+    /// `finest_resolution`) or `"frequency"` (NeRF's γ of the box-normalised position with
+    /// `frequencies` octaves: the same sampler and MLPs, the ablation of the grid).
+    pub encoding: NgpEncoding,
+    /// Octaves of `encoding = "frequency"` (NeRF: 10).
+    pub frequencies: usize,
     /// Hash levels L.
     pub levels: Auto<usize>,
     /// Features per level F.
@@ -68,6 +74,17 @@ pub struct NgpSection {
     pub marcher: Marcher,
 }
 
+/// `model.ngp.encoding`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum NgpEncoding {
+    /// The multiresolution hash grid.
+    #[default]
+    Hash,
+    /// NeRF's positional encoding of the box-normalised position.
+    Frequency,
+}
+
 /// `model.ngp.marcher`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -106,6 +123,8 @@ pub enum Contraction {
 impl Default for NgpSection {
     fn default() -> Self {
         Self {
+            encoding: NgpEncoding::Hash,
+            frequencies: 10,
             levels: Auto::Auto,
             features_per_level: 2,
             log2_table: Auto::Auto,

@@ -19,6 +19,7 @@
 //! plain Rust, identical on every backend), the table read with `select` (in chunks, see
 //! `chunked_select`), its backward (a scatter-add into the table) the backend's autodiff.
 
+use super::spatial_encoding::{SpatialPoints, positions};
 use crate::kernels::{Kernels, hash_encode};
 use crate::ops::chunked_select::select_rows;
 use burn::module::Param;
@@ -243,32 +244,6 @@ pub struct HashEncoding {
     kernels: Kernels,
 }
 
-/// Points ready for [`HashEncoding::forward_points`]: looked up on the host (tensor kernels) or
-/// uploaded as positions (the fused kernel).
-#[derive(Debug, Clone)]
-pub enum HashPoints {
-    Lookup(HashLookup),
-    /// `positions`: `[count, 3]` on the table's device.
-    Positions {
-        count: usize,
-        positions: Box<Tensor<2>>,
-    },
-}
-
-impl HashPoints {
-    /// Points held.
-    pub fn len(&self) -> usize {
-        match self {
-            Self::Lookup(l) => l.points,
-            Self::Positions { count, .. } => *count,
-        }
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-}
-
 impl HashEncoding {
     /// Output dimension `L·F`.
     pub fn output_dim(&self) -> usize {
@@ -337,14 +312,10 @@ impl HashEncoding {
 
     /// Readies `points` `[n · 3]` for [`forward_points`](Self::forward_points): the host lookup
     /// for the tensor path, an upload of the positions for the fused kernel.
-    pub fn prepare(&self, points: &[f32]) -> HashPoints {
+    pub fn prepare(&self, points: &[f32]) -> SpatialPoints {
         match self.kernels {
-            Kernels::Tensor => HashPoints::Lookup(self.lookup(points)),
-            Kernels::Fused => {
-                let count = points.len() / 3;
-                let data = TensorData::new(points[..count * 3].to_vec(), [count, 3]);
-                HashPoints::Positions { count, positions: Box::new(Tensor::from_data(data, &self.table.device())) }
-            }
+            Kernels::Tensor => SpatialPoints::Lookup(self.lookup(points)),
+            Kernels::Fused => positions(points, &self.table.device()),
         }
     }
 
@@ -352,11 +323,11 @@ impl HashEncoding {
     ///
     /// # Shapes
     /// - returns `[points.len(), L·F]`
-    pub fn forward_points(&self, points: &HashPoints) -> Tensor<2> {
+    pub fn forward_points(&self, points: &SpatialPoints) -> Tensor<2> {
         match points {
-            HashPoints::Lookup(lookup) => self.forward_lookup(lookup),
-            HashPoints::Positions { count: 0, .. } => Tensor::zeros([0, self.output_dim()], &self.table.device()),
-            HashPoints::Positions { positions, .. } => {
+            SpatialPoints::Lookup(lookup) => self.forward_lookup(lookup),
+            SpatialPoints::Positions { count: 0, .. } => Tensor::zeros([0, self.output_dim()], &self.table.device()),
+            SpatialPoints::Positions { positions, .. } => {
                 hash_encode(self.table.val(), (**positions).clone(), &self.geometry())
             }
         }

@@ -28,25 +28,24 @@ const MLP_KEYS: &str = "model.ngp.density_width, model.ngp.density_depth, model.
                         model.nerfw.transient_depth";
 
 impl NgpModelConfig {
-    /// The hash table's parameters, the MLPs' (density, colour and NeRF-W's transient head)
-    /// and the per-image latents', in f64. The MLPs (ngp/field.rs): density
-    /// `L·F → [density_width] × density_depth → 1 + geo`, colour
+    /// The encoding's parameters (the hash table), the MLPs' (density, colour and NeRF-W's
+    /// transient head) and the per-image latents', in f64. The MLPs (ngp/field.rs): density
+    /// `E → [density_width] × density_depth → 1 + geo`, colour
     /// `1 + geo + 16 (SH) + appearance_dim → [color_width] × color_depth → 3`, the transient
-    /// head `L·F + transient_dim → … → 5`.
+    /// head `E + transient_dim → … → 5`, with `E` the encoding's width (`L·F` for the hash grid).
     fn param_parts(&self) -> (f64, f64, f64) {
         let fc = &self.field;
-        let f = fc.hash.features as f64;
-        let levels = fc.hash.levels as f64;
-        let table = fc.hash.table_rows() as f64 * f;
+        let e = fc.encoding.output_dim() as f64;
+        let table = fc.encoding.num_params() as f64;
         let w = &fc.nerfw;
         let geo = fc.geo_features as f64;
         let (dw, dd) = (fc.density_width as f64, fc.density_depth as f64);
         let (cw, cd) = (fc.color_width as f64, fc.color_depth as f64);
         let (images, adim, tdim) = (w.images as f64, w.appearance_dim as f64, w.transient_dim as f64);
         let (tw, td) = (w.transient_width.max(1) as f64, w.transient_depth as f64);
-        let mut mlps = mlp_params(levels * f, dw, dd, 1.0 + geo) + mlp_params(1.0 + geo + 16.0 + adim, cw, cd, 3.0);
+        let mut mlps = mlp_params(e, dw, dd, 1.0 + geo) + mlp_params(1.0 + geo + 16.0 + adim, cw, cd, 3.0);
         if w.transient_dim > 0 {
-            mlps += mlp_params(levels * f + tdim, tw, td, 5.0);
+            mlps += mlp_params(e + tdim, tw, td, 5.0);
         }
         (table, mlps, images * (adim + tdim))
     }
@@ -76,6 +75,12 @@ impl MethodConfig for NgpModelConfig {
             {
                 return Err(checks.bad(key, format!("{t} must lie in 10..=24")));
             }
+        }
+        if !(1..=16).contains(&n.frequencies) {
+            return Err(checks.bad(
+                "model.ngp.frequencies",
+                format!("{} must lie in 1..=16 (2^15·π is as fine as f32 positions resolve)", n.frequencies),
+            ));
         }
         checks.at_least("model.ngp.features_per_level", n.features_per_level, 1)?;
         checks.at_least("model.ngp.base_resolution", n.base_resolution, 1)?;
@@ -157,11 +162,13 @@ impl MethodConfig for NgpModelConfig {
         let n = &config.model.ngp;
         let batch = config.train.batch_size as f64;
         let (table, mlps, latents) = c.param_parts();
-        m.add(
-            "the hash table",
-            "model.ngp.levels, model.ngp.log2_table, model.ngp.features_per_level",
-            table * PER_PARAMETER,
-        );
+        if c.field.encoding.hash().is_some() {
+            m.add(
+                "the hash table",
+                "model.ngp.levels, model.ngp.log2_table, model.ngp.features_per_level",
+                table * PER_PARAMETER,
+            );
+        }
         let grid = (c.grid_resolution as f64).powi(3);
         m.add("the occupancy grid", "model.ngp.grid_resolution", grid * 5.0);
         m.add("the MLPs' parameters", MLP_KEYS, mlps * PER_PARAMETER);
@@ -172,7 +179,7 @@ impl MethodConfig for NgpModelConfig {
         );
         let fc = &c.field;
         let w = &fc.nerfw;
-        let (f, levels, geo) = (fc.hash.features as f64, fc.hash.levels as f64, fc.geo_features as f64);
+        let (e, geo) = (fc.encoding.output_dim() as f64, fc.geo_features as f64);
         let (dw, dd) = (fc.density_width as f64, fc.density_depth as f64);
         let (cw, cd) = (fc.color_width as f64, fc.color_depth as f64);
         let (adim, tdim) = (w.appearance_dim as f64, w.transient_dim as f64);
@@ -182,13 +189,14 @@ impl MethodConfig for NgpModelConfig {
         } else {
             batch * n.max_samples as f64
         };
-        // Per sample: 8 corners per level (row index, weight and the features read), every
-        // MLP layer's input and output, the spherical harmonics and the packed layout.
-        let mut layers = levels * f + dw * dd + 1.0 + geo + (1.0 + geo + 16.0 + adim) + cw * cd + 3.0;
+        // Per sample: the encoding's own (the hash grid's 8 corners per level: row index,
+        // weight and the features read), every MLP layer's input and output, the spherical
+        // harmonics and the packed layout.
+        let mut layers = e + dw * dd + 1.0 + geo + (1.0 + geo + 16.0 + adim) + cw * cd + 3.0;
         if w.transient_dim > 0 {
-            layers += levels * f + tdim + tw * td + 5.0;
+            layers += e + tdim + tw * td + 5.0;
         }
-        let per_sample = levels * 8.0 * (2.0 + f) + 2.0 * layers + 64.0;
+        let per_sample = fc.encoding.per_point_activations() + 2.0 * layers + 64.0;
         m.add(
             "one step's samples",
             &format!(
@@ -220,15 +228,9 @@ impl MethodConfig for NgpModelConfig {
     fn describe(&self) -> Option<String> {
         self.sizing.map(|s| {
             format!(
-                "ngp: scene box spans {:.0} px; hash {} levels × {} features, 2^{} rows max ({} rows), \
-                 resolution {}..{}; occupancy grid {}³; step {:.4}",
+                "ngp: scene box spans {:.0} px; {}; occupancy grid {}³; step {:.4}",
                 s.box_pixels,
-                s.levels,
-                self.field.hash.features,
-                s.log2_table,
-                self.field.hash.table_rows(),
-                self.field.hash.base_resolution,
-                s.finest_resolution,
+                self.field.encoding.describe(),
                 s.grid_resolution,
                 s.step
             )

@@ -1,7 +1,7 @@
 //! The instant-ngp model (Müller et al. 2022): march each ray through the occupancy grid,
 //! drop samples behind opaque surfaces (early termination, from a gradient-free density
-//! pass), evaluate the hash-grid field on the samples that are left, composite them. Its
-//! sizes follow the scene (`sizing.rs`); it owns its training hooks (the occupancy grid
+//! pass), evaluate the field (an encoding, the hash grid by default, and two tiny MLPs) on
+//! the samples that are left, composite them. Its sizes follow the scene (`sizing.rs`); it owns its training hooks (the occupancy grid
 //! updates) and the state checkpoints keep beside its weights.
 //!
 //! Marching runs on the host (`ray_marcher.rs`) or on the device (`kernels/ray_march.rs`: a
@@ -13,7 +13,7 @@ use nerf_data::{Aabb, RayBatchCpu, Rng};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ngp::{Contraction, Marcher};
-use crate::encoding::HashPoints;
+use crate::encoding::SpatialPoints;
 use crate::encoding::spherical_harmonics_rows;
 use crate::kernels::{
     Kernels, MarchGrid, PackedLayout, cube, packed_composite, packed_composite_on, ray_march_count, ray_march_fill,
@@ -101,7 +101,7 @@ impl NgpOutput {
     }
 }
 
-/// The instant-ngp model: the hash-grid field and its occupancy grid.
+/// The instant-ngp model: the field (encoding + two MLPs) and its occupancy grid.
 #[derive(Module, Debug)]
 pub struct NgpModel {
     pub field: NgpField,
@@ -170,15 +170,14 @@ impl NgpModel {
     }
 
     /// Samples per render call: as many as keep the widest per-sample `f32` tensor of a
-    /// forward pass (the hash features, `L·F` wide; the tensor path's corner rows, `8·L·F`;
+    /// forward pass (the encoded positions; the hash grid's tensor path's corner rows, `8·L·F`;
     /// the MLPs' hidden layers) within [`RENDER_TENSOR_BYTES`]. A render passes it as its
     /// [`ForwardOptions::sample_budget`], so a chunk of rays is rendered in as many calls as
     /// its samples need, whatever the occupancy grid holds.
     pub fn render_sample_budget(&self) -> usize {
-        let (hash, f) = (&self.field.position_encoding, &self.config.field);
-        let corners = if hash.kernels() == Kernels::Fused { 1 } else { 8 };
+        let (encoding, f) = (&self.field.position_encoding, &self.config.field);
         let widest = [
-            hash.output_dim() * corners,
+            encoding.widest_features(),
             f.density_width,
             f.color_width,
             f.nerfw.transient_width,
@@ -213,7 +212,7 @@ impl NgpModel {
             && match self.config.marcher {
                 Marcher::Host => false,
                 Marcher::Device => true,
-                Marcher::Auto => cube::is_cube(&encoding.table.device()),
+                Marcher::Auto => cube::is_cube(&self.field.device()),
             }
     }
 
@@ -228,7 +227,7 @@ impl NgpModel {
             .map(|start| {
                 let count = chunk.min(n - start);
                 let p = positions.clone().narrow(0, start, count);
-                field.density(&HashPoints::Positions { count, positions: Box::new(p) }).0
+                field.density(&SpatialPoints::Positions { count, positions: Box::new(p) }).0
             })
             .collect();
         Tensor::cat(parts, 0)
@@ -238,7 +237,7 @@ impl NgpModel {
     /// up, the samples are made, culled and composited on the device; what comes back are the
     /// rays' sample counts (after marching, and after early termination when it runs).
     fn forward_device(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
-        let device = self.field.position_encoding.table.device();
+        let device = self.field.device();
         let inner = device.clone().inner();
         // The host marcher's draws: one per ray marched (taken from `rng` once the budget has
         // said how many rays that is).
@@ -284,7 +283,7 @@ impl NgpModel {
                 .collect(),
             _ => Vec::new(),
         };
-        let points = HashPoints::Positions { count, positions: Box::new(samples.positions) };
+        let points = SpatialPoints::Positions { count, positions: Box::new(samples.positions) };
         let (out, _) = self.field.forward_nerfw(&points, sh, &options.appearance, &images);
         let r = packed_composite_on(out.sigma, out.rgb, background, samples.t_delta, &samples.ray_start);
         let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
@@ -302,7 +301,7 @@ impl NgpModel {
         if self.marches_on_device() {
             return self.forward_device(rays, options, rng);
         }
-        let device = self.field.position_encoding.table.device();
+        let device = self.field.device();
         let rendering = rng.is_none();
         let (early_stop, appearance) = (options.early_stop, &options.appearance);
         let marched = self.march(rays, options.sample_budget, rng);

@@ -13,7 +13,8 @@ use nerf_data::{Aabb, SceneSplit};
 use serde::{Deserialize, Serialize};
 
 use crate::config::RunConfig;
-use crate::encoding::HashEncodingConfig;
+use crate::config::ngp::NgpEncoding;
+use crate::encoding::{BoxFrequencyConfig, HashEncodingConfig, SpatialEncodingConfig};
 use crate::models::nerfw::field_config::NerfwFieldConfig;
 use crate::models::ngp::field::NgpFieldConfig;
 use crate::models::ngp::model::NgpModelConfig;
@@ -89,17 +90,27 @@ impl NgpModelConfig {
         let grid = n.grid_resolution.or_else(|| next_pow2(pixels / 2.0).clamp(16, 128));
         let extent = (0..3).map(|a| aabb.max[a] - aabb.min[a]).fold(0.0f32, f32::max);
         let step = n.step.or_else(|| 0.5 * extent / grid as f32);
-        let hash = HashEncodingConfig::new()
-            .with_levels(levels)
-            .with_features(n.features_per_level)
-            .with_log2_table(log2_table)
-            .with_base_resolution(base)
-            .with_finest_resolution(finest)
-            .with_aabb_min(aabb.min)
-            .with_aabb_max(aabb.max)
-            .with_kernels(config.model.kernels);
+        let encoding = match n.encoding {
+            NgpEncoding::Hash => SpatialEncodingConfig::Hash(
+                HashEncodingConfig::new()
+                    .with_levels(levels)
+                    .with_features(n.features_per_level)
+                    .with_log2_table(log2_table)
+                    .with_base_resolution(base)
+                    .with_finest_resolution(finest)
+                    .with_aabb_min(aabb.min)
+                    .with_aabb_max(aabb.max)
+                    .with_kernels(config.model.kernels),
+            ),
+            NgpEncoding::Frequency => SpatialEncodingConfig::Frequency(BoxFrequencyConfig {
+                frequencies: n.frequencies,
+                aabb_min: aabb.min,
+                aabb_max: aabb.max,
+                kernels: config.model.kernels,
+            }),
+        };
         let field = NgpFieldConfig {
-            hash,
+            encoding,
             geo_features: n.geo_features,
             density_width: n.density_width,
             density_depth: n.density_depth,

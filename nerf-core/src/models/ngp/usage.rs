@@ -1,4 +1,5 @@
-//! How much of the occupancy grid and the hash table a trained scene uses.
+//! How much of the occupancy grid and the hash table (when the field has one) a trained
+//! scene uses.
 
 use serde::{Deserialize, Serialize};
 
@@ -9,9 +10,9 @@ use crate::models::ngp::model::{DENSITY_CHUNK, NgpModel};
 pub struct NgpUsage {
     pub grid_cells: usize,
     pub occupied_cells: usize,
-    /// Rows per level.
+    /// Rows per level (empty when the field's encoding is not a hash grid).
     pub table_rows: Vec<usize>,
-    /// Rows per level touched by points in occupied cells.
+    /// Rows per level touched by points in occupied cells (empty likewise).
     pub used_rows: Vec<usize>,
 }
 
@@ -19,7 +20,10 @@ impl NgpModel {
     /// Grid cells and table rows the scene uses: rows touched by a lattice of points (spaced
     /// like the finest level, at most 4³ per cell) in every occupied cell.
     pub fn usage(&self) -> NgpUsage {
-        let enc = &self.field.position_encoding;
+        let Some(enc) = self.field.position_encoding.hash() else {
+            let cells = (self.grid.cells(), self.grid.occupied_cells());
+            return NgpUsage { grid_cells: cells.0, occupied_cells: cells.1, table_rows: vec![], used_rows: vec![] };
+        };
         let layout = enc.level_layout();
         let finest = layout.last().map_or(1, |l| l.resolution);
         let sub = (finest / self.grid.resolution).clamp(1, 4);
