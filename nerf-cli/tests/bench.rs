@@ -103,6 +103,18 @@ fn bad_suites_are_refused_naming_the_file() {
             "name = \"z\"\nbudget_seconds = 0.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n",
             "budget_seconds must be > 0",
         ),
+        ("nobudget.toml", "name = \"n\"\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n", "budget_seconds must be > 0"),
+        // The suite type is the sweep's: its sweep-only keys are refused by name.
+        (
+            "seeds.toml",
+            "name = \"s\"\nbudget_seconds = 1.0\nseeds = 3\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n",
+            "seeds is a `nerf-cli sweep` key, not read by `nerf-cli bench`",
+        ),
+        (
+            "grid.toml",
+            "name = \"g\"\nbudget_seconds = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n[runs.grid]\n\"train.lr\" = [1]\n",
+            "run `a`: grid is a `nerf-cli sweep` key",
+        ),
     ];
     for (name, text, needle) in cases {
         let path = dir.join(name);

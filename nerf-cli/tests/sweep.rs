@@ -253,7 +253,7 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
 #[test]
 fn bad_suites_are_refused_before_anything_runs() {
     let dir = scratch("bad");
-    let cases: [(&str, &str, &str); 12] = [
+    let cases: [(&str, &str, &str); 13] = [
         ("seeds = [0]\nrepeats = 3", "", "bad0.toml line 5: unknown field `repeats`"),
         ("budget_seconds = 5", "", "give budget_seconds or budget_steps, not both"),
         ("seeds = []", "", "no seeds"),
@@ -266,6 +266,8 @@ fn bad_suites_are_refused_before_anything_runs() {
         ("seeds = 1\n[outcomes]\nstall_db = nan", "", "[outcomes] stall_db = NaN must be ≥ 0"),
         ("seeds = 1\n[outcomes]\nrise_db = -0.5", "", "[outcomes] rise_db = -0.5 must be ≥ 0"),
         ("seeds = 1\n[outcomes]\ndegrade_db = -1.0", "", "[outcomes] degrade_db = -1 must be ≥ 0"),
+        // The suite type is the bench's: its bench-only key is refused by name.
+        ("seeds = 1", "reference = \"r.py\"\n", "run `tiny`: reference is a `nerf-cli bench` key"),
     ];
     for (i, (top, run, needle)) in cases.iter().enumerate() {
         let suite = write_suite(&dir, &format!("bad{i}"), top);

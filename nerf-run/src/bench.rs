@@ -1,47 +1,16 @@
-//! Bench suites (`nerf-cli bench --suite FILE`): the suite file's types, its loader and the
-//! log-spaced validation times, and the points a bench writes (`results.jsonl`). Sweep suites
-//! (`sweep/suite.rs`) are these plus seeds, grids and outcomes.
+//! Bench suites (`nerf-cli bench --suite FILE`): the bench's checks of the suite file (one type
+//! with the sweep's, `suite.rs`), the log-spaced validation times, and the points a bench
+//! writes (`results.jsonl`).
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::run::slug::{checked_name, run_folder};
+use crate::run::slug::run_folder;
+use crate::suite::read_suite;
 
-/// The most validations a suite may ask for per run (`eval_points`): a count read from a file,
-/// bounded before anything is allocated for it.
-pub const MAX_EVAL_POINTS: usize = 64;
-
-/// A bench suite.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Suite {
-    pub name: String,
-    #[serde(default)]
-    pub description: String,
-    pub budget_seconds: f64,
-    #[serde(default = "default_points")]
-    pub eval_points: usize,
-    pub runs: Vec<SuiteRun>,
-}
-
-fn default_points() -> usize {
-    6
-}
-
-/// One run of a suite.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SuiteRun {
-    pub label: String,
-    pub config: String,
-    #[serde(default)]
-    pub set: Vec<String>,
-    pub budget_seconds: Option<f64>,
-    /// A reference script to run on this run's resolved config instead of nerf-cli.
-    pub reference: Option<String>,
-}
+pub use crate::suite::{MAX_EVAL_POINTS, Suite, SuiteRun};
 
 /// One line of `results.jsonl`: a validation point of one run.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -61,15 +30,11 @@ pub struct BenchPoint {
     pub eval_seconds: f64,
 }
 
-/// Reads and checks a suite file.
+/// Reads and checks a bench suite: the shared checks ([`read_suite`]), no sweep keys, a
+/// `budget_seconds` above 0 for every run, and labels that name distinct run folders.
 pub fn load_suite(path: &Path) -> Result<Suite> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read suite {}", path.display()))?;
-    let suite: Suite =
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!(crate::sweep::suite::toml_error(path, &text, &e)))?;
-    if suite.runs.is_empty() {
-        bail!("{}: the suite has no [[runs]]", path.display());
-    }
-    checked_name("suite name", &suite.name).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let suite = read_suite(path)?;
+    suite.refuse_keys(path, "bench", &["budget_steps", "seeds", "outcomes"], &["budget_steps", "seeds", "grid"])?;
     // Each run writes `runs/<folder>`: two labels with one folder would overwrite each other.
     let mut folders = std::collections::HashMap::new();
     for run in &suite.runs {
@@ -88,13 +53,16 @@ pub fn load_suite(path: &Path) -> Result<Suite> {
             );
         }
     }
-    if !(suite.budget_seconds.is_finite() && suite.budget_seconds > 0.0) {
-        bail!("{}: budget_seconds must be > 0", path.display());
-    }
-    if !(1..=MAX_EVAL_POINTS).contains(&suite.eval_points) {
-        bail!("{}: eval_points = {} must lie in 1..={MAX_EVAL_POINTS}", path.display(), suite.eval_points);
+    match suite.budget_seconds {
+        Some(b) if b.is_finite() && b > 0.0 => {}
+        _ => bail!("{}: budget_seconds must be > 0", path.display()),
     }
     Ok(suite)
+}
+
+/// A bench run's training seconds: its own budget or the suite's (present: [`load_suite`]).
+pub fn run_budget(suite: &Suite, run: &SuiteRun) -> f64 {
+    run.budget_seconds.or(suite.budget_seconds).unwrap_or(0.0)
 }
 
 /// Log-spaced evaluation times: `budget / 2^(k−1−i)` for `i < k`.

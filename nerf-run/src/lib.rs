@@ -5,7 +5,8 @@
 //! | module | what |
 //! |---|---|
 //! | [`run`] | the run directory, checkpoints, the resume policy, the typed metrics line, the summary |
-//! | [`bench`] | bench suites: the suite file, its validation times, the points a bench writes |
+//! | [`suite`] | the suite file bench and sweep read (one type; each refuses the other's keys) |
+//! | [`bench`] | bench suites: the bench's checks, its validation times, the points a bench writes |
 //! | [`sweep`] | seed and grid sweeps: plans, outcomes, results, Slurm scripts |
 //! | [`charts`] | the bench's and the sweep's charts, inspect's camera plot, axis ticks |
 //! | [`view`] | the browser viewer: its server, page, camera requests and camera paths |
@@ -15,5 +16,6 @@ pub mod bench;
 pub mod charts;
 pub mod peak_memory;
 pub mod run;
+pub mod suite;
 pub mod sweep;
 pub mod view;

@@ -4,7 +4,8 @@
 //! is excluded from training time and reported apart). Writes `results.jsonl`,
 //! `psnr_vs_time.{svg,png}`, `psnr_vs_params.{svg,png}` and `table.md`.
 //!
-//! Suite format (TOML, unknown keys rejected):
+//! Suite format (TOML, unknown keys rejected; the sweep's type, `nerf_run::suite`, whose
+//! sweep-only keys `budget_steps`, `seeds`, `outcomes` and `grid` a bench refuses by name):
 //! ```toml
 //! name = "image"
 //! budget_seconds = 30      # training seconds per run
@@ -26,7 +27,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use nerf_run::bench::{BenchPoint, eval_times, load_suite};
+use nerf_run::bench::{BenchPoint, eval_times, load_suite, run_budget};
 use nerf_run::charts::bench_chart::{Series, draw_charts};
 use nerf_run::run::metrics_line::read_metrics;
 use nerf_run::run::slug::run_folder;
@@ -65,7 +66,7 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
     let mut points = Vec::new();
     let mut summaries = Vec::new();
     for run in &suite.runs {
-        let budget = run.budget_seconds.unwrap_or(suite.budget_seconds);
+        let budget = run_budget(&suite, run);
         let times = eval_times(budget, suite.eval_points);
         let run_dir = out.join("runs").join(run_folder(&run.label)?);
         if run_dir.exists() {

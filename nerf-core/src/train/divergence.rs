@@ -1,8 +1,8 @@
 //! The divergence guard every trainer (image, scene, stereo) runs after each backward pass:
 //! are the loss and every gradient finite, and if not, what `train.divergence` says to do:
-//! `"stop"` with [`FitError::Diverged`], or `"rollback"`: the trainer goes back to its last
-//! good state (its last checkpoint, or the start) with the learning rate halved, at most
-//! [`MAX_ROLLBACKS`] times.
+//! `"stop"` with [`FitError::Diverged`], or `"rollback"`: the training loop
+//! (`train/training_loop.rs`) goes back to its last good state (its last checkpoint, or the
+//! start) with the learning rate halved, at most [`MAX_ROLLBACKS`] times.
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::prelude::*;
@@ -56,17 +56,6 @@ pub fn divergence<M: Module>(loss: f64, model: &M, grads: Option<&Gradients>) ->
     } else {
         None
     }
-}
-
-/// A trainer's last good state, which a rollback returns to: the model, its optimiser, the
-/// batch generator, the steps done and the learning-rate scale.
-#[derive(Debug, Clone)]
-pub struct GoodState<M, O> {
-    pub model: M,
-    pub optim: O,
-    pub rng: nerf_data::Rng,
-    pub step: usize,
-    pub lr_scale: f64,
 }
 
 /// The guard's count of rollbacks and its decision, shared by the trainers.

@@ -1,14 +1,14 @@
 //! Fits a [`CoordinateField`] to one image: `(x, y) ↦ (r, g, b)` by Adam on the MSE.
 //!
 //! The fitter prints nothing: it reports progress as [`ImageEvent`] values to an observer, and
-//! returns a typed [`ImageFit`]. Pixel batches are drawn on the CPU from the config's seed. The
-//! divergence guard checks the loss and every gradient after each backward pass and stops or
-//! rolls back as `train.divergence` says (`train/divergence.rs`), as the scene trainer does.
+//! returns a typed [`ImageFit`]. Pixel batches are drawn on the CPU from the config's seed. It
+//! is a [`TrainTask`] of the one training loop (`train/training_loop.rs`), which runs the
+//! divergence guard, validation, reports and checkpoints as for every trainer.
 
 use std::ops::ControlFlow;
 use std::time::Instant;
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use nerf_data::ImageData;
 
@@ -19,8 +19,9 @@ use crate::eval::baseline::constant_image_psnr;
 use crate::eval::image_render::{image_quality, psnr_on, render_image};
 use crate::eval::metrics::psnr_from_mse;
 use crate::field::coordinate_field::{CoordinateField, CoordinateFieldConfig};
-use crate::train::divergence::{DivergenceGuard, GoodState, divergence};
+use crate::train::divergence::divergence;
 use crate::train::report::{FitError, StepReport, StopReason};
+use crate::train::training_loop::{StepOutcome, StepState, TrainTask, train_loop};
 
 /// What the fitter reports while it runs. The observer returns `ControlFlow::Break` to stop
 /// the fit (then [`fit_image`] returns [`FitError::Stopped`]).
@@ -76,10 +77,9 @@ pub fn fit_image(
     }
     let train_device = device.clone().autodiff();
     let model_config = CoordinateFieldConfig::from_run(config, 2, 3);
-    let mut model = model_config.init(&train_device);
+    let model = model_config.init(&train_device);
     let params = model.num_params();
-    let mut optim = AdamConfig::new().init();
-    let mut rng = Rng::new(config.seed, 0x0062_6174_6368); // stream "batch"
+    let rng = Rng::new(config.seed, 0x0062_6174_6368); // stream "batch"
     let all_coords = target.coordinates();
     let (mut train_idx, mut val_idx) = (Vec::new(), Vec::new());
     for row in 0..target.height {
@@ -101,102 +101,16 @@ pub fn fit_image(
     let n = train_idx.len();
     let full_batch = config.train.batch_size == 0 || config.train.batch_size >= n;
     let batch = if full_batch { n } else { config.train.batch_size };
-    let full_x = Tensor::<2>::from_data(TensorData::new(coords.clone(), [n, 2]), &train_device);
-    let full_y = Tensor::<2>::from_data(TensorData::new(colors.clone(), [n, 3]), &train_device);
+    let full = full_batch.then(|| {
+        let x = Tensor::<2>::from_data(TensorData::new(coords.clone(), [n, 2]), &train_device);
+        (x, Tensor::<2>::from_data(TensorData::new(colors.clone(), [n, 3]), &train_device))
+    });
 
-    let t = &config.train;
-    let mut train_seconds = 0.0;
-    let mut eval_seconds = 0.0;
-    let mut steps_done = 0;
-    let mut stop = StopReason::Steps;
-    let mut next_eval = 0;
-    // The divergence guard's last good state: the last checkpoint, or the start.
-    let mut guard = DivergenceGuard::new(t.divergence);
-    let mut lr_scale = 1.0;
-    let mut good = GoodState { model: model.clone(), optim: optim.clone(), rng: rng.clone(), step: 0, lr_scale };
-    while steps_done < t.steps {
-        let step = steps_done;
-        let started = Instant::now();
-        let (x, y) = if full_batch {
-            (full_x.clone(), full_y.clone())
-        } else {
-            let mut xs = Vec::with_capacity(batch * 2);
-            let mut ys = Vec::with_capacity(batch * 3);
-            for _ in 0..batch {
-                let i = rng.below(n);
-                xs.extend_from_slice(&coords[i * 2..i * 2 + 2]);
-                ys.extend_from_slice(&colors[i * 3..i * 3 + 3]);
-            }
-            (
-                Tensor::<2>::from_data(TensorData::new(xs, [batch, 2]), &train_device),
-                Tensor::<2>::from_data(TensorData::new(ys, [batch, 3]), &train_device),
-            )
-        };
-        let lr = config.train.learning_rate(step) * lr_scale;
-        let pred = model.forward(x); // [batch, 3]
-        let loss = (pred - y).powf_scalar(2.0).mean(); // [1]
-        let raw_grads = loss.backward();
-        let loss_value = f64::from(loss.into_scalar::<f32>());
-        if let Some(reason) = divergence(loss_value, &model, Some(&raw_grads)) {
-            lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.lr_scale)?;
-            good.lr_scale = lr_scale;
-            (model, optim, rng, steps_done) = (good.model.clone(), good.optim.clone(), good.rng.clone(), good.step);
-            let event = ImageEvent::Rollback { at_step: step + 1, to_step: steps_done, lr_scale, reason };
-            if observer(event).is_break() {
-                return Err(FitError::Stopped { step });
-            }
-            continue;
-        }
-        let grads = GradientsParams::from_grads(raw_grads, &model);
-        model = optim.step(lr, model, grads);
-        train_seconds += started.elapsed().as_secs_f64();
-        steps_done = step + 1;
-
-        let last = steps_done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
-        if last && steps_done < t.steps {
-            stop = StopReason::MaxSeconds;
-        }
-        let validate = config.eval.due(steps_done, train_seconds, &mut next_eval) || last;
-        let (val_psnr, val_ssim) = if validate {
-            let eval_start = Instant::now();
-            let render = render_image(&model.valid(), target.width, target.height, &device.clone());
-            let p = psnr_on(&render, target, &val_idx);
-            let s = image_quality(&render, target).1;
-            eval_seconds += eval_start.elapsed().as_secs_f64();
-            (Some(p), s)
-        } else {
-            (None, None)
-        };
-        if validate || steps_done % t.log_every == 0 || steps_done == 1 {
-            let report = ImageEvent::Step(StepReport {
-                step: steps_done,
-                total_steps: t.steps,
-                elapsed_s: train_seconds,
-                loss: loss_value,
-                psnr: psnr_from_mse(loss_value),
-                lr,
-                val_psnr,
-                val_ssim,
-                samples_per_s: (steps_done * batch) as f64 / train_seconds.max(1e-9),
-            });
-            if observer(report).is_break() {
-                return Err(FitError::Stopped { step: steps_done });
-            }
-        }
-        if t.checkpoint_every > 0 && steps_done % t.checkpoint_every == 0 && !last {
-            if observer(ImageEvent::Checkpoint { step: steps_done, model: &model }).is_break() {
-                return Err(FitError::Stopped { step: steps_done });
-            }
-            good =
-                GoodState { model: model.clone(), optim: optim.clone(), rng: rng.clone(), step: steps_done, lr_scale };
-        }
-        if last {
-            break;
-        }
-    }
-    if observer(ImageEvent::Checkpoint { step: steps_done, model: &model }).is_break() {
-        return Err(FitError::Stopped { step: steps_done });
-    }
+    let state = StepState { model, optim: AdamConfig::new().init(), rng, step: 0, lr_scale: 1.0 };
+    let mut task =
+        ImageTask { config, target, device, train_device, coords, colors, full, batch, val_idx: &val_idx, observer };
+    let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
+    let (model, steps_done, mut eval_seconds) = (state.model, state.step, run.eval_seconds);
     let eval_start = Instant::now();
     let render = render_image(&model.valid(), target.width, target.height, device);
     let final_ssim = image_quality(&render, target).1;
@@ -205,11 +119,11 @@ pub fn fit_image(
     eval_seconds += eval_start.elapsed().as_secs_f64();
     Ok(ImageFit {
         params,
-        samples_per_s: (steps_done * batch) as f64 / train_seconds.max(1e-9),
+        samples_per_s: run.throughput(),
         model,
         render,
         steps: steps_done,
-        train_seconds,
+        train_seconds: run.train_seconds,
         eval_seconds,
         final_psnr,
         baseline_psnr: constant_image_psnr(target, &val_idx),
@@ -217,7 +131,82 @@ pub fn fit_image(
         train_pixels: train_idx.len(),
         val_pixels: val_idx.len(),
         final_ssim,
-        stop,
-        rollbacks: guard.rollbacks,
+        stop: run.stop,
+        rollbacks: run.rollbacks,
     })
+}
+
+/// The image fit as a [`TrainTask`]: pixel batches (or every training pixel), the MSE, Adam.
+struct ImageTask<'a> {
+    config: &'a RunConfig,
+    target: &'a ImageData,
+    /// The plain device (validation renders).
+    device: &'a Device,
+    train_device: Device,
+    /// Training pixels' coordinates `[n · 2]` and colours `[n · 3]`.
+    coords: Vec<f32>,
+    colors: Vec<f32>,
+    /// Every training pixel as tensors, when each step takes them all.
+    full: Option<(Tensor<2>, Tensor<2>)>,
+    batch: usize,
+    val_idx: &'a [usize],
+    observer: &'a mut dyn FnMut(ImageEvent<'_>) -> ControlFlow<()>,
+}
+
+impl TrainTask for ImageTask<'_> {
+    type State = StepState<CoordinateField, ModuleOptimizer>;
+
+    fn step(&mut self, mut s: Self::State) -> Result<(Self::State, StepOutcome), FitError> {
+        let (x, y) = match &self.full {
+            Some((x, y)) => (x.clone(), y.clone()),
+            None => {
+                let n = self.coords.len() / 2;
+                let mut xs = Vec::with_capacity(self.batch * 2);
+                let mut ys = Vec::with_capacity(self.batch * 3);
+                for _ in 0..self.batch {
+                    let i = s.rng.below(n);
+                    xs.extend_from_slice(&self.coords[i * 2..i * 2 + 2]);
+                    ys.extend_from_slice(&self.colors[i * 3..i * 3 + 3]);
+                }
+                (
+                    Tensor::<2>::from_data(TensorData::new(xs, [self.batch, 2]), &self.train_device),
+                    Tensor::<2>::from_data(TensorData::new(ys, [self.batch, 3]), &self.train_device),
+                )
+            }
+        };
+        let lr = self.config.train.learning_rate(s.step) * s.lr_scale;
+        let pred = s.model.forward(x); // [batch, 3]
+        let loss = (pred - y).powf_scalar(2.0).mean(); // [1]
+        let raw_grads = loss.backward();
+        let loss_value = f64::from(loss.into_scalar::<f32>());
+        if let Some(reason) = divergence(loss_value, &s.model, Some(&raw_grads)) {
+            return Ok((s, StepOutcome::Diverged { reason, lr }));
+        }
+        let grads = GradientsParams::from_grads(raw_grads, &s.model);
+        s.model = s.optim.step(lr, s.model, grads);
+        s.step += 1;
+        Ok((s, StepOutcome::Done { loss: loss_value, psnr: psnr_from_mse(loss_value), lr, work: self.batch }))
+    }
+
+    fn validates(&self) -> bool {
+        true
+    }
+
+    fn validate(&mut self, s: &Self::State) -> (f64, Option<f64>) {
+        let (w, h) = (self.target.width, self.target.height);
+        let render = render_image(&s.model.valid(), w, h, self.device);
+        (psnr_on(&render, self.target, self.val_idx), image_quality(&render, self.target).1)
+    }
+
+    fn report(&mut self, report: StepReport) -> ControlFlow<()> {
+        (self.observer)(ImageEvent::Step(report))
+    }
+
+    fn checkpoint(&mut self, s: &Self::State) -> ControlFlow<()> {
+        (self.observer)(ImageEvent::Checkpoint { step: s.step, model: &s.model })
+    }
+
+    fn rollback(&mut self, at_step: usize, to_step: usize, lr_scale: f64, reason: String) -> ControlFlow<()> {
+        (self.observer)(ImageEvent::Rollback { at_step, to_step, lr_scale, reason })
+    }
 }

@@ -1,5 +1,6 @@
-//! Trainers and what they share: step reports and errors, schedules, the optimiser, the
-//! divergence guard, and the image, scene and stereo trainers.
+//! Trainers and what they share: the one training loop (`training_loop.rs`), step reports and
+//! errors, schedules, the optimiser, the divergence guard, and the image, scene and stereo
+//! trainers (each a `TrainTask` of the loop).
 
 pub mod divergence;
 pub mod image_trainer;
@@ -9,6 +10,7 @@ pub mod report;
 pub mod scene_trainer;
 pub mod schedule;
 pub mod stereo_trainer;
+pub mod training_loop;
 
 pub use image_trainer::{ImageEvent, ImageFit, fit_image};
 pub use memory::{MemoryEstimate, MemoryPart, available_memory, data_memory, human_bytes, training_memory};
@@ -16,3 +18,4 @@ pub use optimizer::optimizer;
 pub use report::{FitError, StepReport, StopReason};
 pub use scene_trainer::{SceneEvent, SceneFit, TrainState, fit_scene};
 pub use stereo_trainer::{StereoFit, StereoView, fit_stereo, nearest_frames};
+pub use training_loop::{LoopRun, LoopState, StepOutcome, StepState, TrainTask, train_loop};

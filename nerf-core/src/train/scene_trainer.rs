@@ -1,7 +1,8 @@
 //! Fits a [`SceneModel`] to a posed scene: random ray batches → the model's `before_step`
 //! hook (NGP updates its occupancy grid and picks the step's forward options) → render →
-//! the model's loss → Adam, with NeRF's exponential learning-rate decay, an optional central
-//! precrop for the first steps, periodic validation, checkpoints and a divergence guard.
+//! the model's loss → Adam per parameter group, with NeRF's exponential learning-rate decay
+//! and an optional central precrop for the first steps; a [`TrainTask`] of the one training
+//! loop (`train/training_loop.rs`: validation, checkpoints, the divergence guard).
 //! The trainer knows no model's internals: what differs between NeRF, NGP and the MPI lives
 //! in their hooks, outputs and losses.
 //!
@@ -21,11 +22,13 @@ use crate::config::RunConfig;
 use crate::eval::baseline::constant_scene_psnr;
 use crate::eval::frame_score::validate;
 use crate::eval::metrics::psnr_from_mse;
+use crate::models::method::ParamGroup;
 use crate::models::scene_model::{SceneModel, SceneModelConfig};
 use crate::render::losses::mse;
-use crate::train::divergence::{DivergenceGuard, divergence};
+use crate::train::divergence::divergence;
 use crate::train::optimizer::{optimizer, step_groups};
 use crate::train::report::{FitError, StepReport, StopReason};
+use crate::train::training_loop::{LoopState, StepOutcome, TrainTask, train_loop};
 
 /// Steps in a row with no sample on any ray before the fit gives up ([`FitError::NoSamples`]).
 pub const MAX_EMPTY_STEPS: usize = 20;
@@ -127,7 +130,7 @@ pub fn fit_scene(
         return Err(FitError::EmptyImage);
     }
     let train_device = device.clone().autodiff();
-    let mut state = resume.unwrap_or_else(|| TrainState::new(config, train, device));
+    let state = resume.unwrap_or_else(|| TrainState::new(config, train, device));
     if let Some(images) = state.model.latent_images().filter(|n| *n != train.frames.len()) {
         return Err(FitError::SceneMismatch(format!(
             "the model has NeRF-W latents for {images} training images but {} has {}; resume with the same scene",
@@ -136,131 +139,143 @@ pub fn fit_scene(
         )));
     }
     let params = state.model.num_params();
-    let groups = state.model.param_groups(config);
-    let mut good = state.clone();
-    let mut guard = DivergenceGuard::new(config.train.divergence);
-    let t = &config.train;
-    let batch_size = t.batch_size.max(1);
-    let random_background = config.data.background == Background::Random;
-    let (mut train_seconds, mut eval_seconds) = (0.0, 0.0);
-    let mut rays_done = 0usize;
-    let mut last_psnr = f64::NAN;
-    let mut stop = StopReason::Steps;
-    let mut next_eval = 0;
-    let mut samples_done = 0usize;
-    let mut empty_steps = 0usize;
-    while state.step < t.steps {
-        let started = Instant::now();
+    let mut task = SceneTask {
+        config,
+        train,
+        val,
+        device,
+        groups: state.model.param_groups(config),
+        train_device,
+        batch_options: BatchOptions {
+            crop_fraction: 1.0,
+            random_background: config.data.background == Background::Random,
+        },
+        samples: 0,
+        empty_steps: 0,
+        observer,
+    };
+    let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
+    let e = Instant::now();
+    let (final_psnr, final_ssim) = match val {
+        Some(v) => validate(&state.model, v, config.eval.val_images, &config.eval, device),
+        None => (run.last_psnr, None),
+    };
+    let eval_seconds = run.eval_seconds + e.elapsed().as_secs_f64();
+    Ok(SceneFit {
+        state,
+        train_seconds: run.train_seconds,
+        eval_seconds,
+        final_psnr,
+        final_ssim,
+        baseline_psnr: val.map(|v| constant_scene_psnr(v, &config.eval)),
+        rollbacks: run.rollbacks,
+        params,
+        rays_per_s: run.throughput(),
+        samples_per_ray: task.samples as f64 / run.work.max(1) as f64,
+        stop: run.stop,
+    })
+}
+
+impl LoopState for TrainState {
+    fn step(&self) -> usize {
+        self.step
+    }
+    fn lr_scale(&self) -> f64 {
+        self.lr_scale
+    }
+    fn set_lr_scale(&mut self, lr_scale: f64) {
+        self.lr_scale = lr_scale;
+    }
+}
+
+/// The scene fit as a [`TrainTask`]: a batch of random rays, the model's hooks, forward and
+/// loss, Adam per parameter group.
+struct SceneTask<'a> {
+    config: &'a RunConfig,
+    train: &'a SceneSplit,
+    val: Option<&'a SceneSplit>,
+    /// The plain device (validation renders).
+    device: &'a Device,
+    groups: Vec<ParamGroup>,
+    train_device: Device,
+    batch_options: BatchOptions,
+    /// Field evaluations with gradients, over the applied steps.
+    samples: usize,
+    /// Steps in a row whose rays took no sample.
+    empty_steps: usize,
+    observer: &'a mut dyn FnMut(SceneEvent<'_>) -> ControlFlow<()>,
+}
+
+impl TrainTask for SceneTask<'_> {
+    type State = TrainState;
+
+    fn step(&mut self, mut state: TrainState) -> Result<(TrainState, StepOutcome), FitError> {
+        let t = &self.config.train;
         let step = state.step;
-        let crop = if step < t.precrop_steps { t.precrop_fraction } else { 1.0 };
-        let options = state.model.before_step(step, config, &mut state.rng);
-        let cpu =
-            train.sample_rays(&mut state.rng, batch_size, BatchOptions { crop_fraction: crop, random_background });
+        let crop_fraction = if step < t.precrop_steps { t.precrop_fraction } else { 1.0 };
+        let options = state.model.before_step(step, self.config, &mut state.rng);
+        let batch = BatchOptions { crop_fraction, ..self.batch_options };
+        let cpu = self.train.sample_rays(&mut state.rng, t.batch_size.max(1), batch);
         let lr = t.learning_rate_over(step, state.lr_horizon) * state.lr_scale;
-        let out = state.model.forward(&cpu, &train_device, &options, Some(&mut state.rng));
+        let device = &self.train_device;
+        let out = state.model.forward(&cpu, device, &options, Some(&mut state.rng));
         state.model.after_forward(&options, &out);
-        samples_done += out.samples;
         let target =
-            Tensor::<2>::from_data(TensorData::new(cpu.colors[..out.rays * 3].to_vec(), [out.rays, 3]), &train_device);
+            Tensor::<2>::from_data(TensorData::new(cpu.colors[..out.rays * 3].to_vec(), [out.rays, 3]), device);
         let fine_mse = mse(out.render.rgb.clone(), target.clone());
-        let out_rays = out.rays;
         let loss = state.model.loss(&out, target);
         // No ray took a sample: the loss does not depend on a parameter. Such a step counts, is
         // logged and validated, but changes nothing (Adam's moments included); a run that keeps
         // doing it is refused.
         let raw_grads = if loss.is_tracked() {
-            empty_steps = 0;
+            self.empty_steps = 0;
             Some(loss.backward())
         } else {
-            empty_steps += 1;
-            if step == 0 || empty_steps >= MAX_EMPTY_STEPS {
-                return Err(FitError::NoSamples { step: step + 1, steps: empty_steps });
+            self.empty_steps += 1;
+            if step == 0 || self.empty_steps >= MAX_EMPTY_STEPS {
+                return Err(FitError::NoSamples { step: step + 1, steps: self.empty_steps });
             }
             None
         };
         let loss_value = f64::from(loss.into_scalar::<f32>());
         if let Some(reason) = divergence(loss_value, &state.model, raw_grads.as_ref()) {
-            let lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.lr_scale)?;
-            state = TrainState { lr_scale, ..good.clone() };
-            good.lr_scale = lr_scale;
-            if observer(SceneEvent::Rollback { at_step: step + 1, to_step: state.step, lr_scale, reason }).is_break() {
-                return Err(FitError::Stopped { step });
-            }
-            continue;
+            return Ok((state, StepOutcome::Diverged { reason, lr }));
         }
+        self.samples += out.samples;
         if let Some(raw_grads) = raw_grads {
             let model = state.model;
-            state.model = step_groups(&mut state.optim, model, raw_grads, &groups, lr, step, state.lr_scale);
+            state.model = step_groups(&mut state.optim, model, raw_grads, &self.groups, lr, step, state.lr_scale);
         }
         state.step += 1;
-        let psnr_value = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
-        last_psnr = psnr_value;
-        train_seconds += started.elapsed().as_secs_f64();
-        rays_done += out_rays;
-        let done = state.step;
-        if observer(SceneEvent::Weights { step: done, model: &state.model }).is_break() {
-            return Err(FitError::Stopped { step: done });
-        }
-        let last = done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
-        if last && done < t.steps {
-            stop = StopReason::MaxSeconds;
-        }
-        let validating = val.is_some() && (config.eval.due(done, train_seconds, &mut next_eval) || last);
-        let (val_psnr, val_ssim) = match val {
-            Some(v) if validating => {
-                let e = Instant::now();
-                let (p, s) = validate(&state.model, v, config.eval.val_images, &config.eval, device);
-                eval_seconds += e.elapsed().as_secs_f64();
-                (Some(p), s)
-            }
-            _ => (None, None),
-        };
-        if validating || done.is_multiple_of(t.log_every) || done == 1 || last {
-            let report = SceneEvent::Step(StepReport {
-                step: done,
-                total_steps: t.steps,
-                elapsed_s: train_seconds,
-                loss: loss_value,
-                psnr: psnr_value,
-                lr,
-                val_psnr,
-                val_ssim,
-                samples_per_s: rays_done as f64 / train_seconds.max(1e-9),
-            });
-            if observer(report).is_break() {
-                return Err(FitError::Stopped { step: done });
-            }
-        }
-        if !last && t.checkpoint_every > 0 && done.is_multiple_of(t.checkpoint_every) {
-            if observer(SceneEvent::Checkpoint(&state)).is_break() {
-                return Err(FitError::Stopped { step: done });
-            }
-            good = state.clone();
-        }
-        if last {
-            break;
+        let psnr = psnr_from_mse(f64::from(fine_mse.into_scalar::<f32>()));
+        Ok((state, StepOutcome::Done { loss: loss_value, psnr, lr, work: out.rays }))
+    }
+
+    fn validates(&self) -> bool {
+        self.val.is_some()
+    }
+
+    fn validate(&mut self, state: &TrainState) -> (f64, Option<f64>) {
+        let c = self.config;
+        match self.val {
+            Some(v) => validate(&state.model, v, c.eval.val_images, &c.eval, self.device),
+            None => (f64::NAN, None),
         }
     }
-    if observer(SceneEvent::Checkpoint(&state)).is_break() {
-        return Err(FitError::Stopped { step: state.step });
+
+    fn weights(&mut self, state: &TrainState) -> ControlFlow<()> {
+        (self.observer)(SceneEvent::Weights { step: state.step, model: &state.model })
     }
-    let e = Instant::now();
-    let (final_psnr, final_ssim) = match val {
-        Some(v) => validate(&state.model, v, config.eval.val_images, &config.eval, device),
-        None => (last_psnr, None),
-    };
-    eval_seconds += e.elapsed().as_secs_f64();
-    Ok(SceneFit {
-        state,
-        train_seconds,
-        eval_seconds,
-        final_psnr,
-        final_ssim,
-        baseline_psnr: val.map(|v| constant_scene_psnr(v, &config.eval)),
-        rollbacks: guard.rollbacks,
-        params,
-        rays_per_s: rays_done as f64 / train_seconds.max(1e-9),
-        samples_per_ray: samples_done as f64 / rays_done.max(1) as f64,
-        stop,
-    })
+
+    fn report(&mut self, report: StepReport) -> ControlFlow<()> {
+        (self.observer)(SceneEvent::Step(report))
+    }
+
+    fn checkpoint(&mut self, state: &TrainState) -> ControlFlow<()> {
+        (self.observer)(SceneEvent::Checkpoint(state))
+    }
+
+    fn rollback(&mut self, at_step: usize, to_step: usize, lr_scale: f64, reason: String) -> ControlFlow<()> {
+        (self.observer)(SceneEvent::Rollback { at_step, to_step, lr_scale, reason })
+    }
 }

@@ -5,17 +5,17 @@
 //! camera centre, `j ≠ k`). The network sees `i` and the plane-sweep volume of `j` and predicts
 //! an MPI in camera `i`; `train.batch_size` random pixels of `k` are rendered from it (the
 //! homography warp and the over operator of `model.kind = "mpi"`) and compared with `k`'s
-//! colours. Adam on the network's weights; `train.lr`, `train.steps` and `train.max_seconds`
-//! as for `fit`.
+//! colours. Adam on the network's weights; `train.lr`, `train.steps`, `train.max_seconds` and
+//! `train.divergence` as for `fit`: it is a [`TrainTask`] of the one training loop.
 //!
 //! A held-out view is predicted from its two nearest training cameras (the nearer is the
 //! reference) and scored like `eval` scores a fit. On one scene of 17 images this fits that
 //! scene: it is not the paper's model trained on thousands of RealEstate10K clips, and it is
 //! documented (README) as such.
 
-use std::time::Instant;
+use std::ops::ControlFlow;
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use nerf_data::{Frame, ImageData, SceneSplit, camera_pixel_rays, camera_rays};
 
@@ -30,8 +30,9 @@ use crate::models::mpi::plane_sweep::plane_sweep_volume;
 use crate::models::mpi::planes::sample_planes;
 use crate::models::mpi::stereo_net::{MpiNet, MpiNetConfig};
 use crate::render::volume::RenderOutput;
-use crate::train::divergence::{DivergenceGuard, GoodState, divergence};
+use crate::train::divergence::divergence;
 use crate::train::report::{FitError, StepReport};
+use crate::train::training_loop::{StepOutcome, StepState, TrainTask, train_loop};
 use nerf_data::Rng;
 
 /// A trained network and its held-out scores.
@@ -159,80 +160,15 @@ pub fn fit_stereo(
     let m = &config.model.mpi;
     let net_config = MpiNetConfig { planes: m.planes, width: m.net_width, seed: config.seed };
     let train_device = device.clone().autodiff();
-    let mut net = net_config.init(&train_device);
+    let net = net_config.init(&train_device);
     let params = net.num_params();
-    let mut optim = AdamConfig::new().init();
-    let mut rng = Rng::new(config.seed, 0x7374_6572); // stream "ster"
+    let rng = Rng::new(config.seed, 0x7374_6572); // stream "ster"
     let depths = depths(config, train);
-    let background = train.background;
-    let t = &config.train;
     let neighbours = m.net_neighbours.clamp(2, train.frames.len() - 1);
-    let (mut seconds, mut steps) = (0.0, 0);
-    let mut guard = DivergenceGuard::new(t.divergence);
-    let mut lr_scale = 1.0;
-    let mut good = GoodState { model: net.clone(), optim: optim.clone(), rng: rng.clone(), step: steps, lr_scale };
-    while steps < t.steps {
-        let started = Instant::now();
-        let i = rng.below(train.frames.len());
-        let near = nearest_frames(&train.frames, train.frames[i].camera.centre(), Some(i));
-        let j = near[rng.below(neighbours)];
-        let k = loop {
-            let k = near[rng.below(neighbours)];
-            if k != j {
-                break k;
-            }
-        };
-        let target = &train.frames[k];
-        let pixels: Vec<usize> = (0..t.batch_size.max(1)).map(|_| rng.below(target.image.len())).collect();
-        let rgb = render_view(
-            &net,
-            &train.frames[i],
-            &train.frames[j],
-            target,
-            Some(&pixels),
-            &depths,
-            background,
-            &train_device,
-        )
-        .rgb;
-        let colors: Vec<f32> = pixels.iter().flat_map(|&p| target.image.rgb(p, background)).collect();
-        let goal = Tensor::<2>::from_data(TensorData::new(colors, [pixels.len(), 3]), &train_device);
-        let loss = (rgb - goal).powf_scalar(2.0).mean();
-        let raw_grads = loss.backward();
-        let loss_value = f64::from(loss.into_scalar::<f32>());
-        let lr = t.learning_rate(steps) * lr_scale;
-        if let Some(reason) = divergence(loss_value, &net, Some(&raw_grads)) {
-            // No checkpoints here: the good state is the one kept every `checkpoint_every` steps.
-            lr_scale = guard.roll_back(reason, steps + 1, lr, good.lr_scale)?;
-            good.lr_scale = lr_scale;
-            (net, optim, rng, steps) = (good.model.clone(), good.optim.clone(), good.rng.clone(), good.step);
-            continue;
-        }
-        let grads = GradientsParams::from_grads(raw_grads, &net);
-        net = optim.step(lr, net, grads);
-        steps += 1;
-        if t.checkpoint_every > 0 && steps.is_multiple_of(t.checkpoint_every) {
-            good = GoodState { model: net.clone(), optim: optim.clone(), rng: rng.clone(), step: steps, lr_scale };
-        }
-        seconds += started.elapsed().as_secs_f64();
-        let last = steps == t.steps || (t.max_seconds > 0.0 && seconds >= t.max_seconds);
-        if steps % t.log_every.max(1) == 0 || steps == 1 || last {
-            observer(StepReport {
-                step: steps,
-                total_steps: t.steps,
-                elapsed_s: seconds,
-                loss: loss_value,
-                psnr: psnr_from_mse(loss_value),
-                lr,
-                val_psnr: None,
-                val_ssim: None,
-                samples_per_s: (steps * t.batch_size.max(1)) as f64 / seconds.max(1e-9),
-            });
-        }
-        if last {
-            break;
-        }
-    }
+    let state = StepState { model: net, optim: AdamConfig::new().init(), rng, step: 0, lr_scale: 1.0 };
+    let mut task = StereoTask { config, train, depths: &depths, neighbours, train_device, observer };
+    let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
+    let (net, steps, seconds) = (state.model, state.step, run.train_seconds);
     let net = net.valid();
     let mut views = Vec::new();
     if let Some(v) = val {
@@ -271,4 +207,66 @@ pub fn fit_stereo(
         }
     }
     Ok(StereoFit { net, config: net_config, steps, train_seconds: seconds, params, views })
+}
+
+/// Stereo Magnification's training as a [`TrainTask`]: a triplet, its MPI, the MSE on the
+/// target's pixels, Adam. It does not validate in the loop (the held-out views are scored
+/// after it) and keeps no checkpoints on disk: its good state is the loop's copy.
+struct StereoTask<'a> {
+    config: &'a RunConfig,
+    train: &'a SceneSplit,
+    depths: &'a [f32],
+    neighbours: usize,
+    train_device: Device,
+    observer: &'a mut dyn FnMut(StepReport),
+}
+
+impl TrainTask for StereoTask<'_> {
+    type State = StepState<MpiNet, ModuleOptimizer>;
+
+    fn step(&mut self, mut s: Self::State) -> Result<(Self::State, StepOutcome), FitError> {
+        let (frames, t) = (&self.train.frames, &self.config.train);
+        let i = s.rng.below(frames.len());
+        let near = nearest_frames(frames, frames[i].camera.centre(), Some(i));
+        let j = near[s.rng.below(self.neighbours)];
+        let k = loop {
+            let k = near[s.rng.below(self.neighbours)];
+            if k != j {
+                break k;
+            }
+        };
+        let target = &frames[k];
+        let background = self.train.background;
+        let pixels: Vec<usize> = (0..t.batch_size.max(1)).map(|_| s.rng.below(target.image.len())).collect();
+        let device = &self.train_device;
+        let rgb =
+            render_view(&s.model, &frames[i], &frames[j], target, Some(&pixels), self.depths, background, device).rgb;
+        let colors: Vec<f32> = pixels.iter().flat_map(|&p| target.image.rgb(p, background)).collect();
+        let goal = Tensor::<2>::from_data(TensorData::new(colors, [pixels.len(), 3]), device);
+        let loss = (rgb - goal).powf_scalar(2.0).mean();
+        let raw_grads = loss.backward();
+        let loss_value = f64::from(loss.into_scalar::<f32>());
+        let lr = t.learning_rate(s.step) * s.lr_scale;
+        if let Some(reason) = divergence(loss_value, &s.model, Some(&raw_grads)) {
+            return Ok((s, StepOutcome::Diverged { reason, lr }));
+        }
+        let grads = GradientsParams::from_grads(raw_grads, &s.model);
+        s.model = s.optim.step(lr, s.model, grads);
+        s.step += 1;
+        let outcome = StepOutcome::Done { loss: loss_value, psnr: psnr_from_mse(loss_value), lr, work: pixels.len() };
+        Ok((s, outcome))
+    }
+
+    fn validates(&self) -> bool {
+        false
+    }
+
+    fn validate(&mut self, _: &Self::State) -> (f64, Option<f64>) {
+        (f64::NAN, None)
+    }
+
+    fn report(&mut self, report: StepReport) -> ControlFlow<()> {
+        (self.observer)(report);
+        ControlFlow::Continue(())
+    }
 }

@@ -1,5 +1,6 @@
-//! A sweep suite and its plan: a bench suite (`name`, `budget_seconds`, `eval_points`,
-//! `[[runs]]` with `label`, `config`, `set`) plus seeds and grids, expanded into one task per
+//! A sweep suite and its plan: the suite file (`suite.rs`, one type with the bench's: `name`,
+//! `budget_seconds`, `eval_points`, `[[runs]]` with `label`, `config`, `set`) with seeds and
+//! grids, expanded into one task per
 //! run × grid cell × seed. The plan (`plan.json` in the sweep folder) is what every task, a
 //! local one or a Slurm array task, runs from: absolute config paths, the full `--set` list,
 //! and a fingerprint of the resolved config that tells a finished task from a stale one.
@@ -30,78 +31,17 @@ use anyhow::{Context, Result, anyhow, bail};
 use nerf_core::config::load_config;
 use serde::{Deserialize, Serialize};
 
-use crate::bench::{MAX_EVAL_POINTS, eval_times};
+use crate::bench::eval_times;
 use crate::run::slug::{checked_name, slug};
+use crate::suite::read_suite;
 use crate::sweep::outcome::Thresholds;
-
-/// Seeds: a count (`8` = seeds 0…7) or a list.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(untagged)]
-pub enum Seeds {
-    Count(u32),
-    List(Vec<i64>),
-}
 
 /// The most seeds one run of a sweep may list or count.
 pub const MAX_SEEDS: usize = 10_000;
 /// The most runs a sweep suite may expand into.
 pub const MAX_TASKS: usize = 100_000;
 
-impl Seeds {
-    /// How many seeds, without listing them.
-    fn len(&self) -> usize {
-        match self {
-            Seeds::Count(n) => *n as usize,
-            Seeds::List(v) => v.len(),
-        }
-    }
-
-    fn list(&self) -> Vec<i64> {
-        match self {
-            Seeds::Count(n) => (0..i64::from(*n)).collect(),
-            Seeds::List(v) => v.clone(),
-        }
-    }
-}
-
-/// A sweep suite file.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SweepSuite {
-    pub name: String,
-    #[serde(default)]
-    pub description: String,
-    /// Training seconds per run (validation excluded); or `budget_steps`.
-    pub budget_seconds: Option<f64>,
-    /// Training steps per run instead of seconds: the same runs on every machine.
-    pub budget_steps: Option<usize>,
-    #[serde(default = "default_points")]
-    pub eval_points: usize,
-    pub seeds: Option<Seeds>,
-    #[serde(default)]
-    pub outcomes: Thresholds,
-    pub runs: Vec<SweepRun>,
-}
-
-fn default_points() -> usize {
-    6
-}
-
-/// One `[[runs]]` entry.
-#[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct SweepRun {
-    pub label: String,
-    pub config: String,
-    #[serde(default)]
-    pub set: Vec<String>,
-    pub budget_seconds: Option<f64>,
-    pub budget_steps: Option<usize>,
-    pub seeds: Option<Seeds>,
-    /// Dotted config key → the values to try.
-    #[serde(default)]
-    pub grid: BTreeMap<String, Vec<toml::Value>>,
-}
+pub use crate::suite::{Seeds, Suite as SweepSuite, SuiteRun as SweepRun, toml_error};
 
 /// One run of the plan: a config with its grid values and seed.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
@@ -219,31 +159,15 @@ impl Plan {
     }
 }
 
-/// A TOML error on one line: `FILE line N: message`.
-pub fn toml_error(path: &Path, text: &str, e: &toml::de::Error) -> String {
-    match e.span() {
-        Some(span) => {
-            let line = text[..span.start.min(text.len())].matches('\n').count() + 1;
-            format!("{} line {line}: {}", path.display(), e.message())
-        }
-        None => format!("{}: {}", path.display(), e.message()),
-    }
-}
-
-/// Reads and checks a sweep suite.
+/// Reads and checks a sweep suite: the shared checks ([`read_suite`]), no bench keys, the
+/// outcome thresholds, a budget for every run, grid values, and the bounded seed and task
+/// counts.
 pub fn load_sweep_suite(path: &Path) -> Result<SweepSuite> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read suite {}", path.display()))?;
-    let suite: SweepSuite = toml::from_str(&text).map_err(|e| anyhow!(toml_error(path, &text, &e)))?;
+    let suite = read_suite(path)?;
+    suite.refuse_keys(path, "sweep", &[], &["reference"])?;
     let at = path.display();
-    if suite.runs.is_empty() {
-        bail!("{at}: the suite has no [[runs]]");
-    }
-    checked_name("suite name", &suite.name).map_err(|e| anyhow!("{at}: {e}"))?;
-    if !(1..=MAX_EVAL_POINTS).contains(&suite.eval_points) {
-        bail!("{at}: eval_points = {} must lie in 1..={MAX_EVAL_POINTS}", suite.eval_points);
-    }
     let mut tasks = 0usize;
-    suite.outcomes.check().map_err(|e| anyhow!("{at}: [outcomes] {e}"))?;
+    suite.outcomes.clone().unwrap_or_default().check().map_err(|e| anyhow!("{at}: [outcomes] {e}"))?;
     let default = budget_of(suite.budget_seconds, suite.budget_steps, &at.to_string())?;
     for run in &suite.runs {
         let own = budget_of(run.budget_seconds, run.budget_steps, &format!("{at}: run `{}`", run.label))?;
@@ -351,7 +275,7 @@ pub fn plan(suite: &SweepSuite, path: &Path) -> Result<Plan> {
         name: suite.name.clone(),
         description: suite.description.clone(),
         suite: path.canonicalize().unwrap_or_else(|_| path.to_path_buf()),
-        thresholds: suite.outcomes.clone(),
+        thresholds: suite.outcomes.clone().unwrap_or_default(),
         tasks,
     })
 }
@@ -374,13 +298,5 @@ mod tests {
         assert_eq!(literal(&c[1][1].1), "0.01");
         assert_eq!(literal(&c[5][0].1), "\"trunc_exp\"");
         assert_eq!(cells(&BTreeMap::new()), vec![Vec::new()]);
-    }
-
-    #[test]
-    fn seeds_are_a_count_or_a_list() {
-        let s: SweepRun = toml::from_str("label = \"a\"\nconfig = \"x.toml\"\nseeds = 3").unwrap();
-        assert_eq!(s.seeds.unwrap().list(), vec![0, 1, 2]);
-        let s: SweepRun = toml::from_str("label = \"a\"\nconfig = \"x.toml\"\nseeds = [5, 9]").unwrap();
-        assert_eq!(s.seeds.unwrap().list(), vec![5, 9]);
     }
 }

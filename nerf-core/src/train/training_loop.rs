@@ -1,0 +1,331 @@
+//! The one training loop: the image, scene and stereo trainers are each a [`TrainTask`] (what
+//! one step draws, renders and optimises; how a validation scores; where events go) driven by
+//! [`train_loop`], which owns everything they share:
+//!
+//! - steps until `train.steps`, or until `train.max_seconds` of training time (validation
+//!   excluded) have passed ([`StopReason`]);
+//! - the divergence guard after every backward pass: a step whose loss or a gradient is not
+//!   finite changes nothing, and `train.divergence` stops the fit or rolls back to the last
+//!   good state (the last checkpoint, or the start) at half the learning rate
+//!   (`train/divergence.rs`);
+//! - validation when `eval.every`/`eval.at_seconds` say and at the last step, for a task that
+//!   validates;
+//! - a report every `train.log_every` steps, at the first, at validations and at the last;
+//! - a checkpoint every `train.checkpoint_every` steps (which becomes the good state) and one at
+//!   the end;
+//! - an observer's `Break` at any event stops the fit with [`FitError::Stopped`].
+
+use std::ops::ControlFlow;
+use std::time::Instant;
+
+use crate::config::{EvalSection, TrainSection};
+use crate::train::divergence::DivergenceGuard;
+use crate::train::report::{FitError, StepReport, StopReason};
+
+/// A trainer's resumable state as the loop sees it: a rollback restores a clone.
+pub trait LoopState: Clone {
+    /// Completed steps.
+    fn step(&self) -> usize;
+    /// The multiplier on the scheduled learning rate (halved by each rollback).
+    fn lr_scale(&self) -> f64;
+    fn set_lr_scale(&mut self, lr_scale: f64);
+}
+
+/// The state of a trainer whose model keeps nothing beside its weights (the image and stereo
+/// trainers): the model, its optimiser, the batch generator, the steps done and the
+/// learning-rate scale.
+#[derive(Debug, Clone)]
+pub struct StepState<M, O> {
+    pub model: M,
+    pub optim: O,
+    pub rng: nerf_data::Rng,
+    pub step: usize,
+    pub lr_scale: f64,
+}
+
+impl<M: Clone, O: Clone> LoopState for StepState<M, O> {
+    fn step(&self) -> usize {
+        self.step
+    }
+    fn lr_scale(&self) -> f64 {
+        self.lr_scale
+    }
+    fn set_lr_scale(&mut self, lr_scale: f64) {
+        self.lr_scale = lr_scale;
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepOutcome {
+    /// The optimiser step was applied and counted: the batch's loss and PSNR, the learning
+    /// rate, and the work done (rays or pixels, for the throughput).
+    Done { loss: f64, psnr: f64, lr: f64, work: usize },
+    /// The loss or a gradient was not finite ([`divergence`](crate::train::divergence::divergence)):
+    /// nothing was applied.
+    Diverged { reason: String, lr: f64 },
+}
+
+/// One trainer: its step, its validation and its events.
+pub trait TrainTask {
+    type State: LoopState;
+
+    /// One step from `state`: draw a batch, forward, loss, backward, check for divergence,
+    /// then (if healthy) the optimiser step, counted in the state it returns. The state is
+    /// passed by value so that the optimiser owns the only handle on the weights it updates.
+    fn step(&mut self, state: Self::State) -> Result<(Self::State, StepOutcome), FitError>;
+
+    /// Whether the task validates (a held-out split or pixels).
+    fn validates(&self) -> bool;
+
+    /// PSNR and SSIM of the validation (called only when [`validates`](Self::validates)).
+    fn validate(&mut self, state: &Self::State) -> (f64, Option<f64>);
+
+    /// After each applied step, before validation (live viewers).
+    fn weights(&mut self, _state: &Self::State) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+
+    /// A logged step.
+    fn report(&mut self, report: StepReport) -> ControlFlow<()>;
+
+    /// A checkpoint is due.
+    fn checkpoint(&mut self, _state: &Self::State) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+
+    /// Training went back to the state at `to_step` at `lr_scale`.
+    fn rollback(&mut self, _at_step: usize, _to_step: usize, _lr_scale: f64, _reason: String) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// What the loop measured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopRun {
+    pub train_seconds: f64,
+    pub eval_seconds: f64,
+    /// Rays or pixels of the applied steps.
+    pub work: usize,
+    /// The training PSNR of the last applied step (NaN before one).
+    pub last_psnr: f64,
+    pub stop: StopReason,
+    pub rollbacks: usize,
+}
+
+impl LoopRun {
+    /// Work per training second.
+    pub fn throughput(&self) -> f64 {
+        self.work as f64 / self.train_seconds.max(1e-9)
+    }
+}
+
+/// Runs `task` from `state` until `train.steps` (see the module doc); returns the final state.
+pub fn train_loop<T: TrainTask>(
+    t: &TrainSection,
+    eval: &EvalSection,
+    task: &mut T,
+    mut state: T::State,
+) -> Result<(T::State, LoopRun), FitError> {
+    let mut good = state.clone();
+    let mut guard = DivergenceGuard::new(t.divergence);
+    let (mut train_seconds, mut eval_seconds, mut work) = (0.0, 0.0, 0usize);
+    let mut last_psnr = f64::NAN;
+    let mut stop = StopReason::Steps;
+    let mut next_eval = 0;
+    let stopped = |step| Err(FitError::Stopped { step });
+    while state.step() < t.steps {
+        let started = Instant::now();
+        let step = state.step();
+        let (next, outcome) = task.step(state)?;
+        state = next;
+        let (loss, psnr, lr) = match outcome {
+            StepOutcome::Done { loss, psnr, lr, work: w } => {
+                work += w;
+                (loss, psnr, lr)
+            }
+            StepOutcome::Diverged { reason, lr } => {
+                let lr_scale = guard.roll_back(reason.clone(), step + 1, lr, good.lr_scale())?;
+                good.set_lr_scale(lr_scale);
+                state = good.clone();
+                if task.rollback(step + 1, state.step(), lr_scale, reason).is_break() {
+                    return stopped(step);
+                }
+                continue;
+            }
+        };
+        train_seconds += started.elapsed().as_secs_f64();
+        last_psnr = psnr;
+        let done = state.step();
+        if task.weights(&state).is_break() {
+            return stopped(done);
+        }
+        let last = done == t.steps || (t.max_seconds > 0.0 && train_seconds >= t.max_seconds);
+        if last && done < t.steps {
+            stop = StopReason::MaxSeconds;
+        }
+        let validating = task.validates() && (eval.due(done, train_seconds, &mut next_eval) || last);
+        let (val_psnr, val_ssim) = if validating {
+            let e = Instant::now();
+            let (p, s) = task.validate(&state);
+            eval_seconds += e.elapsed().as_secs_f64();
+            (Some(p), s)
+        } else {
+            (None, None)
+        };
+        if validating || done.is_multiple_of(t.log_every.max(1)) || done == 1 || last {
+            let report = StepReport {
+                step: done,
+                total_steps: t.steps,
+                elapsed_s: train_seconds,
+                loss,
+                psnr,
+                lr,
+                val_psnr,
+                val_ssim,
+                samples_per_s: work as f64 / train_seconds.max(1e-9),
+            };
+            if task.report(report).is_break() {
+                return stopped(done);
+            }
+        }
+        if !last && t.checkpoint_every > 0 && done.is_multiple_of(t.checkpoint_every) {
+            if task.checkpoint(&state).is_break() {
+                return stopped(done);
+            }
+            good = state.clone();
+        }
+        if last {
+            break;
+        }
+    }
+    if task.checkpoint(&state).is_break() {
+        return stopped(state.step());
+    }
+    Ok((state, LoopRun { train_seconds, eval_seconds, work, last_psnr, stop, rollbacks: guard.rollbacks }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{DivergencePolicy, RunConfig};
+
+    /// A task whose loss is `1/(step+1)` except at the steps `diverge_at` (once each), which
+    /// records every event: the loop's bookkeeping without a model.
+    #[derive(Default)]
+    struct Script {
+        diverge_at: Vec<usize>,
+        events: Vec<String>,
+        stop_at_report: Option<usize>,
+    }
+
+    #[derive(Clone, Debug, PartialEq)]
+    struct Counter {
+        step: usize,
+        lr_scale: f64,
+    }
+
+    impl LoopState for Counter {
+        fn step(&self) -> usize {
+            self.step
+        }
+        fn lr_scale(&self) -> f64 {
+            self.lr_scale
+        }
+        fn set_lr_scale(&mut self, lr_scale: f64) {
+            self.lr_scale = lr_scale;
+        }
+    }
+
+    impl TrainTask for Script {
+        type State = Counter;
+        fn step(&mut self, mut s: Counter) -> Result<(Counter, StepOutcome), FitError> {
+            let lr = s.lr_scale;
+            if let Some(i) = self.diverge_at.iter().position(|d| *d == s.step) {
+                self.diverge_at.remove(i);
+                return Ok((s, StepOutcome::Diverged { reason: "the loss is NaN".into(), lr }));
+            }
+            s.step += 1;
+            let outcome = StepOutcome::Done { loss: 1.0 / s.step as f64, psnr: s.step as f64, lr, work: 10 };
+            Ok((s, outcome))
+        }
+        fn validates(&self) -> bool {
+            true
+        }
+        fn validate(&mut self, s: &Counter) -> (f64, Option<f64>) {
+            self.events.push(format!("val {}", s.step));
+            (s.step as f64, None)
+        }
+        fn report(&mut self, r: StepReport) -> ControlFlow<()> {
+            self.events.push(format!("report {} lr {}", r.step, r.lr));
+            if self.stop_at_report == Some(r.step) { ControlFlow::Break(()) } else { ControlFlow::Continue(()) }
+        }
+        fn checkpoint(&mut self, s: &Counter) -> ControlFlow<()> {
+            self.events.push(format!("checkpoint {}", s.step));
+            ControlFlow::Continue(())
+        }
+        fn rollback(&mut self, at: usize, to: usize, lr_scale: f64, _: String) -> ControlFlow<()> {
+            self.events.push(format!("rollback {at} to {to} at {lr_scale}"));
+            ControlFlow::Continue(())
+        }
+    }
+
+    fn sections(steps: usize, log_every: usize, checkpoint_every: usize, every: usize) -> (TrainSection, EvalSection) {
+        let mut c = RunConfig::default();
+        c.train.steps = steps;
+        c.train.log_every = log_every;
+        c.train.checkpoint_every = checkpoint_every;
+        c.train.divergence = DivergencePolicy::Rollback;
+        c.eval.every = every;
+        c.eval.at_seconds = vec![];
+        (c.train, c.eval)
+    }
+
+    #[test]
+    fn reports_validations_and_checkpoints_fall_where_the_config_says() {
+        let (t, e) = sections(6, 4, 3, 5);
+        let mut task = Script::default();
+        let (s, run) = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect("fit");
+        assert_eq!(
+            task.events,
+            [
+                "report 1 lr 1",
+                "checkpoint 3",
+                "report 4 lr 1",
+                "val 5",
+                "report 5 lr 1",
+                "val 6",
+                "report 6 lr 1",
+                "checkpoint 6"
+            ]
+        );
+        assert_eq!((s.step, run.work, run.stop, run.rollbacks), (6, 60, StopReason::Steps, 0));
+        assert_eq!(run.last_psnr, 6.0);
+    }
+
+    #[test]
+    fn a_divergence_goes_back_to_the_last_checkpoint_at_half_the_rate_and_the_fourth_stops() {
+        let (t, e) = sections(6, 100, 2, 0);
+        let mut task = Script { diverge_at: vec![3, 3, 2], ..Script::default() };
+        let (s, run) = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect("fit");
+        let rollbacks: Vec<&String> = task.events.iter().filter(|e| e.starts_with("rollback")).collect();
+        // Step 3 diverges once, then step 4 twice: each time back to the checkpoint at 2, at
+        // half the rate of the time before.
+        assert_eq!(rollbacks, ["rollback 3 to 2 at 0.5", "rollback 4 to 2 at 0.25", "rollback 4 to 2 at 0.125"]);
+        assert_eq!((s.step, s.lr_scale, run.rollbacks), (6, 0.125, 3));
+        assert!(task.events.contains(&"report 6 lr 0.125".to_owned()), "{:?}", task.events);
+        // Before the first checkpoint, the good state is the start.
+        let mut task = Script { diverge_at: vec![1, 1, 1, 1], ..Script::default() };
+        let err = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect_err("a fourth");
+        assert!(matches!(err, FitError::Diverged { step: 2, .. }), "{err:?}");
+        assert!(task.events.contains(&"rollback 2 to 0 at 0.5".to_owned()), "{:?}", task.events);
+    }
+
+    #[test]
+    fn an_observers_break_stops_the_fit_at_that_step() {
+        let (t, e) = sections(10, 2, 0, 0);
+        let mut task = Script { stop_at_report: Some(4), ..Script::default() };
+        let err = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect_err("stopped");
+        assert!(matches!(err, FitError::Stopped { step: 4 }), "{err:?}");
+    }
+}
