@@ -114,6 +114,10 @@ where
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
+            // A sweep asks for the reason in a file of its own (nerf_run::sweep::execute).
+            if let Some(path) = std::env::var_os(nerf_run::sweep::execute::ERROR_FILE_ENV) {
+                let _ = nerf_data::atomic_write(std::path::Path::new(&path), format!("{e:#}\n").as_bytes());
+            }
             ExitCode::FAILURE
         }
     }

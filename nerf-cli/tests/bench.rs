@@ -112,7 +112,8 @@ fn bad_suites_are_refused_naming_the_file() {
         ),
         (
             "grid.toml",
-            "name = \"g\"\nbudget_seconds = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n[runs.grid]\n\"train.lr\" = [1]\n",
+            "name = \"g\"\nbudget_seconds = 1.0\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\n\
+             [runs.grid]\n\"train.lr\" = [1]\n",
             "run `a`: grid is a `nerf-cli sweep` key",
         ),
     ];

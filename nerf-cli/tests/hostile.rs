@@ -119,6 +119,48 @@ fn render_frames_are_bounded_and_export_refuses_one_file_for_two_outputs() {
     assert_one_line_error(&both, "both name");
     let spelled = cli(&["export", "--run", s(&dir), "--mesh", s(&f), "--pointcloud", s(&dir.join(".").join("F.ply"))]);
     assert_one_line_error(&spelled, "both name");
+    // A count a typo blows up, or one that asks for nothing, is a usage error naming the flag
+    // (not a run that goes on, nor a message about the surface).
+    for (flag, value) in [("--points", "0"), ("--points", "1000000000000"), ("--smooth", "1000000000")] {
+        let out = cli(&["export", "--run", s(&dir), "--pointcloud", s(&f), flag, value]);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: a usage error");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(flag) && !stderr.contains("surface"), "{flag} {value}: {stderr}");
+    }
+    assert!(!f.exists(), "nothing was written");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn usage_errors_exit_2_and_other_failures_exit_1_as_docs_cli_md_says() {
+    let dir = scratch("exit");
+    for args in [vec!["fit"], vec!["eval", "--nonsense"], vec!["render", "--run", s(&dir), "--frames", "0"]] {
+        let out = cli(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+    let failed = cli(&["eval", "--run", s(&dir.join("no-such-run"))]);
+    assert_eq!(failed.status.code(), Some(1));
+    assert_one_line_error(&failed, "no-such-run");
+    let docs = std::fs::read_to_string(configs().join("../docs/cli.md")).expect("docs/cli.md");
+    let docs = docs.split_whitespace().collect::<Vec<_>>().join(" ");
+    assert!(docs.contains("exits 2 for a usage error") && docs.contains("1 for any other failure"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn inspect_writes_nothing_unasked() {
+    let dir = scratch("inspect");
+    let fern = configs().join("../../shared/data/nerf_llff_data/fern");
+    let out = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .current_dir(&dir)
+        .args(["inspect", "--data", s(&fern)])
+        .output()
+        .expect("nerf-cli runs");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("give --out FILE.png"));
+    let written: Vec<_> = std::fs::read_dir(&dir).expect("dir").collect();
+    assert!(written.is_empty(), "inspect wrote {written:?} into its working directory");
     std::fs::remove_dir_all(&dir).ok();
 }
 

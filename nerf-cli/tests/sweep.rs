@@ -251,6 +251,30 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
 }
 
 #[test]
+fn a_fit_that_fails_is_an_error_with_the_reason_the_process_gave() {
+    // The config resolves (the plan accepts it) but the fit cannot read its scene: the task is
+    // an `error` whose detail is nerf-cli's own error (written to the file the sweep names in
+    // NERF_ERROR_FILE), not a line of the log that happens to start with `error:`.
+    let dir = scratch("fails");
+    let missing = dir.join("no-such-scene");
+    let suite = write_suite(&dir, "fails", "seeds = [0]");
+    append(&suite, &format!("[runs.grid]\n\"data.kind\" = [\"blender\"]\n\"data.path\" = [{:?}]\n", s(&missing)));
+    let out = dir.join("out");
+    let res = cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]);
+    assert!(!res.status.success(), "a sweep with an error exits non-zero");
+    let runs: Vec<_> = std::fs::read_dir(out.join("runs")).expect("runs").flatten().collect();
+    assert_eq!(runs.len(), 1);
+    let id = runs[0].file_name().to_string_lossy().into_owned();
+    let record = outcome(&out, &id);
+    assert_eq!(record["outcome"], "error", "{record}");
+    let detail = record["detail"].as_str().expect("detail");
+    assert!(detail.contains("no-such-scene"), "{detail}");
+    let reason = std::fs::read_to_string(out.join("logs").join(format!("{id}.error"))).expect("the error file");
+    assert!(detail.contains(reason.trim()), "{detail} / {reason}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
 fn bad_suites_are_refused_before_anything_runs() {
     let dir = scratch("bad");
     let cases: [(&str, &str, &str); 13] = [

@@ -13,7 +13,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use common::browser::{Browser, http};
+use common::browser::{Browser, http, http_with};
 use common::{assert_one_line_error, cli, ok, s};
 use serde_json::{Value, json};
 
@@ -188,9 +188,34 @@ fn the_server_renders_the_camera_a_page_asks_for_and_refuses_bad_requests() {
     let cam = |z: f32| json!({ "camera_to_world": [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, z, 0, 0, 0, 1], "fov": 50 });
     let path = json!({ "camera_type": "perspective", "render_width": 16, "render_height": 12, "fps": 10,
                        "camera_path": [cam(3.0), cam(2.5), cam(2.0)] });
-    let saved = post("/api/camera_path", json!({ "name": "dolly in/../x", "path": path }).to_string().as_bytes());
+    let saved = post("/api/camera_path", json!({ "name": "dolly-in", "path": path }).to_string().as_bytes());
     assert_eq!(saved.status, 200, "{}", saved.text());
-    let file = run.join("camera_paths/dolly_in____x.json");
+    let file = run.join("camera_paths/dolly-in.json");
+    // A name that is not a plain file name is refused, never rewritten into another file's.
+    for name in [json!("dolly in/../x"), json!(".."), json!("ü名前"), json!("")] {
+        let refused = post("/api/camera_path", json!({ "name": name, "path": path }).to_string().as_bytes());
+        assert_eq!(refused.status, 400, "{name}: {}", refused.text());
+        assert!(refused.text().contains("cannot name a file"), "{}", refused.text());
+    }
+    let unnamed = post("/api/camera_path", json!({ "path": path }).to_string().as_bytes());
+    assert_eq!((unnamed.status, unnamed.text().contains("has no name")), (400, true), "{}", unnamed.text());
+    let saved_paths = std::fs::read_dir(run.join("camera_paths")).expect("camera_paths").count();
+    assert_eq!(saved_paths, 1, "only dolly-in.json was written");
+    // Another site's page: a foreign Host (DNS rebinding) is refused for reads too; a POST
+    // from a foreign Origin, or without a JSON content type (no preflight), is refused.
+    let body = json!({ "name": "evil", "path": path }).to_string();
+    let rebound = http_with(base, "GET", "/api/info", b"", &[("Host", "evil.example:7007")]);
+    assert_eq!(rebound.status, 403, "{}", rebound.text());
+    let json_type = ("Content-Type", "application/json");
+    let foreign =
+        http_with(base, "POST", "/api/camera_path", body.as_bytes(), &[json_type, ("Origin", "http://evil.example")]);
+    assert_eq!(foreign.status, 403, "{}", foreign.text());
+    let plain = http_with(base, "POST", "/api/camera_path", body.as_bytes(), &[("Content-Type", "text/plain")]);
+    assert_eq!(plain.status, 415, "{}", plain.text());
+    let own = format!("http://{}", base.trim_start_matches("http://"));
+    let same = http_with(base, "GET", "/api/info", b"", &[("Host", "localhost"), ("Origin", own.as_str())]);
+    assert_eq!(same.status, 200, "localhost is this machine");
+    assert!(!run.join("camera_paths/evil.json").exists(), "nothing was written for another site");
     assert_eq!(serde_json::from_slice::<Value>(&saved.body).expect("json")["file"], json!(file.display().to_string()));
     let mut bad = path.clone();
     bad["camera_path"][1]["fov"] = json!(0);
@@ -293,7 +318,8 @@ fn a_fit_with_the_viewer_attached_trains_bit_for_bit_as_one_without() {
         let Ok(mut stream) = TcpStream::connect(base.trim_start_matches("http://")) else { break };
         let body = render_body(eye, target, up.clone(), fov, 16, 16, "rgb");
         let head = format!(
-            "POST /api/render HTTP/1.1\r\nHost: x\r\nConnection: close\r\nContent-Length: {}\r\n\r\n",
+            "POST /api/render HTTP/1.1\r\nHost: localhost\r\nContent-Type: application/json\r\n\
+             Connection: close\r\nContent-Length: {}\r\n\r\n",
             body.len()
         );
         let mut answer = Vec::new();

@@ -180,7 +180,8 @@ mod tests {
     #[test]
     fn each_command_refuses_the_others_keys_by_name() {
         let suite: Suite = toml::from_str(
-            "name = \"s\"\nbudget_seconds = 1\nseeds = 2\n[[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\nreference = \"r.py\"",
+            "name = \"s\"\nbudget_seconds = 1\nseeds = 2\n\
+             [[runs]]\nlabel = \"a\"\nconfig = \"x.toml\"\nreference = \"r.py\"",
         )
         .unwrap();
         let p = Path::new("suite.toml");

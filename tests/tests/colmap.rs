@@ -296,7 +296,7 @@ fn broken_models_are_named_errors() {
         Ok::<_, nerf_data::DataError>(train.frames.len() + load_split(&data(root), Split::Val)?.frames.len())
     };
     type Change = fn(&Path);
-    let cases: [(&str, Change, &[&str]); 10] = [
+    let cases: [(&str, Change, &[&str]); 14] = [
         (
             "camera listed twice",
             |d| {
@@ -347,6 +347,29 @@ fn broken_models_are_named_errors() {
             &["cameras.txt: line 1", "PINHOLE takes 4 parameters, the line has 3"],
         ),
         ("no model", |d| std::fs::remove_file(d.join("cameras.txt")).expect("rm"), &["no COLMAP model"]),
+        (
+            "a camera 2^64 - 1 px wide",
+            |d| std::fs::write(d.join("cameras.txt"), "1 PINHOLE 18446744073709551615 48 50 50 32 24\n").expect("w"),
+            &["cameras.txt", "camera 1 (used by image 1 `a.png`) is 18446744073709551615x48 px", "larger than"],
+        ),
+        (
+            "an OPENCV distortion of 1e6",
+            |d| std::fs::write(d.join("cameras.txt"), "1 OPENCV 64 48 50 50 32 24 1e6 0 0 0\n").expect("w"),
+            &["camera 1 (used by image 1 `a.png`): distortion k1 = 1000000", "is not a lens's"],
+        ),
+        (
+            "an image listed twice",
+            |d| {
+                let twice = IMAGES_TXT.replace("2 0.7071067811865476", "1 0.7071067811865476");
+                std::fs::write(d.join("images.txt"), twice).expect("w")
+            },
+            &["images.txt", "image 1 is listed twice"],
+        ),
+        (
+            "two images of one name",
+            |d| std::fs::write(d.join("images.txt"), IMAGES_TXT.replace("b.png", "a.png")).expect("w"),
+            &["images.txt", "image 2 `a.png`: another image has the same name"],
+        ),
     ];
     for (what, change, needles) in cases {
         let d = dir.join(what.replace(' ', "-"));
@@ -354,6 +377,21 @@ fn broken_models_are_named_errors() {
         change(&d);
         let e = load(&d).expect_err(what).to_string();
         assert!(needles.iter().all(|n| e.contains(n)), "{what}: {e}");
+    }
+    // A quaternion scaled by 1e200 is the rotation it names (a quarter turn for image 2), not
+    // the identity its overflowing norm used to make of it.
+    let scaled = dir.join("scaled-quaternion");
+    hand_model(&scaled, (64, 48));
+    let reference = both_splits(&data(&scaled));
+    let huge = IMAGES_TXT
+        .replace("2 0.7071067811865476 0 0.7071067811865476 0", "2 7.071067811865476e199 0 7.071067811865476e199 0");
+    std::fs::write(scaled.join("images.txt"), huge).expect("w");
+    let frames = both_splits(&data(&scaled));
+    assert_eq!(frames.len(), reference.len());
+    for (a, b) in frames.iter().zip(&reference) {
+        for (x, y) in a.camera.c2w.iter().flatten().zip(b.camera.c2w.iter().flatten()) {
+            assert!((x - y).abs() < 1e-5, "{}: {:?} against {:?}", a.name, a.camera.c2w, b.camera.c2w);
+        }
     }
     // A truncated images.bin names the file and the byte where it ran out.
     let d = dir.join("truncated");

@@ -77,7 +77,18 @@ fn the_registry_resolves_each_kind_and_round_trips_the_checkpoint_tag() {
 
 /// `checkpoint.json`'s `model` as a fit of `configs/quickstart-ngp.toml` wrote it before the
 /// ngp field's encoding became a choice (the hash grid its only one, stored as `"hash"`).
-const NGP_SHAPE_BEFORE_ENCODINGS: &str = r#"{"kind":"ngp","field":{"hash":{"levels":5,"features":2,"log2_table":15,"base_resolution":16,"finest_resolution":64,"aabb_min":[-1.0,-1.0,-1.0],"aabb_max":[1.0,1.0,1.0],"init_scale":0.0001,"seed":0,"kernels":"fused"},"geo_features":15,"density_width":64,"density_depth":1,"color_width":64,"color_depth":2,"density_activation":"trunc_exp","seed":0,"nerfw":{"images":0,"appearance_dim":0,"transient_dim":0,"transient_width":64,"transient_depth":2,"beta_min":0.2,"transient_density_weight":0.01}},"aabb_min":[-1.0,-1.0,-1.0],"aabb_max":[1.0,1.0,1.0],"grid_resolution":16,"grid_density_threshold":0.16,"grid_decay":0.6,"step":0.0625,"max_samples":1024,"early_stop":0.0001,"contraction":"none","marcher":"auto","sizing":{"box_pixels":32.0,"levels":5,"log2_table":15,"finest_resolution":64,"grid_resolution":16,"step":0.0625}}"#;
+const NGP_SHAPE_BEFORE_ENCODINGS: &str = concat!(
+    r#"{"kind":"ngp","field":{"hash":{"levels":5,"features":2,"log2_table":15,"base_resolution":16,"#,
+    r#""finest_resolution":64,"aabb_min":[-1.0,-1.0,-1.0],"aabb_max":[1.0,1.0,1.0],"#,
+    r#""init_scale":0.0001,"seed":0,"kernels":"fused"},"geo_features":15,"density_width":64,"#,
+    r#""density_depth":1,"color_width":64,"color_depth":2,"density_activation":"trunc_exp","seed":0,"#,
+    r#""nerfw":{"images":0,"appearance_dim":0,"transient_dim":0,"transient_width":64,"#,
+    r#""transient_depth":2,"beta_min":0.2,"transient_density_weight":0.01}},"aabb_min":[-1.0,-1.0,"#,
+    r#"-1.0],"aabb_max":[1.0,1.0,1.0],"grid_resolution":16,"grid_density_threshold":0.16,"#,
+    r#""grid_decay":0.6,"step":0.0625,"max_samples":1024,"early_stop":0.0001,"contraction":"none","#,
+    r#""marcher":"auto","sizing":{"box_pixels":32.0,"levels":5,"log2_table":15,"finest_resolution":64,"#,
+    r#""grid_resolution":16,"step":0.0625}}"#,
+);
 
 #[test]
 fn an_ngp_shape_written_before_the_encoding_choice_reads_as_a_hash_grid_and_writes_the_same_bytes() {

@@ -37,8 +37,11 @@ use nerf_run::run::summary::Summary;
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
     /// The suite (TOML).
-    #[arg(long, value_name = "FILE")]
-    pub suite: PathBuf,
+    #[arg(long, value_name = "FILE", required_unless_present = "redraw")]
+    pub suite: Option<PathBuf>,
+    /// Redraw the charts of a finished bench from its DIR/results.jsonl (nothing is trained)
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["suite", "out"])]
+    pub redraw: Option<PathBuf>,
     /// Output folder (default: bench-results/<suite name>).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -58,8 +61,12 @@ fn reference_python() -> std::result::Result<String, String> {
 }
 
 pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
-    let suite = load_suite(&args.suite)?;
-    let base = args.suite.parent().unwrap_or(Path::new("."));
+    if let Some(dir) = &args.redraw {
+        return redraw(dir);
+    }
+    let suite_path = args.suite.as_deref().context("--suite FILE or --redraw DIR")?;
+    let suite = load_suite(suite_path)?;
+    let base = suite_path.parent().unwrap_or(Path::new("."));
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("bench-results").join(&suite.name));
     std::fs::create_dir_all(out.join("runs")).with_context(|| format!("cannot create {}", out.display()))?;
     let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
@@ -181,6 +188,40 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
         } else {
             "; no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)"
         }
+    );
+    Ok(())
+}
+
+/// `bench --redraw DIR`: the charts of a finished bench, drawn again from `DIR/results.jsonl`
+/// (after the chart code changed, say). A run's final PSNR is its last point's.
+fn redraw(dir: &Path) -> Result<()> {
+    let path = dir.join("results.jsonl");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut name = None;
+    let mut series: Vec<Series> = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let at = || format!("{} line {}: not a bench point", path.display(), i + 1);
+        let p: BenchPoint = serde_json::from_str(line).with_context(at)?;
+        name.get_or_insert_with(|| p.suite.clone());
+        let point = (p.elapsed_s.max(1e-3), p.val_psnr);
+        match series.iter_mut().find(|s| s.label == p.label) {
+            Some(s) => {
+                s.points.push(point);
+                s.final_psnr = p.val_psnr;
+            }
+            None => {
+                series.push(Series { label: p.label, points: vec![point], params: p.params, final_psnr: p.val_psnr })
+            }
+        }
+    }
+    let name = name.with_context(|| format!("{} holds no bench point", path.display()))?;
+    if !draw_charts(&series, dir, &name)? {
+        bail!("no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)");
+    }
+    println!(
+        "bench {name}: {} runs redrawn -> {} (psnr_vs_time.svg/.png, psnr_vs_params.svg/.png)",
+        series.len(),
+        dir.display()
     );
     Ok(())
 }

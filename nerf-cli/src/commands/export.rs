@@ -27,6 +27,10 @@ use crate::backend;
 
 /// Expected-depth points that `--threshold auto` reads the density at.
 pub const AUTO_THRESHOLD_POINTS: usize = 4096;
+/// The most smoothing iterations `--smooth` takes (Taubin smoothing converges in tens).
+pub const MAX_SMOOTH: u64 = 1000;
+/// The most points `--points` takes (each is 27 bytes of PLY and a rendered pixel).
+pub const MAX_POINTS: u64 = 100_000_000;
 
 /// Arguments of `export`.
 #[derive(Debug, clap::Args)]
@@ -48,8 +52,9 @@ pub struct ExportArgs {
     /// views' expected-depth points (where the renders stop), explained in docs/results/export.md.
     #[arg(long, default_value = "auto", value_name = "auto|SIGMA")]
     pub threshold: Threshold,
-    /// Taubin (λ|μ Laplacian) smoothing iterations of the mesh; 0 = none.
-    #[arg(long, default_value_t = 0, value_name = "N")]
+    /// Taubin (λ|μ Laplacian) smoothing iterations of the mesh; 0 = none; at most 1000.
+    #[arg(long, default_value_t = 0, value_name = "N",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(0..=MAX_SMOOTH))]
     pub smooth: usize,
     /// Keep only the K largest connected components (by triangles), dropping floaters; 0 = all.
     #[arg(long, default_value_t = 0, value_name = "K")]
@@ -57,8 +62,9 @@ pub struct ExportArgs {
     /// Leave the mesh's vertices uncoloured (skips one render ray per vertex).
     #[arg(long)]
     pub no_colors: bool,
-    /// Points in the point cloud, at most.
-    #[arg(long, default_value_t = 200_000, value_name = "N")]
+    /// Points in the point cloud, at most (1 ..= 10⁸).
+    #[arg(long, default_value_t = 200_000, value_name = "N",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=MAX_POINTS))]
     pub points: usize,
     /// A training pixel gives a point where its rendered opacity is at least this.
     #[arg(long, default_value_t = 0.9, value_name = "A")]

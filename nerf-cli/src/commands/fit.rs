@@ -71,6 +71,9 @@ pub(crate) fn fit_command(args: &FitArgs) -> Result<()> {
         host: args.view_host.clone().unwrap_or_else(|| ViewerOptions::default().host),
         port: args.view_port,
     });
+    if let Some(warning) = view.as_ref().and_then(ViewerOptions::exposure_warning) {
+        eprintln!("{warning}");
+    }
     let view = view.as_ref();
     let outcome = match (&args.config, &args.resume) {
         (_, Some(run)) => resume(run, &args.sets, args.force, args.quiet, &limit, view)?,

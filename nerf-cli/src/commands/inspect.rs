@@ -1,7 +1,7 @@
 //! `nerf-cli inspect (--config FILE | --data PATH) [--out FILE.png]`: what a scene holds and
-//! where its cameras are.
+//! where its cameras are (a picture of them with `--out`; nothing is written without it).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
@@ -22,7 +22,7 @@ pub struct InspectArgs {
     /// A scene folder (Blender, instant-ngp, LLFF or COLMAP layout, detected).
     #[arg(long, value_name = "PATH")]
     pub data: Option<PathBuf>,
-    /// Where to write the camera picture (default: inspect-<scene>.png).
+    /// Write a picture of the cameras here (none without it: inspect writes nothing unasked).
     #[arg(long, value_name = "FILE.png")]
     pub out: Option<PathBuf>,
     /// Config overrides, as for fit.
@@ -162,14 +162,14 @@ pub(crate) fn inspect_command(args: &InspectArgs) -> Result<()> {
         .zip(SPLIT_COLORS)
         .map(|(s, c)| format!("{} = rgb({}, {}, {})", s.split, c[0], c[1], c[2]))
         .collect();
+    let Some(out) = &args.out else {
+        println!("cameras: not drawn (give --out FILE.png for a picture of them)");
+        return Ok(());
+    };
     let with_colors: Vec<_> = splits.iter().zip(SPLIT_COLORS).collect();
     let (w, h, pixels) = plot_cameras(&with_colors);
-    let name =
-        Path::new(&source).file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into());
-    let name = name.trim_matches(['(', ')']).replace(' ', "-");
-    let out = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("inspect-{name}.png")));
     let pixels = pixels.iter().map(|&v| f32::from(v) / 255.0).collect();
-    nerf_data::ImageData::new(w, h, pixels).save_png(&out)?;
+    nerf_data::ImageData::new(w, h, pixels).save_png(out)?;
     println!(
         "cameras: {} (left: top view x-y, right: side view x-z; {}; grey: scene box{})",
         out.display(),

@@ -54,6 +54,9 @@ pub(crate) fn view_command(args: &ViewArgs) -> Result<()> {
         Ok((info.step, model))
     });
     let options = ViewerOptions { host: args.host.clone(), port: args.port };
+    if let Some(warning) = options.exposure_warning() {
+        eprintln!("{warning}");
+    }
     let viewer = Viewer::start(scene, slot, WeightSource::Checkpoint { reload, read_at }, &options)?;
     println!("view: {} (step {}) at {}  (Ctrl-C to stop)", args.run.display(), info.step, viewer.url());
     viewer.wait();

@@ -40,13 +40,22 @@ fn split_url(url: &str) -> (String, String) {
 /// Sends one request with the raw `path` (not normalised, unlike a browser or curl would) and
 /// reads the whole answer (the connection is closed after it).
 pub fn http(base: &str, method: &str, path: &str, body: &[u8]) -> HttpAnswer {
+    // As the page sends them: a POST body says it is JSON.
+    let json: &[(&str, &str)] = if method == "POST" { &[("Content-Type", "application/json")] } else { &[] };
+    http_with(base, method, path, body, json)
+}
+
+/// [`http`] with the headers `headers` (and `Host` the server's address unless one is given).
+pub fn http_with(base: &str, method: &str, path: &str, body: &[u8], headers: &[(&str, &str)]) -> HttpAnswer {
     let (host, _) = split_url(base);
     let mut stream = TcpStream::connect(&host).expect("connect to the viewer");
     stream.set_read_timeout(Some(Duration::from_secs(120))).expect("timeout");
-    let head = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\nContent-Length: {}\r\n\r\n",
-        body.len()
-    );
+    let mut extra: String = headers.iter().map(|(k, v)| format!("{k}: {v}\r\n")).collect();
+    if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("Host")) {
+        extra.push_str(&format!("Host: {host}\r\n"));
+    }
+    let head =
+        format!("{method} {path} HTTP/1.1\r\n{extra}Connection: close\r\nContent-Length: {}\r\n\r\n", body.len());
     stream.write_all(head.as_bytes()).expect("write");
     stream.write_all(body).expect("write body");
     let mut raw = Vec::new();

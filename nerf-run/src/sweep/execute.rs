@@ -45,6 +45,17 @@ pub fn log_path(out: &Path, task: &Task) -> PathBuf {
     out.join("logs").join(format!("{}.log", task.id))
 }
 
+/// The environment variable naming the file a failing nerf-cli writes its error to (one line,
+/// the one it prints as `error: …`): a sweep reads a task's failure from the process itself,
+/// not from the last line of its log that happens to start with `error:` (a graphics driver
+/// prints such lines too).
+pub const ERROR_FILE_ENV: &str = "NERF_ERROR_FILE";
+
+/// Where a task's fit writes its error ([`ERROR_FILE_ENV`]).
+fn error_path(out: &Path, task: &Task) -> PathBuf {
+    out.join("logs").join(format!("{}.error", task.id))
+}
+
 fn read_summary(dir: &Path) -> Option<Summary> {
     std::fs::read_to_string(dir.join("summary.json")).ok().and_then(|t| serde_json::from_str(&t).ok())
 }
@@ -82,13 +93,13 @@ pub fn finished_record(out: &Path, task: &Task) -> Option<TaskRecord> {
     read_record(out, task).filter(|r| r.outcome != Outcome::Error)
 }
 
-/// What a fit left in `dir` (its `summary` and validations already read, and its log, which is
-/// read only when the fit failed), for [`classify`].
+/// What a fit left in `dir` (its `summary` and validations already read, and the reason it
+/// gave for failing, if it failed), for [`classify`].
 fn evidence(
     dir: &Path,
     summary: Option<&Summary>,
     validations: &[(f64, f64, f64)],
-    log: &Path,
+    reason: Option<String>,
     finished: bool,
     budget: &Budget,
 ) -> Evidence {
@@ -97,13 +108,7 @@ fn evidence(
         .ok()
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .map(|v| format!("{} at step {}", v["reason"].as_str().unwrap_or("?"), v["step"]));
-    let error = (!finished).then(|| std::fs::read_to_string(log).ok()).flatten().and_then(|t| {
-        t.lines()
-            .rev()
-            .find(|l| l.starts_with("error:"))
-            .or(t.lines().rev().find(|l| !l.trim().is_empty()))
-            .map(str::to_owned)
-    });
+    let error = (!finished).then(|| reason.unwrap_or_else(|| "the fit wrote no summary.json".to_owned()));
     Evidence {
         finished,
         divergence,
@@ -134,12 +139,23 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
     for s in &task.sets {
         cmd.arg("--set").arg(s);
     }
+    let error_file = error_path(out, task);
+    let _ = std::fs::remove_file(&error_file);
+    cmd.env(ERROR_FILE_ENV, &error_file);
     cmd.stdout(log.try_clone()?).stderr(log).stdin(std::process::Stdio::null());
     let started = Instant::now();
     let status = cmd.status().with_context(|| format!("cannot start {}", exe.display()))?;
     let wall_seconds = started.elapsed().as_secs_f64();
     let summary = read_summary(&dir);
-    let e = evidence(&dir, summary.as_ref(), &read_validations(&dir), &log_path, status.success(), &task.budget);
+    // The process's own reason; without one it was killed (a signal, the OOM killer).
+    let reason = match std::fs::read_to_string(&error_file) {
+        Ok(text) => Some(format!("error: {}", text.trim())),
+        Err(_) if !status.success() => {
+            Some(format!("the fit ended ({status}) without giving a reason: killed, or out of memory?"))
+        }
+        Err(_) => None,
+    };
+    let e = evidence(&dir, summary.as_ref(), &read_validations(&dir), reason, status.success(), &task.budget);
     let verdict = classify(&e, &plan.thresholds);
     let record = TaskRecord {
         fingerprint: task.fingerprint.clone(),
@@ -173,7 +189,7 @@ pub fn rejudge(
     if record.outcome == Outcome::Error || summary.is_none() {
         return record;
     }
-    let e = evidence(&dir, summary.as_ref(), validations, &log_path(out, task), true, &task.budget);
+    let e = evidence(&dir, summary.as_ref(), validations, None, true, &task.budget);
     let verdict = classify(&e, &plan.thresholds);
     if (verdict.outcome, &verdict.detail) == (record.outcome, &record.detail) {
         return record;
@@ -250,7 +266,7 @@ mod tests {
             .collect();
         std::fs::write(dir.join("metrics.jsonl"), lines.join("\n")).expect("metrics");
         let judge = |budget: Budget| {
-            let mut e = evidence(&dir, None, &read_validations(&dir), &dir.join("none.log"), true, &budget);
+            let mut e = evidence(&dir, None, &read_validations(&dir), None, true, &budget);
             (e.finished, e.final_psnr, e.baseline_psnr) = (true, Some(18.3), Some(9.5));
             classify(&e, &Thresholds::default())
         };

@@ -23,6 +23,13 @@ use serde::{Deserialize, Serialize};
 
 use super::render_request::{check_size, perspective_camera};
 
+/// The most cameras a path may hold (as `render --frames`: an hour of video at 25 frames a
+/// second, ten times over).
+pub const MAX_PATH_CAMERAS: usize = 1_000_000;
+/// The largest camera-path file read (a camera is about 150 bytes of JSON): checked before the
+/// file is read, so a runaway path costs no memory.
+pub const MAX_PATH_BYTES: u64 = 256 * 1024 * 1024;
+
 /// One camera of a path.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PathCamera {
@@ -62,6 +69,14 @@ impl CameraPath {
 
     /// Reads and checks the camera path in `file`.
     pub fn load(file: &Path) -> Result<Self, String> {
+        let size = std::fs::metadata(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?.len();
+        if size > MAX_PATH_BYTES {
+            return Err(format!(
+                "{}: {size} bytes is more than a camera path of {MAX_PATH_CAMERAS} cameras \
+                 ({MAX_PATH_BYTES} bytes at most)",
+                file.display()
+            ));
+        }
         let text = std::fs::read(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
         Self::parse(&text, &file.display().to_string())
     }
@@ -76,6 +91,9 @@ impl CameraPath {
         check_size(self.render_width, self.render_height).map_err(|e| format!("render size: {e}"))?;
         if self.camera_path.is_empty() {
             return Err("camera_path has no cameras".into());
+        }
+        if self.camera_path.len() > MAX_PATH_CAMERAS {
+            return Err(format!("camera_path has {} cameras; at most {MAX_PATH_CAMERAS}", self.camera_path.len()));
         }
         if !(self.fps.is_finite() && self.fps > 0.0) {
             return Err(format!("fps = {} must be above 0", self.fps));
@@ -115,6 +133,22 @@ impl CameraPath {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_past_its_bounds_is_refused_before_it_is_rendered() {
+        let cam = r#"{"camera_to_world": [1,0,0,0, 0,1,0,0, 0,0,1,4, 0,0,0,1], "fov": 50}"#;
+        let many = vec![cam; MAX_PATH_CAMERAS + 1].join(",");
+        let text = format!(r#"{{"render_width": 4, "render_height": 4, "camera_path": [{many}]}}"#);
+        let e = CameraPath::parse(text.as_bytes(), "big.json").expect_err("too many cameras");
+        assert!(e.contains("1000001 cameras; at most 1000000"), "{e}");
+        let dir = std::env::temp_dir().join(format!("nerf-path-bound-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let file = dir.join("huge.json");
+        std::fs::File::create(&file).and_then(|f| f.set_len(MAX_PATH_BYTES + 1)).expect("a sparse file");
+        let e = CameraPath::load(&file).expect_err("too large");
+        assert!(e.contains("huge.json") && e.contains("bytes at most"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     const PATH: &str = r#"{"camera_type": "perspective", "render_width": 40, "render_height": 20, "fps": 12,
         "seconds": 1, "smoothness_value": 0.5, "is_cycle": false, "keyframes": [],

@@ -13,6 +13,17 @@
 //!
 //! Anything else is 404 (405 for a known route with the wrong method). No route maps a URL to a
 //! file, so nothing outside the run directory (nor inside it, beyond the above) is served.
+//!
+//! The threat model (docs/reliability.md): the viewer listens on 127.0.0.1, where any web page
+//! the user opens can send it requests. A request whose `Host` is not the bound address or a
+//! loopback name gets 403 (a DNS-rebinding page cannot read `/api/info` or renders); a `POST`
+//! whose `Origin` is another site's gets 403, and one whose `Content-Type` is not JSON gets 415
+//! (a JSON body makes a cross-site request preflighted, and this server grants no CORS). A
+//! camera path's name is checked by the path rule of every name that becomes a file
+//! (`run/slug.rs`): a name that is not a plain file name is refused, never rewritten into
+//! another one. At most [`MAX_REQUESTS`] requests are answered at once; more get 503. Bound to
+//! a non-loopback address (`--host 0.0.0.0`) the viewer answers any `Host`, and the commands
+//! warn that the model is then served to the network.
 //! Malformed JSON and renders past [`super::render_request::MAX_PIXELS`] get 400 with the
 //! reason; bodies past their limit get 413. Renders are made one at a time (a mutex) so that
 //! a burst of requests cannot take more than the CPU renders with, and each answer carries
@@ -39,6 +50,7 @@ use super::model_slot::{ModelSlot, Snapshot};
 use super::png::{grey_map, png_bytes};
 use super::render_request::{RenderRequest, ViewKind};
 use super::view_scene::ViewScene;
+use crate::run::slug::checked_name;
 
 const INDEX: &str = include_str!("assets/index.html");
 const SCRIPT: &str = include_str!("assets/viewer.js");
@@ -50,6 +62,8 @@ pub const DEFAULT_PORT: u16 = 7007;
 const MAX_RENDER_BODY: usize = 64 * 1024;
 /// The largest camera path a page may save.
 const MAX_PATH_BODY: usize = 4 * 1024 * 1024;
+/// Requests answered at once (each holds a thread; an event stream holds one for its life).
+pub const MAX_REQUESTS: usize = 64;
 
 /// Where the viewer listens.
 #[derive(Debug, Clone)]
@@ -63,6 +77,60 @@ pub struct ViewerOptions {
 impl Default for ViewerOptions {
     fn default() -> Self {
         Self { host: "127.0.0.1".into(), port: None }
+    }
+}
+
+impl ViewerOptions {
+    /// Whether the host is a loopback address or name (only this machine can connect).
+    pub fn is_loopback(&self) -> bool {
+        let h = self.host.trim_matches(['[', ']']);
+        h.eq_ignore_ascii_case("localhost") || h.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_loopback())
+    }
+
+    /// The warning a command prints before serving on a non-loopback host.
+    pub fn exposure_warning(&self) -> Option<String> {
+        (!self.is_loopback()).then(|| {
+            format!(
+                "warning: the viewer listens on {}: anyone who can reach this machine on the network can see the \
+                 model and its training images, and save camera paths into the run directory",
+                self.host
+            )
+        })
+    }
+}
+
+/// Which `Host` (and `Origin`) names a request may carry.
+#[derive(Debug, Clone)]
+struct HostRule {
+    /// Bound to an unspecified address (`0.0.0.0`, `::`): any name reaches it.
+    any: bool,
+    /// Lower-case host names without the port.
+    names: Vec<String>,
+}
+
+impl HostRule {
+    fn new(host: &str) -> Self {
+        let bare = host.trim_matches(['[', ']']).to_ascii_lowercase();
+        let any = bare.parse::<std::net::IpAddr>().is_ok_and(|ip| ip.is_unspecified());
+        let mut names: Vec<String> = ["localhost", "127.0.0.1", "::1"].map(String::from).to_vec();
+        names.push(bare);
+        Self { any, names }
+    }
+
+    /// Whether an authority `host[:port]` (a `Host` header, or an `Origin` without its scheme)
+    /// names this server.
+    fn allows(&self, authority: &str) -> bool {
+        if self.any {
+            return true;
+        }
+        let a = authority.trim().to_ascii_lowercase();
+        let host = match a.strip_prefix('[') {
+            Some(rest) => rest.split(']').next().unwrap_or(""),
+            None => a
+                .rsplit_once(':')
+                .map_or(a.as_str(), |(h, port)| if port.chars().all(|c| c.is_ascii_digit()) { h } else { a.as_str() }),
+        };
+        self.names.iter().any(|n| n == host)
     }
 }
 
@@ -87,6 +155,9 @@ struct State {
     render_lock: Mutex<()>,
     stop: Arc<AtomicBool>,
     renders: AtomicUsize,
+    hosts: HostRule,
+    /// Requests being answered.
+    busy: Arc<AtomicUsize>,
 }
 
 /// A running viewer.
@@ -140,6 +211,8 @@ impl Viewer {
             render_lock: Mutex::new(()),
             stop: stop.clone(),
             renders: AtomicUsize::new(0),
+            hosts: HostRule::new(&options.host),
+            busy: Arc::new(AtomicUsize::new(0)),
         });
         let accept = {
             let server = server.clone();
@@ -150,10 +223,22 @@ impl Viewer {
                         if state.stop.load(Ordering::Acquire) {
                             break;
                         }
+                        if state.busy.load(Ordering::Acquire) >= MAX_REQUESTS {
+                            send(request, Answer::error(503, format!("{MAX_REQUESTS} requests are being answered")));
+                            continue;
+                        }
+                        state.busy.fetch_add(1, Ordering::AcqRel);
                         let state = state.clone();
-                        let _ = std::thread::Builder::new()
-                            .name("viewer-request".into())
-                            .spawn(move || handle(&state, request));
+                        let spawned = std::thread::Builder::new().name("viewer-request".into()).spawn({
+                            let state = state.clone();
+                            move || {
+                                handle(&state, request);
+                                state.busy.fetch_sub(1, Ordering::AcqRel);
+                            }
+                        });
+                        if spawned.is_err() {
+                            state.busy.fetch_sub(1, Ordering::AcqRel);
+                        }
                     }
                 })
                 .context("cannot start the viewer's thread")?
@@ -247,7 +332,39 @@ fn body(request: &mut Request, limit: usize) -> Result<Vec<u8>, Answer> {
 const ROUTES: [&str; 8] =
     ["/", "/index.html", "/viewer.js", "/viewer.css", "/api/info", "/api/cameras", "/api/metrics", "/api/events"];
 
+/// A request's header `name`, if it has one.
+fn header<'a>(request: &'a Request, name: &str) -> Option<&'a str> {
+    request.headers().iter().find(|h| h.field.as_str().as_str().eq_ignore_ascii_case(name)).map(|h| h.value.as_str())
+}
+
+/// The refusal of a request from where the viewer does not answer (see the module doc).
+fn refusal(hosts: &HostRule, request: &Request) -> Option<Answer> {
+    if let Some(host) = header(request, "Host")
+        && !hosts.allows(host)
+    {
+        return Some(Answer::error(403, format!("the viewer does not answer for host {host:?}")));
+    }
+    if *request.method() == Method::Post {
+        if let Some(origin) = header(request, "Origin") {
+            let authority = origin.strip_prefix("http://").or_else(|| origin.strip_prefix("https://"));
+            if !authority.is_some_and(|a| hosts.allows(a)) {
+                return Some(Answer::error(403, format!("requests from {origin} are not answered")));
+            }
+        }
+        if !header(request, "Content-Type")
+            .is_some_and(|t| t.trim().to_ascii_lowercase().starts_with("application/json"))
+        {
+            return Some(Answer::error(415, "the body must be sent as Content-Type: application/json"));
+        }
+    }
+    None
+}
+
 fn handle(state: &Arc<State>, mut request: Request) {
+    if let Some(answer) = refusal(&state.hosts, &request) {
+        send(request, answer);
+        return;
+    }
     let url = request.url().to_owned();
     let path = url.split_once('?').map_or(url.as_str(), |(p, _)| p);
     let method = request.method().clone();
@@ -381,13 +498,14 @@ impl State {
             Ok(v) => v,
             Err(e) => return Answer::error(400, format!("malformed JSON: {e}")),
         };
-        let name = request["name"].as_str().unwrap_or("camera_path");
-        let slug: String = name
-            .chars()
-            .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
-            .take(64)
-            .collect();
-        let slug = if slug.trim_matches('_').is_empty() { "camera_path".to_owned() } else { slug };
+        // The one rule of names that become files: refused, never rewritten into another name.
+        let Some(name) = request["name"].as_str() else {
+            return Answer::error(400, "the camera path has no name");
+        };
+        let slug = match checked_name("camera path name", name) {
+            Ok(n) => n.to_owned(),
+            Err(e) => return Answer::error(400, format!("{e:#}")),
+        };
         let path = &request["path"];
         let text = path.to_string();
         if let Err(e) = CameraPath::parse(text.as_bytes(), "the page's camera path") {
@@ -402,6 +520,37 @@ impl State {
         match written {
             Ok(()) => Answer::json(&json!({ "file": file.display().to_string() })),
             Err(e) => Answer::error(500, format!("cannot write {}: {e:#}", file.display())),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_the_bound_address_and_loopback_names_are_answered() {
+        let local = HostRule::new("127.0.0.1");
+        for ok in ["127.0.0.1:7007", "localhost", "LOCALHOST:80", "[::1]:7007", "127.0.0.1"] {
+            assert!(local.allows(ok), "{ok}");
+        }
+        for bad in ["evil.example", "evil.example:7007", "127.0.0.1.evil.example", "10.0.0.5:7007", ""] {
+            assert!(!local.allows(bad), "{bad}");
+        }
+        let lan = HostRule::new("192.168.1.20");
+        assert!(lan.allows("192.168.1.20:7007") && lan.allows("localhost") && !lan.allows("evil.example"));
+        assert!(HostRule::new("0.0.0.0").allows("any.name:7007"), "bound to every address: any name");
+    }
+
+    #[test]
+    fn a_host_beyond_this_machine_is_warned_about() {
+        let at = |host: &str| ViewerOptions { host: host.into(), port: None };
+        for local in ["127.0.0.1", "localhost", "::1", "[::1]", "127.0.0.2"] {
+            assert!(at(local).exposure_warning().is_none(), "{local}");
+        }
+        for open in ["0.0.0.0", "::", "192.168.1.20"] {
+            let w = at(open).exposure_warning().expect(open);
+            assert!(w.contains(open) && w.contains("network"), "{w}");
         }
     }
 }

@@ -1,8 +1,9 @@
 //! The instant-ngp model (Müller et al. 2022): march each ray through the occupancy grid,
 //! drop samples behind opaque surfaces (early termination, from a gradient-free density
 //! pass), evaluate the field (an encoding, the hash grid by default, and two tiny MLPs) on
-//! the samples that are left, composite them. Its sizes follow the scene (`sizing.rs`); it owns its training hooks (the occupancy grid
-//! updates) and the state checkpoints keep beside its weights.
+//! the samples that are left, composite them. Its sizes follow the scene (`sizing.rs`); it
+//! owns its training hooks (the occupancy grid updates) and the state checkpoints keep beside
+//! its weights.
 //!
 //! Marching runs on the host (`ray_marcher.rs`) or on the device (`kernels/ray_march.rs`: a
 //! count pass, a fill pass, early termination's counts), as `model.ngp.marcher` says; the two

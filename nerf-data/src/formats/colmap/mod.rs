@@ -31,7 +31,7 @@ pub mod normalize;
 pub mod options;
 pub mod text;
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use self::model::{ColmapCamera, ColmapImage, ColmapModel, quaternion_to_matrix};
@@ -124,6 +124,17 @@ pub fn read_model(files: &ModelFiles) -> Result<ColmapModel, DataError> {
                 .unwrap_or_default(),
         )
     };
+    let (mut ids, mut names) = (HashSet::new(), HashSet::new());
+    for im in &images {
+        if !ids.insert(im.id) {
+            let message = format!("image {} is listed twice", im.id);
+            return Err(DataError::BadKey { path: img_path, message });
+        }
+        if !names.insert(im.name.as_str()) {
+            let message = format!("image {} `{}`: another image has the same name", im.id, im.name);
+            return Err(DataError::BadKey { path: img_path, message });
+        }
+    }
     let mut by_id = BTreeMap::new();
     for c in cameras {
         if let Some(old) = by_id.insert(c.id, c) {
@@ -148,6 +159,14 @@ struct Pinhole {
     cy: f64,
     distortion: Option<Distortion>,
 }
+
+/// The largest camera side a model may give (pixels): past it a size is a damaged file (a
+/// `u64` of 2⁶⁴ − 1), not a sensor.
+pub const MAX_CAMERA_SIDE: u64 = 1 << 20;
+/// The largest radial (`k1`, `k2`) and tangential (`p1`, `p2`) distortion coefficients read:
+/// real lenses of the supported models stay far inside (|k1| below 1 for all but fisheyes).
+pub const MAX_RADIAL: f32 = 10.0;
+pub const MAX_TANGENTIAL: f32 = 1.0;
 
 /// The intrinsics of a supported camera model (`None` for the others).
 fn intrinsics(c: &ColmapCamera) -> Option<Pinhole> {
@@ -216,6 +235,32 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                     "camera {} (used by image {} `{}`) is {}: only SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL and \
                      OPENCV are supported (undistort the images with `colmap image_undistorter` for others)",
                     c.id, im.id, im.name, c.model.name
+                ),
+            });
+        }
+        if c.width > MAX_CAMERA_SIDE || c.height > MAX_CAMERA_SIDE {
+            return Err(DataError::BadKey {
+                path: cameras_file.clone(),
+                message: format!(
+                    "camera {} (used by image {} `{}`) is {}x{} px: no camera is larger than {MAX_CAMERA_SIDE} px \
+                     a side",
+                    c.id, im.id, im.name, c.width, c.height
+                ),
+            });
+        }
+        if let Some(d) = intrinsics(c).and_then(|k| k.distortion)
+            && !(d.k1.abs() <= MAX_RADIAL
+                && d.k2.abs() <= MAX_RADIAL
+                && d.p1.abs() <= MAX_TANGENTIAL
+                && d.p2.abs() <= MAX_TANGENTIAL)
+        {
+            return Err(DataError::BadKey {
+                path: cameras_file.clone(),
+                message: format!(
+                    "camera {} (used by image {} `{}`): distortion k1 = {}, k2 = {}, p1 = {}, p2 = {} is not a lens's \
+                     (|k1|, |k2| ≤ {MAX_RADIAL}, |p1|, |p2| ≤ {MAX_TANGENTIAL}; undistort fisheye captures with \
+                     `colmap image_undistorter`)",
+                    c.id, im.id, im.name, d.k1, d.k2, d.p1, d.p2
                 ),
             });
         }

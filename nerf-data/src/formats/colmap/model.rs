@@ -96,9 +96,18 @@ pub struct ColmapModel {
 }
 
 /// The rotation matrix of a unit quaternion `(w, x, y, z)` (normalised first), row-major.
+/// A quaternion whose squared norm overflows (entries of 1e200) is scaled by its largest entry
+/// before it is normalised, so it is the rotation it names, not the identity.
 pub fn quaternion_to_matrix(q: [f64; 4]) -> [[f64; 3]; 3] {
     let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-    let [w, x, y, z] = q.map(|v| v / n);
+    let [w, x, y, z] = if n.is_finite() && n > 0.0 {
+        q.map(|v| v / n)
+    } else {
+        let m = q.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let s = q.map(|v| v / m);
+        let n = s.iter().map(|v| v * v).sum::<f64>().sqrt();
+        s.map(|v| v / n)
+    };
     [
         [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
         [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
@@ -151,6 +160,17 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_huge_quaternion_is_the_rotation_it_names() {
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let quarter = quaternion_to_matrix([h, 0.0, 0.0, h]);
+        let huge = quaternion_to_matrix([1e200, 0.0, 0.0, 1e200]);
+        for (a, b) in quarter.iter().flatten().zip(huge.iter().flatten()) {
+            assert!((a - b).abs() < 1e-12, "{huge:?} against {quarter:?}");
+        }
+        assert!((huge[1][0] - 1.0).abs() < 1e-12, "x goes to y, not to itself");
     }
 
     #[test]

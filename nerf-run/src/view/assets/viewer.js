@@ -6,6 +6,9 @@
 // image shown).
 
 const $ = (id) => document.getElementById(id);
+// POST bodies are JSON, and say so: the server refuses any other content type (a cross-site
+// page cannot send one without a preflight this server never grants).
+const JSON_BODY = { "Content-Type": "application/json" };
 const sub = (a, b) => [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
 const add = (a, b) => [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
 const scale = (a, s) => [a[0] * s, a[1] * s, a[2] * s];
@@ -76,7 +79,7 @@ async function render(level, camera = state.cam) {
   state.inflight = true;
   const t0 = performance.now();
   try {
-    const r = await fetch("/api/render", { method: "POST", body: JSON.stringify(body) });
+    const r = await fetch("/api/render", { method: "POST", headers: JSON_BODY, body: JSON.stringify(body) });
     if (!r.ok) {
       state.error = (await r.json()).error;
       $("status").textContent = `render refused (${r.status}): ${state.error}`;
@@ -424,7 +427,8 @@ async function savePath() {
   const link = $("path-download");
   link.href = URL.createObjectURL(new Blob([JSON.stringify(path, null, 1)], { type: "application/json" }));
   link.download = `${name || "camera_path"}.json`;
-  const r = await fetch("/api/camera_path", { method: "POST", body: JSON.stringify({ name, path }) });
+  const body = JSON.stringify({ name: name || "camera_path", path });
+  const r = await fetch("/api/camera_path", { method: "POST", headers: JSON_BODY, body });
   const answer = await r.json();
   $("path-status").textContent = r.ok
     ? `saved ${answer.file}: nerf-cli render --run RUN_DIR --path ${answer.file}` : `not saved: ${answer.error}`;
