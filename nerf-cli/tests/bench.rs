@@ -4,6 +4,7 @@ mod common;
 
 use std::process::Command;
 
+use common::{assert_one_line_error, cli, s};
 use nerf_cli::{BenchPoint, eval_times};
 
 #[test]
@@ -143,5 +144,19 @@ fn the_bench_draws_its_charts() {
     let png = nerf_data::ImageData::load(&out.join("psnr_vs_time.png")).expect("png");
     assert_eq!((png.width, png.height), (900, 560));
     assert!(png.pixels.iter().any(|&v| v < 0.5), "something drawn");
+    // --redraw draws the same charts again from results.jsonl alone (the runs are not read).
+    let first = std::fs::read_to_string(out.join("psnr_vs_time.svg")).expect("svg");
+    std::fs::remove_dir_all(out.join("runs")).expect("runs");
+    for chart in ["psnr_vs_time.svg", "psnr_vs_time.png", "psnr_vs_params.svg", "psnr_vs_params.png"] {
+        std::fs::remove_file(out.join(chart)).expect(chart);
+    }
+    let said = String::from_utf8_lossy(&cli(&["bench", "--redraw", s(&out)]).stdout).into_owned();
+    assert!(said.contains("1 runs redrawn"), "{said}");
+    assert_eq!(std::fs::read_to_string(out.join("psnr_vs_time.svg")).expect("redrawn"), first);
+    assert!(out.join("psnr_vs_params.png").is_file());
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("dir");
+    std::fs::write(empty.join("results.jsonl"), "").expect("write");
+    assert_one_line_error(&cli(&["bench", "--redraw", s(&empty)]), "holds no bench point");
     std::fs::remove_dir_all(&dir).ok();
 }
