@@ -127,3 +127,22 @@ fn each_method_picks_its_optimiser_settings() {
     config.model.kind = ModelKind::Mlp;
     assert_eq!(SceneModelConfig::adam(&config), AdamSettings::default(), "the image fit: Burn's defaults");
 }
+
+#[test]
+fn a_resume_compares_the_stored_shape_with_the_methods_resume_shape() {
+    use nerf_cli::run::resume::shape_differences;
+    let (config, train) = preset("configs/quickstart-ngp.toml", &SMALL);
+    let shape = SceneModelConfig::from_run(&config, &train);
+    // The default resume shape is the config's: the same shape resumes, a grown one does not.
+    assert_eq!(serde_json::to_value(shape.resume_shape(&shape)).ok(), serde_json::to_value(&shape).ok());
+    assert!(shape_differences(&shape, &config, &train).is_empty());
+    let SceneModelConfig::Ngp(mut grown) = shape.clone() else { panic!("ngp") };
+    grown.grid_resolution *= 2;
+    let grown = SceneModelConfig::Ngp(grown);
+    let differences = shape_differences(&grown, &config, &train);
+    assert!(differences.len() == 1 && differences[0].starts_with("grid_resolution: "), "{differences:?}");
+    // Another method's checkpoint differs in its kind.
+    let (nerf, _) = preset("configs/quickstart.toml", &SMALL);
+    let other = SceneModelConfig::from_run(&nerf, &train);
+    assert!(shape_differences(&other, &config, &train).iter().any(|d| d.starts_with("kind: ")));
+}

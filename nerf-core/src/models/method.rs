@@ -111,6 +111,17 @@ pub trait MethodConfig: Clone + std::fmt::Debug + serde::Serialize + serde::de::
     fn describe(&self) -> Option<String> {
         None
     }
+
+    /// The shape a resume compares a checkpoint's `stored` shape with, when the config
+    /// resolves to `self`: the two must be equal for the checkpoint to train on. By default
+    /// it is `self`, so any difference is refused. A method whose shape changes while it trains
+    /// (a grid that is subdivided at set steps) returns `self` with the parts that grow taken
+    /// from `stored`, once it has checked that they may have grown from what `self` starts
+    /// with; the model is then rebuilt from `stored` (checkpoints keep the grown shape,
+    /// [`SceneMethod::shape`]).
+    fn resume_shape(&self, _stored: &Self) -> Self {
+        self.clone()
+    }
 }
 
 /// A built scene method (see the module doc). Methods without occupancy structures, latents

@@ -109,6 +109,16 @@ macro_rules! scene_methods {
             pub fn describe(&self) -> Option<String> {
                 match self { $(Self::$variant(c) => MethodConfig::describe(c),)+ }
             }
+
+            /// The shape a resume compares `stored` with ([`MethodConfig::resume_shape`]); a
+            /// stored shape of another method is compared with `self` as it is.
+            pub fn resume_shape(&self, stored: &Self) -> Self {
+                match (self, stored) {
+                    $((Self::$variant(c), Self::$variant(s)) => Self::$variant(MethodConfig::resume_shape(c, s)),)+
+                    #[allow(unreachable_patterns)]
+                    _ => self.clone(),
+                }
+            }
         }
 
         impl SceneModel {

@@ -6,8 +6,9 @@
 //! written) with the one the new config describes for the training split it will resume on
 //! (`SceneModelConfig::from_run`), so that another scene (another number of training images,
 //! whose latents are part of the shape) is refused too. A method whose shape changes while it
-//! trains (a grid that grows) stores the grown shape; it resumes once `from_run` describes that
-//! growth from the config and the step, which no method here needs yet.
+//! trains (a grid that grows) stores the grown shape, and its `MethodConfig::resume_shape`
+//! takes the grown parts from the stored shape before the comparison (by default nothing is
+//! taken: no method here grows yet); the model is rebuilt from the stored shape.
 
 use nerf_core::config::RunConfig;
 use nerf_core::models::SceneModelConfig;
@@ -50,7 +51,8 @@ pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
 /// the checkpoint's model may be trained on under `new`).
 pub fn shape_differences(stored: &SceneModelConfig, new: &RunConfig, train: &SceneSplit) -> Vec<String> {
     let json = |c: &SceneModelConfig| serde_json::to_value(c).unwrap_or_default();
-    json_differences("", &json(stored), &json(&SceneModelConfig::from_run(new, train)))
+    let described = SceneModelConfig::from_run(new, train).resume_shape(stored);
+    json_differences("", &json(stored), &json(&described))
 }
 
 #[cfg(test)]
