@@ -236,3 +236,48 @@ fn an_edited_model_shape_in_a_checkpoint_is_refused_before_it_is_built() {
     assert!(cli(&["eval", "--run", s(&run)]).status.success());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn an_edited_config_toml_is_refused_by_the_readers_and_the_resume_naming_the_keys() {
+    let dir = scratch("edited");
+    let run = dir.join("run");
+    let preset = configs().join("quickstart-ngp.toml");
+    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
+    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    let path = run.join("config.toml");
+    let original = std::fs::read_to_string(&path).expect("config.toml");
+    let edited = original.replacen("log_every = 25", "log_every = 5", 1);
+    assert_ne!(edited, original, "the config names its log interval");
+    std::fs::write(&path, &edited).expect("edit");
+    for args in [vec!["eval", "--run", s(&run)], vec!["render", "--run", s(&run), "--frames", "1"]] {
+        let out = cli(&args);
+        assert_one_line_error(
+            &out,
+            "config.toml differs from the config its checkpoint was trained with in 1 key(s): train.log_every: 25 -> 5",
+        );
+    }
+    // A resume does not ignore the edit: it is refused, unless the --set given asks for it.
+    let resume = cli(&["fit", "--resume", s(&run), "--set", "train.steps=6", "--quiet"]);
+    assert_one_line_error(
+        &resume,
+        "config.toml differs from the checkpoint's config in 1 key(s): train.log_every: 25 -> 5",
+    );
+    let asked = cli(&[
+        "fit",
+        "--resume",
+        s(&run),
+        "--set",
+        "train.steps=6",
+        "--set",
+        "train.log_every=5",
+        "--force",
+        "--quiet",
+    ]);
+    assert!(asked.status.success(), "{}", String::from_utf8_lossy(&asked.stderr));
+    // Steps are what a resume may change: an edit of train.steps alone is no edit.
+    let steps = std::fs::read_to_string(&path).expect("config.toml").replace("\nsteps = 6\n", "\nsteps = 9\n");
+    assert!(steps.contains("\nsteps = 9\n"), "the resume wrote steps = 6");
+    std::fs::write(&path, steps).expect("edit");
+    assert!(cli(&["eval", "--run", s(&run)]).status.success());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -420,6 +420,20 @@ fn resume(
     if !new.model.kind.is_scene() {
         bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
+    // config.toml was written by the fit or the last resume: an edit of it since (or a resume
+    // that stopped before its first checkpoint) is neither ignored nor applied unseen.
+    let on_disk = load_config(&run.join("config.toml"), &[])?.config;
+    let edited = config_differences(&old, &on_disk);
+    if !edited.is_empty() && !config_differences(&on_disk, &new).is_empty() {
+        bail!(
+            "{}: config.toml differs from the checkpoint's config in {} key(s): {}. A resume trains the checkpoint's \
+             config with the --set given: pass the keys you want as --set KEY=VALUE (with --force), or restore \
+             config.toml",
+            run.display(),
+            edited.len(),
+            edited.join("; ")
+        );
+    }
     let diffs = config_differences(&old, &new);
     if !diffs.is_empty() && !force {
         bail!(

@@ -4,14 +4,47 @@
 
 use std::path::Path;
 
-use anyhow::{Result, bail};
-use nerf_core::config::{DataKind, RunConfig, load_config};
+use anyhow::{Context, Result, bail};
+use nerf_core::config::{DataKind, RunConfig, fnv1a, load_config, load_config_str};
+
+use crate::run::resume::config_differences;
+
+/// How `config` (a run's `config.toml`) differs from the config its `checkpoint.json` was
+/// trained with, in the keys a resume may not change without `--force` (empty: unedited, or no
+/// checkpoint to compare with). The stored config is verified against its hash first.
+pub fn edits_since_checkpoint(run: &Path, config: &RunConfig) -> Result<Vec<String>> {
+    let info_path = run.join("checkpoint.json");
+    let Ok(text) = std::fs::read_to_string(&info_path) else { return Ok(Vec::new()) };
+    let info: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("malformed {}", info_path.display()))?;
+    let (Some(stored), Some(hash)) = (info["config"].as_str(), info["config_hash"].as_str()) else {
+        return Ok(Vec::new());
+    };
+    if format!("{:016x}", fnv1a(stored)) != hash {
+        bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
+    }
+    let origin = format!("{} (checkpoint config)", info_path.display());
+    let stored = load_config_str(stored, &origin, &[])?.config;
+    Ok(config_differences(&stored, config))
+}
 
 /// `run/config.toml`, resolved as the run saved it, with the data path replaced by `data`
 /// (refused for the procedural scene, which has no files). Its warnings are for the fit that
-/// wrote it and are not repeated.
+/// wrote it and are not repeated. A `config.toml` edited since the checkpoint was written is
+/// refused naming the keys: the weights were trained with the checkpoint's config, and an edit
+/// (of the data path, the background, the near plane) would be used unseen.
 pub fn run_config(run: &Path, data: Option<&Path>) -> Result<RunConfig> {
     let mut config = load_config(&run.join("config.toml"), &[])?.config;
+    let edits = edits_since_checkpoint(run, &config)?;
+    if !edits.is_empty() {
+        bail!(
+            "{}: config.toml differs from the config its checkpoint was trained with in {} key(s): {}. Restore it \
+             (checkpoint.json holds that config), or change keys through `fit --resume --set KEY=VALUE --force`",
+            run.display(),
+            edits.len(),
+            edits.join("; ")
+        );
+    }
     if let Some(d) = data {
         if config.data.kind == DataKind::Procedural {
             bail!(
