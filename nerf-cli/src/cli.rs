@@ -118,7 +118,14 @@ where
             if let Some(path) = std::env::var_os(nerf_run::sweep::execute::ERROR_FILE_ENV) {
                 let _ = nerf_data::atomic_write(std::path::Path::new(&path), format!("{e:#}\n").as_bytes());
             }
-            ExitCode::FAILURE
+            // Ctrl-C during a fit (its checkpoint written): 128 + SIGINT, as a shell reports it.
+            let interrupted = e.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<nerf_core::train::FitError>(),
+                    Some(nerf_core::train::FitError::Interrupted { .. })
+                )
+            });
+            if interrupted { ExitCode::from(130) } else { ExitCode::FAILURE }
         }
     }
 }

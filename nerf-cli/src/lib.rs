@@ -15,6 +15,7 @@ mod args;
 pub mod backend;
 pub mod cli;
 mod commands;
+mod interrupt;
 pub mod malloc_tuning;
 mod progress;
 

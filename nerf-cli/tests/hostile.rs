@@ -281,3 +281,90 @@ fn an_edited_config_toml_is_refused_by_the_readers_and_the_resume_naming_the_key
     assert!(cli(&["eval", "--run", s(&run)]).status.success());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_relative_data_path_that_names_other_data_from_another_folder_is_refused() {
+    let dir = scratch("datapath");
+    let (here, there) = (dir.join("here"), dir.join("there"));
+    for (folder, size) in [(&here, 16), (&there, 24)] {
+        std::fs::create_dir_all(folder).expect("dir");
+        image::RgbImage::from_fn(size, size, |x, y| image::Rgb([(x * 9) as u8, (y * 9) as u8, 90]))
+            .save(folder.join("photo.png"))
+            .expect("png");
+    }
+    let run = dir.join("run");
+    let preset = configs().join("image-pe.toml");
+    let in_folder = |cwd: &Path, args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_nerf-cli")).current_dir(cwd).args(args).output().expect("nerf-cli runs")
+    };
+    let fit_args = ["fit", "--config", s(&preset), "--out", s(&run), "--quiet"];
+    let sets = ["--set", "data.path=\"photo.png\"", "--set", "train.steps=3"];
+    let fitted = in_folder(&here, &[&fit_args[..], &sets].concat());
+    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    let data: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("data.json")).expect("data.json")).expect("json");
+    assert!(data["path"].as_str().is_some_and(|p| p.ends_with("here/photo.png")), "{data}");
+    // From the folder it was fitted in, eval reads it; from another, where photo.png is
+    // another image, it is refused naming both.
+    assert!(in_folder(&here, &["eval", "--run", s(&run)]).status.success());
+    let elsewhere = in_folder(&there, &["eval", "--run", s(&run)]);
+    assert_one_line_error(&elsewhere, "another scene");
+    let said = String::from_utf8_lossy(&elsewhere.stderr);
+    assert!(said.contains("here/photo.png") && said.contains("there/photo.png"), "{said}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+#[cfg(target_os = "linux")]
+fn ctrl_c_checkpoints_the_step_and_a_run_without_one_or_its_summary_resumes() {
+    let dir = scratch("interrupt");
+    let run = dir.join("run");
+    let preset = configs().join("quickstart.toml");
+    let sets = ["--set", "train.steps=100000", "--set", "train.checkpoint_every=0", "--set", "train.log_every=1"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .args([&["fit", "--config", s(&preset), "--out", s(&run), "--quiet"][..], &sets].concat())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("fit starts");
+    // Once a few steps are logged (no checkpoint is due before the last), Ctrl-C.
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 3 {
+        assert!(started.elapsed().as_secs() < 120, "the fit logged no steps");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args(["-INT", &pid]).status().expect("kill").success());
+    let mut stderr = String::new();
+    child.stderr.take().expect("stderr").read_to_string(&mut stderr).expect("read");
+    let status = child.wait().expect("wait");
+    assert_eq!(status.code(), Some(130), "{stderr}");
+    assert!(stderr.contains("interrupted after step") && stderr.contains("fit --resume"), "{stderr}");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("a checkpoint"))
+            .expect("json");
+    let step = info["step"].as_u64().expect("step");
+    assert!(step >= 3, "the checkpoint is of the step under way: {step}");
+    // It resumes from there.
+    let more = format!("train.steps={}", step + 2);
+    let resumed = cli(&["fit", "--resume", s(&run), "--set", &more, "--quiet"]);
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    // Killed during the final validation: the summary is missing, and a resume writes it.
+    std::fs::remove_file(run.join("summary.json")).expect("summary");
+    let finish = cli(&["fit", "--resume", s(&run), "--quiet"]);
+    assert!(finish.status.success(), "{}", String::from_utf8_lossy(&finish.stderr));
+    assert!(String::from_utf8_lossy(&finish.stderr).contains("finishing them"));
+    assert!(run.join("summary.json").is_file());
+    // Killed before its first checkpoint: the run starts again from step 0.
+    for f in std::fs::read_dir(&run).expect("run").flatten() {
+        let name = f.file_name().to_string_lossy().into_owned();
+        if name != "config.toml" && name != "metrics.jsonl" && name != "data.json" {
+            std::fs::remove_file(f.path()).expect("rm");
+        }
+    }
+    let again = cli(&["fit", "--resume", s(&run), "--set", "train.steps=3", "--quiet"]);
+    assert!(again.status.success(), "{}", String::from_utf8_lossy(&again.stderr));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("starting it again from step 0"));
+    let lines = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
+    assert!(lines.lines().next().is_some_and(|l| l.contains("\"step\":1,") || l.contains("\"step\":1}")), "{lines}");
+    std::fs::remove_dir_all(&dir).ok();
+}

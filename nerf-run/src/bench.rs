@@ -4,9 +4,10 @@
 
 use std::path::Path;
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::charts::bench_chart::{Series, draw_charts};
 use crate::run::slug::run_folder;
 use crate::suite::read_suite;
 
@@ -68,4 +69,38 @@ pub fn run_budget(suite: &Suite, run: &SuiteRun) -> f64 {
 /// Log-spaced evaluation times: `budget / 2^(k−1−i)` for `i < k`.
 pub fn eval_times(budget: f64, points: usize) -> Vec<f64> {
     (0..points).map(|i| budget / 2f64.powi((points - 1 - i) as i32)).collect()
+}
+
+/// `bench --redraw DIR`: the charts of a finished bench, drawn again from `DIR/results.jsonl`
+/// (after the chart code changed, say). A run's final PSNR is its last point's. Returns the
+/// line to print.
+pub fn redraw(dir: &Path) -> Result<String> {
+    let path = dir.join("results.jsonl");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut name = None;
+    let mut series: Vec<Series> = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let at = || format!("{} line {}: not a bench point", path.display(), i + 1);
+        let p: BenchPoint = serde_json::from_str(line).with_context(at)?;
+        name.get_or_insert_with(|| p.suite.clone());
+        let point = (p.elapsed_s.max(1e-3), p.val_psnr);
+        match series.iter_mut().find(|s| s.label == p.label) {
+            Some(s) => {
+                s.points.push(point);
+                s.final_psnr = p.val_psnr;
+            }
+            None => {
+                series.push(Series { label: p.label, points: vec![point], params: p.params, final_psnr: p.val_psnr })
+            }
+        }
+    }
+    let name = name.with_context(|| format!("{} holds no bench point", path.display()))?;
+    if !draw_charts(&series, dir, &name)? {
+        bail!("no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)");
+    }
+    Ok(format!(
+        "bench {name}: {} runs redrawn -> {} (psnr_vs_time.svg/.png, psnr_vs_params.svg/.png)",
+        series.len(),
+        dir.display()
+    ))
 }

@@ -27,7 +27,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use nerf_run::bench::{BenchPoint, eval_times, load_suite, run_budget};
+use nerf_run::bench::{BenchPoint, eval_times, load_suite, redraw, run_budget};
 use nerf_run::charts::bench_chart::{Series, draw_charts};
 use nerf_run::run::metrics_line::read_metrics;
 use nerf_run::run::slug::run_folder;
@@ -62,7 +62,8 @@ fn reference_python() -> std::result::Result<String, String> {
 
 pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
     if let Some(dir) = &args.redraw {
-        return redraw(dir);
+        println!("{}", redraw(dir)?);
+        return Ok(());
     }
     let suite_path = args.suite.as_deref().context("--suite FILE or --redraw DIR")?;
     let suite = load_suite(suite_path)?;
@@ -188,40 +189,6 @@ pub(crate) fn bench_command(args: &BenchArgs) -> Result<()> {
         } else {
             "; no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)"
         }
-    );
-    Ok(())
-}
-
-/// `bench --redraw DIR`: the charts of a finished bench, drawn again from `DIR/results.jsonl`
-/// (after the chart code changed, say). A run's final PSNR is its last point's.
-fn redraw(dir: &Path) -> Result<()> {
-    let path = dir.join("results.jsonl");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut name = None;
-    let mut series: Vec<Series> = Vec::new();
-    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let at = || format!("{} line {}: not a bench point", path.display(), i + 1);
-        let p: BenchPoint = serde_json::from_str(line).with_context(at)?;
-        name.get_or_insert_with(|| p.suite.clone());
-        let point = (p.elapsed_s.max(1e-3), p.val_psnr);
-        match series.iter_mut().find(|s| s.label == p.label) {
-            Some(s) => {
-                s.points.push(point);
-                s.final_psnr = p.val_psnr;
-            }
-            None => {
-                series.push(Series { label: p.label, points: vec![point], params: p.params, final_psnr: p.val_psnr })
-            }
-        }
-    }
-    let name = name.with_context(|| format!("{} holds no bench point", path.display()))?;
-    if !draw_charts(&series, dir, &name)? {
-        bail!("no charts: DejaVu Sans not found (apt-get install fonts-dejavu-core)");
-    }
-    println!(
-        "bench {name}: {} runs redrawn -> {} (psnr_vs_time.svg/.png, psnr_vs_params.svg/.png)",
-        series.len(),
-        dir.display()
     );
     Ok(())
 }

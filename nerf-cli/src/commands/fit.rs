@@ -8,6 +8,9 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
+use nerf_run::run::scene_data::{DATA_FILE, check_scene_data, record_scene_data};
+
+use crate::interrupt::InterruptGuard;
 use nerf_core::models::SceneModelConfig;
 use nerf_core::train::memory::PER_PARAMETER;
 use nerf_core::train::{
@@ -18,8 +21,8 @@ use nerf_data::{SceneSplit, Split, load_split, load_val_split};
 use nerf_run::run::image_checkpoint::{check_stored_config, write_checkpoint};
 use nerf_run::run::image_target::load_image;
 use nerf_run::run::lock::RunLock;
-use nerf_run::run::metrics_line::MetricsLine;
-use nerf_run::run::resume::{config_differences, shape_differences};
+use nerf_run::run::metrics_line::{MetricsLine, truncate_metrics};
+use nerf_run::run::resume::{check_resume_edits, config_differences, shape_differences};
 use nerf_run::run::run_dir::RunDir;
 use nerf_run::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
 use nerf_run::run::summary::{NgpSummary, Summary};
@@ -138,6 +141,7 @@ pub fn run_fit(
 
     let mut run = RunDir::create(out, stem)?;
     run.write("config.toml", loaded.to_toml().as_bytes())?;
+    record_scene_data(&run.path, config)?;
     target.save_png(&run.file("target.png"))?;
 
     let progress = Progress::new(config.train.steps, quiet, "pixels");
@@ -266,6 +270,11 @@ fn run_scene_fit(
         RunPlace::Existing(path) => RunDir::open_existing(path)?,
     };
     run.write("config.toml", config.to_toml().as_bytes())?;
+    // What data.path names: checked by every command that reads the run (a resume included,
+    // before it gets here; a run from before data.json gets one now).
+    if !run.path.join(DATA_FILE).exists() {
+        record_scene_data(&run.path, config)?;
+    }
     let shape = SceneModelConfig::from_run(config, &train);
     let params = shape.num_params();
     if !quiet {
@@ -303,7 +312,9 @@ fn run_scene_fit(
     };
     let progress = Progress::new(config.train.steps, quiet, "rays");
     let mut failure: Option<anyhow::Error> = None;
-    // A failed write stops training at once (the last checkpoint on disk stays intact).
+    // A failed write stops training at once (the last checkpoint on disk stays intact); Ctrl-C
+    // stops it after the step under way, with a checkpoint of it.
+    let interrupt = InterruptGuard::install();
     let fit = fit_scene(config, &train, val.as_ref(), &device, resume, &mut |event| {
         let written = match event {
             SceneEvent::Step(r) => {
@@ -325,6 +336,7 @@ fn run_scene_fit(
         };
         stop_on_error(written, &mut failure)
     });
+    drop(interrupt);
     progress.finish();
     let state = || match read_info(&run.path) {
         Ok(info) => format!("run directory {} keeps its last good checkpoint (step {})", run.path.display(), info.step),
@@ -369,25 +381,7 @@ fn run_scene_fit(
         ..Summary::for_run(config)
     };
     if let (Some(n), false) = (&summary.ngp, quiet) {
-        let (rows, used) = (n.table_rows.iter().sum::<usize>(), n.used_rows.iter().sum::<usize>());
-        // The table's use, when the field's encoding is a hash grid.
-        let table = if rows == 0 {
-            String::new()
-        } else {
-            format!(
-                "; {used} of {rows} table rows used ({:.1} %; per level {:?} of {:?})",
-                100.0 * used as f64 / rows as f64,
-                n.used_rows,
-                n.table_rows
-            )
-        };
-        eprintln!(
-            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %){table}",
-            n.samples_per_ray,
-            n.occupied_cells,
-            n.grid_cells,
-            100.0 * n.occupied_cells as f64 / n.grid_cells.max(1) as f64,
-        );
+        eprintln!("{}", n.report_line());
     }
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     if let Some(v) = &viewer {
@@ -404,6 +398,11 @@ fn resume(
     limit: &MemoryLimit,
     view: Option<&ViewerOptions>,
 ) -> Result<FitOutcome> {
+    // A run killed before its first checkpoint holds its config and no weights: it starts
+    // again from step 0 (nothing of it is lost: it trained nothing that was kept).
+    if !run.join("checkpoint.json").exists() && run.join("config.toml").is_file() {
+        return restart(run, sets, quiet, limit, view);
+    }
     // The checkpoint carries the config it was trained with; config.toml may already show a
     // later (possibly interrupted) resume's settings.
     let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
@@ -420,20 +419,7 @@ fn resume(
     if !new.model.kind.is_scene() {
         bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
-    // config.toml was written by the fit or the last resume: an edit of it since (or a resume
-    // that stopped before its first checkpoint) is neither ignored nor applied unseen.
-    let on_disk = load_config(&run.join("config.toml"), &[])?.config;
-    let edited = config_differences(&old, &on_disk);
-    if !edited.is_empty() && !config_differences(&on_disk, &new).is_empty() {
-        bail!(
-            "{}: config.toml differs from the checkpoint's config in {} key(s): {}. A resume trains the checkpoint's \
-             config with the --set given: pass the keys you want as --set KEY=VALUE (with --force), or restore \
-             config.toml",
-            run.display(),
-            edited.len(),
-            edited.join("; ")
-        );
-    }
+    check_resume_edits(run, &old, &new)?;
     let diffs = config_differences(&old, &new);
     if !diffs.is_empty() && !force {
         bail!(
@@ -445,6 +431,7 @@ fn resume(
     // Keys that change the model's shape or kind cannot be forced: the checkpoint's weights
     // belong to its own model, and training them under another config would be a lie.
     limit.check(&data_memory(&new))?;
+    check_scene_data(run, &new)?;
     let train = load_split(&new.data, Split::Train)?;
     let changed = shape_differences(&info.model, &new, &train);
     if !changed.is_empty() {
@@ -456,7 +443,16 @@ fn resume(
     }
     let device = backend::usable_device(new.backend)?;
     let (mut state, _) = load_scene_checkpoint(run, &old, &device)?;
-    if state.step >= new.train.steps {
+    // Killed during the final validation: the steps are done and the summary is missing. The
+    // fit below trains no step, validates and writes the summary.
+    let unfinished = state.step >= new.train.steps && !run.join("summary.json").exists();
+    if unfinished {
+        eprintln!(
+            "{}: all {} steps are done but the final validation and summary.json are missing: finishing them",
+            run.display(),
+            state.step
+        );
+    } else if state.step >= new.train.steps {
         bail!(
             "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
             run.display(),
@@ -468,26 +464,41 @@ fn resume(
     if new.train.lr_decay_steps > 0 {
         state.lr_horizon = new.train.lr_decay_steps;
     }
-    truncate_metrics(run, state.step)?;
+    let dropped = truncate_metrics(run, state.step)?;
+    if dropped > 0 {
+        eprintln!(
+            "{}: dropped {dropped} line(s) of metrics.jsonl past the checkpoint's step {}",
+            run.display(),
+            state.step
+        );
+    }
     run_scene_fit(&new, train, RunPlace::Existing(run), Some(state), quiet, limit, view)
 }
 
-/// Drops the lines of `metrics.jsonl` past `step` (a crash after the last checkpoint logged
-/// steps that the resume runs again), so the file stays one line per step, in order.
-fn truncate_metrics(run: &Path, step: usize) -> Result<()> {
-    let path = run.join("metrics.jsonl");
-    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(()) };
-    let keep = |line: &str| serde_json::from_str::<MetricsLine>(line).is_ok_and(|m| m.step as usize <= step);
-    let kept: Vec<&str> = text.lines().filter(|l| keep(l)).collect();
-    if kept.len() == text.lines().count() {
-        return Ok(());
+/// `fit --resume` of a run with no checkpoint yet: its `config.toml` (with `sets`) from step 0.
+fn restart(
+    run: &Path,
+    sets: &[String],
+    quiet: bool,
+    limit: &MemoryLimit,
+    view: Option<&ViewerOptions>,
+) -> Result<FitOutcome> {
+    let _lock = RunLock::acquire(run)?;
+    let loaded = load_config(&run.join("config.toml"), sets)?;
+    for w in &loaded.warnings {
+        eprintln!("warning: {w}");
     }
-    let dropped = text.lines().count() - kept.len();
-    eprintln!("{}: dropped {dropped} line(s) of metrics.jsonl past the checkpoint's step {step}", run.display());
-    let mut out = kept.join("\n");
-    if !out.is_empty() {
-        out.push('\n');
+    let config = loaded.config;
+    if !config.model.kind.is_scene() {
+        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
     }
-    nerf_data::atomic_write(&path, out.as_bytes())?;
-    Ok(())
+    eprintln!(
+        "{}: no checkpoint yet (the fit stopped before its first): starting it again from step 0 with its config.toml",
+        run.display()
+    );
+    limit.check(&data_memory(&config))?;
+    check_scene_data(run, &config)?;
+    let train = load_split(&config.data, Split::Train)?;
+    truncate_metrics(run, 0)?;
+    run_scene_fit(&config, train, RunPlace::Existing(run), None, quiet, limit, view)
 }

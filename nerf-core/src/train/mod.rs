@@ -18,4 +18,6 @@ pub use optimizer::optimizer;
 pub use report::{FitError, StepReport, StopReason};
 pub use scene_trainer::{SceneEvent, SceneFit, TrainState, fit_scene};
 pub use stereo_trainer::{StereoFit, StereoView, fit_stereo, nearest_frames};
-pub use training_loop::{LoopRun, LoopState, StepOutcome, StepState, TrainTask, train_loop};
+pub use training_loop::{
+    LoopRun, LoopState, StepOutcome, StepState, TrainTask, clear_stop_request, request_stop, train_loop,
+};

@@ -49,6 +49,12 @@ pub enum FitError {
     /// The observer asked the trainer to stop (a checkpoint could not be written, say).
     #[error("training was stopped at step {step}")]
     Stopped { step: usize },
+    /// [`request_stop`](crate::train::training_loop::request_stop) (Ctrl-C) stopped the fit
+    /// after step `step`, whose checkpoint was written.
+    #[error(
+        "interrupted after step {step}, whose checkpoint is written: continue with `nerf-cli fit --resume RUN_DIR`"
+    )]
+    Interrupted { step: usize },
     /// A resumed model does not fit the scene it is trained on.
     #[error("{0}")]
     SceneMismatch(String),

@@ -13,14 +13,31 @@
 //! - a report every `train.log_every` steps, at the first, at validations and at the last;
 //! - a checkpoint every `train.checkpoint_every` steps (which becomes the good state) and one at
 //!   the end;
-//! - an observer's `Break` at any event stops the fit with [`FitError::Stopped`].
+//! - an observer's `Break` at any event stops the fit with [`FitError::Stopped`];
+//! - [`request_stop`] (nerf-cli's Ctrl-C) stops it after the step under way, with a checkpoint
+//!   of that step, and [`FitError::Interrupted`].
 
 use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::config::{EvalSection, TrainSection};
 use crate::train::divergence::DivergenceGuard;
 use crate::train::report::{FitError, StepReport, StopReason};
+
+/// Set by [`request_stop`], read after every step.
+static STOP_REQUESTED: AtomicBool = AtomicBool::new(false);
+
+/// Asks the running training loop to stop after its current step, writing a checkpoint of it
+/// first. One atomic store: safe to call from a signal handler.
+pub fn request_stop() {
+    STOP_REQUESTED.store(true, Ordering::SeqCst);
+}
+
+/// Withdraws a [`request_stop`] not yet acted on (before a new fit starts).
+pub fn clear_stop_request() {
+    STOP_REQUESTED.store(false, Ordering::SeqCst);
+}
 
 /// A trainer's resumable state as the loop sees it: a rollback restores a clone.
 pub trait LoopState: Clone {
@@ -92,6 +109,12 @@ pub trait TrainTask {
     /// A checkpoint is due.
     fn checkpoint(&mut self, _state: &Self::State) -> ControlFlow<()> {
         ControlFlow::Continue(())
+    }
+
+    /// Whether to stop after the step just done, with a checkpoint of it: by default, whether
+    /// [`request_stop`] was called since the loop last asked (the request is taken).
+    fn stop_requested(&mut self) -> bool {
+        STOP_REQUESTED.swap(false, Ordering::SeqCst)
     }
 
     /// Training went back to the state at `to_step` at `lr_scale`.
@@ -188,6 +211,12 @@ pub fn train_loop<T: TrainTask>(
             if task.report(report).is_break() {
                 return stopped(done);
             }
+        }
+        if task.stop_requested() {
+            if task.checkpoint(&state).is_break() {
+                return stopped(done);
+            }
+            return Err(FitError::Interrupted { step: done });
         }
         if !last && t.checkpoint_every > 0 && done.is_multiple_of(t.checkpoint_every) {
             if task.checkpoint(&state).is_break() {
@@ -319,6 +348,41 @@ mod tests {
         let err = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect_err("a fourth");
         assert!(matches!(err, FitError::Diverged { step: 2, .. }), "{err:?}");
         assert!(task.events.contains(&"rollback 2 to 0 at 0.5".to_owned()), "{:?}", task.events);
+    }
+
+    /// The global request (a signal handler's) is left alone here, where tests run in
+    /// parallel: the task asks to stop itself; nerf-cli's tests send the fit a real SIGINT.
+    #[test]
+    fn a_stop_request_checkpoints_the_step_under_way_and_interrupts() {
+        let (t, e) = sections(10, 100, 0, 0);
+        /// Asks to stop after step 3.
+        struct StopAt3(Script, usize);
+        impl TrainTask for StopAt3 {
+            type State = Counter;
+            fn step(&mut self, s: Counter) -> Result<(Counter, StepOutcome), FitError> {
+                self.1 = s.step + 1;
+                self.0.step(s)
+            }
+            fn stop_requested(&mut self) -> bool {
+                self.1 == 3
+            }
+            fn validates(&self) -> bool {
+                false
+            }
+            fn validate(&mut self, s: &Counter) -> (f64, Option<f64>) {
+                self.0.validate(s)
+            }
+            fn report(&mut self, r: StepReport) -> ControlFlow<()> {
+                self.0.report(r)
+            }
+            fn checkpoint(&mut self, s: &Counter) -> ControlFlow<()> {
+                self.0.checkpoint(s)
+            }
+        }
+        let mut task = StopAt3(Script::default(), 0);
+        let err = train_loop(&t, &e, &mut task, Counter { step: 0, lr_scale: 1.0 }).expect_err("interrupted");
+        assert!(matches!(err, FitError::Interrupted { step: 3 }), "{err:?}");
+        assert_eq!(task.0.events.last().map(String::as_str), Some("checkpoint 3"), "{:?}", task.0.events);
     }
 
     #[test]

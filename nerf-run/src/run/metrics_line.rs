@@ -82,6 +82,26 @@ pub fn read_metrics(dir: &Path) -> Vec<MetricsLine> {
     text.lines().filter_map(|l| serde_json::from_str(l).ok()).collect()
 }
 
+/// Drops the lines of `metrics.jsonl` past `step` (a crash after the last checkpoint logged
+/// steps that the resume runs again), so the file stays one line per step, in order. Returns
+/// how many lines it dropped.
+pub fn truncate_metrics(run: &Path, step: usize) -> anyhow::Result<usize> {
+    let path = run.join("metrics.jsonl");
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(0) };
+    let keep = |line: &str| serde_json::from_str::<MetricsLine>(line).is_ok_and(|m| m.step as usize <= step);
+    let kept: Vec<&str> = text.lines().filter(|l| keep(l)).collect();
+    let dropped = text.lines().count() - kept.len();
+    if dropped == 0 {
+        return Ok(0);
+    }
+    let mut out = kept.join("\n");
+    if !out.is_empty() {
+        out.push('\n');
+    }
+    nerf_data::atomic_write(&path, out.as_bytes())?;
+    Ok(dropped)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -12,5 +12,6 @@ pub mod open;
 pub mod resume;
 pub mod run_dir;
 pub mod scene_checkpoint;
+pub mod scene_data;
 pub mod slug;
 pub mod summary;

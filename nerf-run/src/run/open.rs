@@ -8,6 +8,7 @@ use anyhow::{Context, Result, bail};
 use nerf_core::config::{DataKind, RunConfig, fnv1a, load_config, load_config_str};
 
 use crate::run::resume::config_differences;
+use crate::run::scene_data::check_scene_data;
 
 /// How `config` (a run's `config.toml`) differs from the config its `checkpoint.json` was
 /// trained with, in the keys a resume may not change without `--force` (empty: unedited, or no
@@ -29,8 +30,9 @@ pub fn edits_since_checkpoint(run: &Path, config: &RunConfig) -> Result<Vec<Stri
 }
 
 /// `run/config.toml`, resolved as the run saved it, with the data path replaced by `data`
-/// (refused for the procedural scene, which has no files). Its warnings are for the fit that
-/// wrote it and are not repeated. A `config.toml` edited since the checkpoint was written is
+/// (refused for the procedural scene, which has no files); without `data`, `data.path` must
+/// resolve to the data the run was fitted on (`scene_data.rs`). Its warnings are for the fit
+/// that wrote it and are not repeated. A `config.toml` edited since the checkpoint was written is
 /// refused naming the keys: the weights were trained with the checkpoint's config, and an edit
 /// (of the data path, the background, the near plane) would be used unseen.
 pub fn run_config(run: &Path, data: Option<&Path>) -> Result<RunConfig> {
@@ -44,6 +46,9 @@ pub fn run_config(run: &Path, data: Option<&Path>) -> Result<RunConfig> {
             edits.len(),
             edits.join("; ")
         );
+    }
+    if data.is_none() {
+        check_scene_data(run, &config)?;
     }
     if let Some(d) = data {
         if config.data.kind == DataKind::Procedural {

@@ -10,7 +10,10 @@
 //! takes the grown parts from the stored shape before the comparison (by default nothing is
 //! taken: no method here grows yet); the model is rebuilt from the stored shape.
 
-use nerf_core::config::RunConfig;
+use std::path::Path;
+
+use anyhow::{Result, bail};
+use nerf_core::config::{RunConfig, load_config};
 use nerf_core::models::SceneModelConfig;
 use nerf_data::SceneSplit;
 use serde_json::Value;
@@ -45,6 +48,26 @@ pub fn config_differences(old: &RunConfig, new: &RunConfig) -> Vec<String> {
         .into_iter()
         .filter(|d| !RESUMABLE_KEYS.iter().any(|k| d.starts_with(&format!("{k}: "))))
         .collect()
+}
+
+/// Refuses a resume of `run` whose `config.toml` was edited since its checkpoint (or written by
+/// a resume that stopped before its first checkpoint) unless the resume's config `new` asks
+/// for the same values: an edit is neither ignored nor applied unseen. `old`: the checkpoint's
+/// config.
+pub fn check_resume_edits(run: &Path, old: &RunConfig, new: &RunConfig) -> Result<()> {
+    let on_disk = load_config(&run.join("config.toml"), &[])?.config;
+    let edited = config_differences(old, &on_disk);
+    if !edited.is_empty() && !config_differences(&on_disk, new).is_empty() {
+        bail!(
+            "{}: config.toml differs from the checkpoint's config in {} key(s): {}. A resume trains the checkpoint's \
+             config with the --set given: pass the keys you want as --set KEY=VALUE (with --force), or restore \
+             config.toml",
+            run.display(),
+            edited.len(),
+            edited.join("; ")
+        );
+    }
+    Ok(())
 }
 
 /// How the model `new` describes for `train` differs from `stored`, the checkpoint's (empty:

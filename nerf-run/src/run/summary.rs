@@ -60,6 +60,31 @@ pub struct NgpSummary {
     pub used_rows: Vec<usize>,
 }
 
+impl NgpSummary {
+    /// The line a fit prints at its end: samples per ray, the grid's and (for a hash grid) the
+    /// table's use.
+    pub fn report_line(&self) -> String {
+        let (rows, used) = (self.table_rows.iter().sum::<usize>(), self.used_rows.iter().sum::<usize>());
+        let table = if rows == 0 {
+            String::new()
+        } else {
+            format!(
+                "; {used} of {rows} table rows used ({:.1} %; per level {:?} of {:?})",
+                100.0 * used as f64 / rows as f64,
+                self.used_rows,
+                self.table_rows
+            )
+        };
+        format!(
+            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %){table}",
+            self.samples_per_ray,
+            self.occupied_cells,
+            self.grid_cells,
+            100.0 * self.occupied_cells as f64 / self.grid_cells.max(1) as f64,
+        )
+    }
+}
+
 impl Summary {
     /// A summary of a run of `config` with the fields every run shares filled in (backend,
     /// data, config hash, version, peak memory so far) and the trainer's figures left at zero
