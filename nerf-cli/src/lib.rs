@@ -24,4 +24,4 @@ pub use commands::fit::{FitOutcome, MemoryLimit, run_fit};
 pub use commands::stereo::{StereoReport, StereoViewReport};
 pub use nerf_run::bench::{BenchPoint, Suite, SuiteRun, eval_times, load_suite};
 pub use nerf_run::run::resume::config_differences;
-pub use nerf_run::{charts, run, sweep, view};
+pub use nerf_run::{charts, run, suite, sweep, view};

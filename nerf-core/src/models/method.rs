@@ -112,6 +112,14 @@ pub trait MethodConfig: Clone + std::fmt::Debug + serde::Serialize + serde::de::
         None
     }
 
+    /// Checks a shape read from a file (a checkpoint's) against the bounds its config section
+    /// has, before anything is computed from it: a size that allocates without being a
+    /// parameter (ngp's occupancy grid, its level list) is not caught by the parameter count.
+    /// Shapes `from_run` resolves hold these bounds already.
+    fn check_shape(&self) -> Result<(), String> {
+        Ok(())
+    }
+
     /// The shape a resume compares a checkpoint's `stored` shape with, when the config
     /// resolves to `self`: the two must be equal for the checkpoint to train on. By default
     /// it is `self`, so any difference is refused. A method whose shape changes while it trains

@@ -110,6 +110,11 @@ macro_rules! scene_methods {
                 match self { $(Self::$variant(c) => MethodConfig::describe(c),)+ }
             }
 
+            /// Checks a shape read from a file ([`MethodConfig::check_shape`]).
+            pub fn check_shape(&self) -> Result<(), String> {
+                match self { $(Self::$variant(c) => MethodConfig::check_shape(c),)+ }
+            }
+
             /// The shape a resume compares `stored` with ([`MethodConfig::resume_shape`]); a
             /// stored shape of another method is compared with `self` as it is.
             pub fn resume_shape(&self, stored: &Self) -> Self {

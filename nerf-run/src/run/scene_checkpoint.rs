@@ -196,7 +196,11 @@ fn load_model(run: &Path, info: &SceneCheckpointInfo, device: &Device) -> Result
             at.display()
         );
     }
-    // Parameters (f32) and their copy while the weights load: bounded before they are allocated.
+    // Sizes that allocate without being parameters, then the parameters (f32) and their copy
+    // while the weights load: bounded before anything is allocated.
+    if let Err(e) = info.model.check_shape() {
+        bail!("{}: its model's {e}: the file is damaged or edited", at.display());
+    }
     let params = info.model.num_params();
     let bytes = params as f64 * 8.0;
     if let Some(free) = nerf_core::train::available_memory()

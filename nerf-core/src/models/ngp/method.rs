@@ -7,6 +7,7 @@ use nerf_data::{Aabb, RayBatchCpu, Rng, SceneSplit};
 
 use crate::config::ngp::{Contraction, Marcher};
 use crate::config::{Auto, Checks, ConfigError, DataKind, ModelKind, RunConfig};
+use crate::encoding::SpatialEncodingConfig;
 use crate::kernels::Kernels;
 use crate::models::forward_options::ForwardOptions;
 use crate::models::method::{AdamSettings, MethodConfig, SceneMethod};
@@ -223,6 +224,28 @@ impl MethodConfig for NgpModelConfig {
     fn num_params(&self) -> usize {
         let (table, mlps, latents) = self.param_parts();
         (table + mlps + latents) as usize
+    }
+
+    /// The bounds `validate` puts on `[model.ngp]`, on the resolved shape.
+    fn check_shape(&self) -> Result<(), String> {
+        let within = |what: &str, v: usize, lo: usize, hi: usize| {
+            if (lo..=hi).contains(&v) { Ok(()) } else { Err(format!("{what} = {v} is outside {lo}..={hi}")) }
+        };
+        // The MLPs' and the table's sizes are parameters: the parameter count bounds them.
+        within("grid_resolution", self.grid_resolution, 1, 512)?;
+        if !(self.step.is_finite() && self.step > 0.0) {
+            return Err(format!("step = {} is not a positive length", self.step));
+        }
+        match &self.field.encoding {
+            SpatialEncodingConfig::Hash(h) => {
+                within("hash levels", h.levels, 1, 32)?;
+                within("hash features", h.features, 1, 1024)?;
+                within("hash log2_table", h.log2_table as usize, 1, 24)?;
+                within("hash base_resolution", h.base_resolution, 1, MAX_HASH_RESOLUTION)?;
+                within("hash finest_resolution", h.finest_resolution, 1, MAX_HASH_RESOLUTION)
+            }
+            SpatialEncodingConfig::Frequency(c) => within("frequencies", c.frequencies, 1, 16),
+        }
     }
 
     fn describe(&self) -> Option<String> {
