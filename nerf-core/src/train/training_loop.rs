@@ -60,17 +60,28 @@ pub struct StepState<M, O> {
     pub lr_scale: f64,
 }
 
-impl<M: Clone, O: Clone> LoopState for StepState<M, O> {
-    fn step(&self) -> usize {
-        self.step
-    }
-    fn lr_scale(&self) -> f64 {
-        self.lr_scale
-    }
-    fn set_lr_scale(&mut self, lr_scale: f64) {
-        self.lr_scale = lr_scale;
-    }
+/// [`LoopState`] for a state type with the fields `step: usize` and `lr_scale: f64`.
+macro_rules! impl_loop_state {
+    (impl<$($g:ident: $bound:path),*> $t:ty) => {
+        impl<$($g: $bound),*> $crate::train::training_loop::LoopState for $t {
+            fn step(&self) -> usize {
+                self.step
+            }
+            fn lr_scale(&self) -> f64 {
+                self.lr_scale
+            }
+            fn set_lr_scale(&mut self, lr_scale: f64) {
+                self.lr_scale = lr_scale;
+            }
+        }
+    };
+    ($t:ty) => {
+        $crate::train::training_loop::impl_loop_state!(impl<> $t);
+    };
 }
+pub(crate) use impl_loop_state;
+
+impl_loop_state!(impl<M: Clone, O: Clone> StepState<M, O>);
 
 /// What one step did.
 #[derive(Debug, Clone, PartialEq)]
@@ -254,17 +265,7 @@ mod tests {
         lr_scale: f64,
     }
 
-    impl LoopState for Counter {
-        fn step(&self) -> usize {
-            self.step
-        }
-        fn lr_scale(&self) -> f64 {
-            self.lr_scale
-        }
-        fn set_lr_scale(&mut self, lr_scale: f64) {
-            self.lr_scale = lr_scale;
-        }
-    }
+    impl_loop_state!(Counter);
 
     impl TrainTask for Script {
         type State = Counter;
