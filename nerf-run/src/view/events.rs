@@ -6,8 +6,8 @@
 //!   refreshes its image and the validation frames);
 //! - a comment every 10 s, so a closed page is noticed (the write fails) and its thread ends.
 //!
-//! The stream is written by hand on the raw connection (tiny_http's chunked encoder would hold
-//! events back until 8 KiB had gathered) and flushed after each event.
+//! The stream is written by hand on the raw connection (a chunked encoder would hold events
+//! back until its buffer filled) and flushed after each event.
 
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;

@@ -21,7 +21,8 @@
 //! (a JSON body makes a cross-site request preflighted, and this server grants no CORS). A
 //! camera path's name is checked by the path rule of every name that becomes a file
 //! (`run/slug.rs`): a name that is not a plain file name is refused, never rewritten into
-//! another one. At most [`MAX_REQUESTS`] requests are answered at once; more get 503. Bound to
+//! another one. At most [`MAX_REQUESTS`] connections are served at once, more get 503, and one
+//! that sends no request within seconds is closed with 408 (`http.rs`). Bound to
 //! a non-loopback address (`--host 0.0.0.0`) the viewer answers any `Host`, and the commands
 //! warn that the model is then served to the network.
 //! Malformed JSON and renders past [`super::render_request::MAX_PIXELS`] get 400 with the
@@ -29,7 +30,6 @@
 //! a burst of requests cannot take more than the CPU renders with, and each answer carries
 //! `X-Step` (the weights' training step) and `X-Render-Ms`.
 
-use std::io::Read;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -42,10 +42,10 @@ use nerf_core::models::SceneModel;
 use nerf_core::models::nerfw::Appearance;
 use nerf_data::{Camera, camera_rays};
 use serde_json::{Value, json};
-use tiny_http::{Header, Method, Request, Response, Server};
 
 use super::camera_path::CameraPath;
 use super::events;
+use super::http::{Listener, Method, Request, wake};
 use super::model_slot::{ModelSlot, Snapshot};
 use super::png::{grey_map, png_bytes};
 use super::render_request::{RenderRequest, ViewKind};
@@ -62,7 +62,7 @@ pub const DEFAULT_PORT: u16 = 7007;
 const MAX_RENDER_BODY: usize = 64 * 1024;
 /// The largest camera path a page may save.
 const MAX_PATH_BODY: usize = 4 * 1024 * 1024;
-/// Requests answered at once (each holds a thread; an event stream holds one for its life).
+/// Connections served at once (each holds a thread; an event stream holds one for its life).
 pub const MAX_REQUESTS: usize = 64;
 
 /// Where the viewer listens.
@@ -156,8 +156,6 @@ struct State {
     stop: Arc<AtomicBool>,
     renders: AtomicUsize,
     hosts: HostRule,
-    /// Requests being answered.
-    busy: Arc<AtomicUsize>,
 }
 
 /// A running viewer.
@@ -165,7 +163,9 @@ pub struct Viewer {
     url: String,
     slot: Arc<ModelSlot>,
     stop: Arc<AtomicBool>,
-    server: Arc<Server>,
+    /// Where the accept loop listens (to wake it when stopping).
+    host: String,
+    port: u16,
     accept: Option<JoinHandle<()>>,
 }
 
@@ -175,9 +175,9 @@ impl std::fmt::Debug for Viewer {
     }
 }
 
-fn bind(options: &ViewerOptions) -> Result<Server> {
-    let host = options.host.as_str();
-    let try_bind = |port: u16| Server::http((host, port)).map_err(|e| anyhow::anyhow!("{e}"));
+fn bind(options: &ViewerOptions) -> Result<Listener> {
+    let host = options.host.trim_matches(['[', ']']);
+    let try_bind = |port: u16| Listener::bind(host, port).map_err(|e| anyhow::anyhow!("{e}"));
     match options.port {
         Some(port) => try_bind(port).with_context(|| format!("the viewer cannot listen on {host}:{port}")),
         None => try_bind(DEFAULT_PORT)
@@ -194,8 +194,8 @@ impl Viewer {
         source: WeightSource,
         options: &ViewerOptions,
     ) -> Result<Self> {
-        let server = Arc::new(bind(options)?);
-        let port = server.server_addr().to_ip().map(|a| a.port()).context("the viewer's socket has no port")?;
+        let listener = bind(options)?;
+        let port = listener.port().context("the viewer's socket has no port")?;
         let host = if options.host.contains(':') { format!("[{}]", options.host) } else { options.host.clone() };
         let url = format!("http://{host}:{port}/");
         let stop = Arc::new(AtomicBool::new(false));
@@ -212,38 +212,17 @@ impl Viewer {
             stop: stop.clone(),
             renders: AtomicUsize::new(0),
             hosts: HostRule::new(&options.host),
-            busy: Arc::new(AtomicUsize::new(0)),
         });
         let accept = {
-            let server = server.clone();
+            let stop = stop.clone();
+            let handler: Arc<dyn Fn(Request) + Send + Sync> = Arc::new(move |request| handle(&state, request));
             std::thread::Builder::new()
                 .name("viewer".into())
-                .spawn(move || {
-                    for request in server.incoming_requests() {
-                        if state.stop.load(Ordering::Acquire) {
-                            break;
-                        }
-                        if state.busy.load(Ordering::Acquire) >= MAX_REQUESTS {
-                            send(request, Answer::error(503, format!("{MAX_REQUESTS} requests are being answered")));
-                            continue;
-                        }
-                        state.busy.fetch_add(1, Ordering::AcqRel);
-                        let state = state.clone();
-                        let spawned = std::thread::Builder::new().name("viewer-request".into()).spawn({
-                            let state = state.clone();
-                            move || {
-                                handle(&state, request);
-                                state.busy.fetch_sub(1, Ordering::AcqRel);
-                            }
-                        });
-                        if spawned.is_err() {
-                            state.busy.fetch_sub(1, Ordering::AcqRel);
-                        }
-                    }
-                })
+                .spawn(move || listener.serve(MAX_REQUESTS, stop, handler))
                 .context("cannot start the viewer's thread")?
         };
-        Ok(Self { url, slot, stop, server, accept: Some(accept) })
+        let bound = options.host.trim_matches(['[', ']']).to_owned();
+        Ok(Self { url, slot, stop, host: bound, port, accept: Some(accept) })
     }
 
     /// The page's address.
@@ -270,7 +249,9 @@ impl Viewer {
 
     fn shutdown(&mut self) {
         self.stop.store(true, Ordering::Release);
-        self.server.unblock();
+        if self.accept.is_some() {
+            wake(&self.host, self.port);
+        }
         if let Some(t) = self.accept.take() {
             let _ = t.join();
         }
@@ -306,27 +287,14 @@ impl Answer {
 }
 
 fn send(request: Request, answer: Answer) {
-    let mut response = Response::from_data(answer.body).with_status_code(answer.status);
     let mut headers = vec![("Content-Type", answer.content_type.to_owned()), ("Cache-Control", "no-store".into())];
     headers.extend(answer.headers);
-    for (name, value) in headers {
-        if let Ok(h) = Header::from_bytes(name.as_bytes(), value.as_bytes()) {
-            response.add_header(h);
-        }
-    }
-    let _ = request.respond(response);
+    request.respond(answer.status, &headers, &answer.body);
 }
 
 /// The body, unless it is longer than `limit` bytes (then `Err` with a 413 answer).
 fn body(request: &mut Request, limit: usize) -> Result<Vec<u8>, Answer> {
-    let mut body = Vec::new();
-    if request.as_reader().take(limit as u64 + 1).read_to_end(&mut body).is_err() {
-        return Err(Answer::error(400, "cannot read the request body"));
-    }
-    if body.len() > limit {
-        return Err(Answer::error(413, format!("the body is over the limit of {limit} bytes")));
-    }
-    Ok(body)
+    request.body(limit).map_err(|(status, message)| Answer::error(status, message))
 }
 
 const ROUTES: [&str; 8] =
@@ -334,7 +302,7 @@ const ROUTES: [&str; 8] =
 
 /// A request's header `name`, if it has one.
 fn header<'a>(request: &'a Request, name: &str) -> Option<&'a str> {
-    request.headers().iter().find(|h| h.field.as_str().as_str().eq_ignore_ascii_case(name)).map(|h| h.value.as_str())
+    request.header(name)
 }
 
 /// The refusal of a request from where the viewer does not answer (see the module doc).
