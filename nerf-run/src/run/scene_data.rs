@@ -18,7 +18,7 @@ use crate::run::checksum::checksum;
 
 /// The file in a run directory.
 pub const DATA_FILE: &str = "data.json";
-/// The most files a fingerprint lists (a count read from the disk, bounded before it is kept).
+/// The most files a fingerprint lists (a count read from the disk: the listing stops there).
 pub const MAX_FILES: usize = 1_000_000;
 /// Folder levels below `data.path` a fingerprint looks into (`lego/train/r_0.png`,
 /// `capture/sparse/0/images.bin`).
@@ -34,27 +34,30 @@ pub struct SceneData {
     pub files: usize,
 }
 
-fn list(dir: &Path, rel: &Path, depth: usize, out: &mut Vec<(String, u64)>) -> Result<()> {
-    let entries = std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot list {}", dir.display()))?;
+/// Lists `dir` into `out` (at most [`MAX_FILES`] entries). What cannot be read (a dangling
+/// link, a folder without permission) and hidden entries (`.DS_Store`, `.git`) are left out:
+/// the fingerprint tells scenes apart, it does not audit the folder.
+fn list(dir: &Path, rel: &Path, depth: usize, out: &mut Vec<(String, u64)>) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for entry in entries.flatten() {
+        if out.len() >= MAX_FILES {
+            return;
+        }
+        if entry.file_name().to_string_lossy().starts_with('.') {
+            continue;
+        }
         let name = rel.join(entry.file_name());
-        let meta =
-            std::fs::metadata(entry.path()).with_context(|| format!("cannot read {}", entry.path().display()))?;
+        let Ok(meta) = std::fs::metadata(entry.path()) else { continue };
         if meta.is_dir() {
             // A run directory inside the data folder (`--out CAPTURE/run`) changes as it is
             // written: it is not the data.
             if depth > 0 && !entry.path().join("metrics.jsonl").exists() {
-                list(&entry.path(), &name, depth - 1, out)?;
+                list(&entry.path(), &name, depth - 1, out);
             }
         } else {
             out.push((name.to_string_lossy().into_owned(), meta.len()));
         }
-        if out.len() > MAX_FILES {
-            bail!("{} holds more than {MAX_FILES} files", dir.display());
-        }
     }
-    Ok(())
 }
 
 /// What `path` (a data folder or an image file) resolves to now.
@@ -62,7 +65,7 @@ pub fn scene_data(path: &Path) -> Result<SceneData> {
     let abs: PathBuf = path.canonicalize().with_context(|| format!("cannot find the data {}", path.display()))?;
     let mut files = Vec::new();
     if abs.is_dir() {
-        list(&abs, Path::new(""), DEPTH, &mut files)?;
+        list(&abs, Path::new(""), DEPTH, &mut files);
     } else {
         let name = abs.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         files.push((name, std::fs::metadata(&abs).map(|m| m.len()).unwrap_or(0)));
@@ -134,6 +137,8 @@ mod tests {
         std::fs::write(b.join("train/r_0.png"), "a longer png").expect("write");
         assert_ne!(scene_data(&b).expect("b").fingerprint, fa.fingerprint, "a size changed");
         std::fs::write(b.join("train/r_0.png"), "png").expect("write");
+        std::fs::write(b.join(".DS_Store"), "finder").expect("write");
+        assert_eq!(scene_data(&b).expect("b").fingerprint, fa.fingerprint, "hidden files are not the data");
         std::fs::write(b.join("train/r_1.png"), "png").expect("write");
         assert_ne!(scene_data(&b).expect("b").fingerprint, fa.fingerprint, "a file was added");
         std::fs::remove_dir_all(&dir).ok();

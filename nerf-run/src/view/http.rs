@@ -213,6 +213,11 @@ impl Listener {
         Ok(self.listener.local_addr()?.port())
     }
 
+    /// The address it listens on.
+    pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
+        self.listener.local_addr()
+    }
+
     /// Serves each connection on its own thread with `handle` (at most `max_connections` at
     /// once) until `stop` is set and a connection arrives ([`wake`]).
     pub fn serve(self, max_connections: usize, stop: Arc<AtomicBool>, handle: Arc<dyn Fn(Request) + Send + Sync>) {
@@ -253,27 +258,27 @@ impl Listener {
     }
 }
 
-/// Unblocks a [`Listener::serve`] on `port` whose `stop` was set: a connection to it.
-pub fn wake(host: &str, port: u16) {
-    let bare = host.trim_matches(['[', ']']);
-    let target = match bare.parse::<std::net::IpAddr>() {
-        Ok(ip) if ip.is_unspecified() && ip.is_ipv4() => "127.0.0.1",
-        Ok(ip) if ip.is_unspecified() => "::1",
-        _ => bare,
-    };
-    let addr = std::net::ToSocketAddrs::to_socket_addrs(&(target, port)).ok().and_then(|mut a| a.next());
-    if let Some(addr) = addr {
-        let _ = TcpStream::connect_timeout(&addr, Duration::from_secs(1));
+/// Unblocks a [`Listener::serve`] listening on `addr` whose `stop` was set: a connection to it
+/// (to the loopback address of its family when it listens on every address).
+pub fn wake(addr: std::net::SocketAddr) {
+    let mut addr = addr;
+    if addr.ip().is_unspecified() {
+        addr.set_ip(match addr {
+            std::net::SocketAddr::V4(_) => std::net::Ipv4Addr::LOCALHOST.into(),
+            std::net::SocketAddr::V6(_) => std::net::Ipv6Addr::LOCALHOST.into(),
+        });
     }
+    let _ = TcpStream::connect_timeout(&addr, Duration::from_secs(1));
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn serve() -> (u16, Arc<AtomicBool>, std::thread::JoinHandle<()>) {
-        let listener = Listener::bind("127.0.0.1", 0).expect("bind").with_request_timeout(Duration::from_secs(1));
+    fn serve() -> (u16, std::net::SocketAddr, Arc<AtomicBool>, std::thread::JoinHandle<()>) {
+        let listener = Listener::bind("127.0.0.1", 0).expect("bind").with_request_timeout(Duration::from_secs(5));
         let port = listener.port().expect("port");
+        let addr = listener.local_addr().expect("addr");
         let stop = Arc::new(AtomicBool::new(false));
         let handle: Arc<dyn Fn(Request) + Send + Sync> = Arc::new(|mut r: Request| {
             let body = r.body(16).unwrap_or_default();
@@ -282,7 +287,7 @@ mod tests {
         });
         let s = stop.clone();
         let thread = std::thread::spawn(move || listener.serve(2, s, handle));
-        (port, stop, thread)
+        (port, addr, stop, thread)
     }
 
     fn ask(port: u16, raw: &[u8]) -> String {
@@ -296,7 +301,7 @@ mod tests {
 
     #[test]
     fn requests_are_answered_and_what_is_too_large_or_too_many_is_refused() {
-        let (port, stop, thread) = serve();
+        let (port, addr, stop, thread) = serve();
         let ok = ask(port, b"POST /x?y HTTP/1.1\r\nContent-Length: 3\r\n\r\nabc");
         assert!(ok.starts_with("HTTP/1.1 200 OK") && ok.ends_with("POST /x?y 3"), "{ok}");
         let big = ask(port, format!("POST /x HTTP/1.1\r\nContent-Length: 40\r\n\r\n{}", "a".repeat(40)).as_bytes());
@@ -305,22 +310,23 @@ mod tests {
         assert!(head.starts_with("HTTP/1.1 431"), "{head}");
         let bad = ask(port, b"NONSENSE\r\n\r\n");
         assert!(bad.starts_with("HTTP/1.1 400"), "{bad}");
-        // Two idle connections take both places; a third is answered 503 at once.
+        // Two idle connections take both places; a third is answered 503 at once. (The timeout
+        // of 5 s leaves a loaded machine time to accept the idle ones before the third.)
         let idle: Vec<TcpStream> = (0..2).map(|_| TcpStream::connect(("127.0.0.1", port)).expect("idle")).collect();
-        std::thread::sleep(Duration::from_millis(200));
+        std::thread::sleep(Duration::from_millis(500));
         let third = ask(port, b"GET / HTTP/1.1\r\n\r\n");
         assert!(third.starts_with("HTTP/1.1 503"), "{third}");
         // The idle ones are closed with 408 after the timeout, and their places free again.
         for mut c in idle {
             let mut out = String::new();
-            c.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+            c.set_read_timeout(Some(Duration::from_secs(30))).expect("timeout");
             let _ = c.read_to_string(&mut out);
             assert!(out.starts_with("HTTP/1.1 408"), "{out}");
         }
         std::thread::sleep(Duration::from_millis(200));
         assert!(ask(port, b"GET / HTTP/1.1\r\n\r\n").starts_with("HTTP/1.1 200"));
         stop.store(true, Ordering::Release);
-        wake("127.0.0.1", port);
+        wake(addr);
         thread.join().expect("the server stops");
     }
 }

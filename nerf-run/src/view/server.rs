@@ -164,8 +164,7 @@ pub struct Viewer {
     slot: Arc<ModelSlot>,
     stop: Arc<AtomicBool>,
     /// Where the accept loop listens (to wake it when stopping).
-    host: String,
-    port: u16,
+    addr: std::net::SocketAddr,
     accept: Option<JoinHandle<()>>,
 }
 
@@ -195,7 +194,8 @@ impl Viewer {
         options: &ViewerOptions,
     ) -> Result<Self> {
         let listener = bind(options)?;
-        let port = listener.port().context("the viewer's socket has no port")?;
+        let addr = listener.local_addr().context("the viewer's socket has no address")?;
+        let port = addr.port();
         let host = if options.host.contains(':') { format!("[{}]", options.host) } else { options.host.clone() };
         let url = format!("http://{host}:{port}/");
         let stop = Arc::new(AtomicBool::new(false));
@@ -221,8 +221,7 @@ impl Viewer {
                 .spawn(move || listener.serve(MAX_REQUESTS, stop, handler))
                 .context("cannot start the viewer's thread")?
         };
-        let bound = options.host.trim_matches(['[', ']']).to_owned();
-        Ok(Self { url, slot, stop, host: bound, port, accept: Some(accept) })
+        Ok(Self { url, slot, stop, addr, accept: Some(accept) })
     }
 
     /// The page's address.
@@ -250,7 +249,7 @@ impl Viewer {
     fn shutdown(&mut self) {
         self.stop.store(true, Ordering::Release);
         if self.accept.is_some() {
-            wake(&self.host, self.port);
+            wake(self.addr);
         }
         if let Some(t) = self.accept.take() {
             let _ = t.join();
