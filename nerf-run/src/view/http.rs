@@ -79,7 +79,8 @@ impl Request {
         };
         if length > limit as u64 {
             // Read what was sent (bounded) so that the sender reads this answer, not a reset.
-            let _ = std::io::copy(&mut (&self.stream).take(length.min(MAX_DRAIN)), &mut std::io::sink());
+            let unread = length.saturating_sub(self.early.len() as u64);
+            let _ = std::io::copy(&mut (&self.stream).take(unread.min(MAX_DRAIN)), &mut std::io::sink());
             return Err((413, format!("the body is over the limit of {limit} bytes")));
         }
         let length = length as usize;
@@ -304,8 +305,10 @@ mod tests {
         let (port, addr, stop, thread) = serve();
         let ok = ask(port, b"POST /x?y HTTP/1.1\r\nContent-Length: 3\r\n\r\nabc");
         assert!(ok.starts_with("HTTP/1.1 200 OK") && ok.ends_with("POST /x?y 3"), "{ok}");
+        let started = std::time::Instant::now();
         let big = ask(port, format!("POST /x HTTP/1.1\r\nContent-Length: 40\r\n\r\n{}", "a".repeat(40)).as_bytes());
         assert!(big.starts_with("HTTP/1.1 200"), "the handler's own limit of 16 answers empty: {big}");
+        assert!(started.elapsed() < Duration::from_secs(4), "a refused body is drained, not waited for");
         let head = ask(port, format!("GET /{} HTTP/1.1\r\n\r\n", "a".repeat(MAX_HEAD + 10)).as_bytes());
         assert!(head.starts_with("HTTP/1.1 431"), "{head}");
         let bad = ask(port, b"NONSENSE\r\n\r\n");
