@@ -8,9 +8,6 @@ use std::sync::Arc;
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
 use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
-use nerf_run::run::scene_data::{DATA_FILE, check_scene_data, record_scene_data};
-
-use crate::interrupt::InterruptGuard;
 use nerf_core::models::SceneModelConfig;
 use nerf_core::train::memory::PER_PARAMETER;
 use nerf_core::train::{
@@ -25,12 +22,14 @@ use nerf_run::run::metrics_line::{MetricsLine, truncate_metrics};
 use nerf_run::run::resume::{check_resume_edits, config_differences, shape_differences};
 use nerf_run::run::run_dir::RunDir;
 use nerf_run::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
+use nerf_run::run::scene_data::{DATA_FILE, check_scene_data, record_scene_data};
 use nerf_run::run::summary::{NgpSummary, Summary};
 use nerf_run::view::server::WeightSource;
 use nerf_run::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
 use crate::backend;
 use crate::cli::FitArgs;
+use crate::interrupt::InterruptGuard;
 use crate::progress::Progress;
 
 /// A finished fit: the run directory and its summary.

@@ -196,7 +196,8 @@ impl Viewer {
         let listener = bind(options)?;
         let addr = listener.local_addr().context("the viewer's socket has no address")?;
         let port = addr.port();
-        let host = if options.host.contains(':') { format!("[{}]", options.host) } else { options.host.clone() };
+        let bare = options.host.trim_matches(['[', ']']);
+        let host = if bare.contains(':') { format!("[{bare}]") } else { bare.to_owned() };
         let url = format!("http://{host}:{port}/");
         let stop = Arc::new(AtomicBool::new(false));
         let read_at = match &source {
