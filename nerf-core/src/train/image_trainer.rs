@@ -107,12 +107,27 @@ pub fn fit_image(
     });
 
     let state = StepState { model, optim: AdamConfig::new().init(), rng, step: 0, lr_scale: 1.0 };
-    let mut task =
-        ImageTask { config, target, device, train_device, coords, colors, full, batch, val_idx: &val_idx, observer };
+    let mut task = ImageTask {
+        config,
+        target,
+        device,
+        train_device,
+        coords,
+        colors,
+        full,
+        batch,
+        val_idx: &val_idx,
+        observer,
+        render: None,
+    };
     let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
     let (model, steps_done, mut eval_seconds) = (state.model, state.step, run.eval_seconds);
     let eval_start = Instant::now();
-    let render = render_image(&model.valid(), target.width, target.height, device);
+    // The loop validated the last step it trained: its render is the final one.
+    let render = match (run.last_validation, task.render.take()) {
+        (Some(_), Some(render)) => render,
+        _ => render_image(&model.valid(), target.width, target.height, device),
+    };
     let final_ssim = image_quality(&render, target).1;
     let final_psnr = psnr_on(&render, target, &val_idx);
     let train_psnr = psnr_on(&render, target, &train_idx);
@@ -151,6 +166,8 @@ struct ImageTask<'a> {
     batch: usize,
     val_idx: &'a [usize],
     observer: &'a mut dyn FnMut(ImageEvent<'_>) -> ControlFlow<()>,
+    /// The render of the latest validation.
+    render: Option<ImageData>,
 }
 
 impl TrainTask for ImageTask<'_> {
@@ -195,7 +212,9 @@ impl TrainTask for ImageTask<'_> {
     fn validate(&mut self, s: &Self::State) -> (f64, Option<f64>) {
         let (w, h) = (self.target.width, self.target.height);
         let render = render_image(&s.model.valid(), w, h, self.device);
-        (psnr_on(&render, self.target, self.val_idx), image_quality(&render, self.target).1)
+        let scores = (psnr_on(&render, self.target, self.val_idx), image_quality(&render, self.target).1);
+        self.render = Some(render);
+        scores
     }
 
     fn report(&mut self, report: StepReport) -> ControlFlow<()> {

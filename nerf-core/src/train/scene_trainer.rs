@@ -155,10 +155,13 @@ pub fn fit_scene(
         observer,
     };
     let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
+    // The loop validated the last step it trained; a resume with no step left (its final
+    // validation was cut short) validates here.
     let e = Instant::now();
-    let (final_psnr, final_ssim) = match val {
-        Some(v) => validate(&state.model, v, config.eval.val_images, &config.eval, device),
-        None => (run.last_psnr, None),
+    let (final_psnr, final_ssim) = match (val, run.last_validation) {
+        (Some(_), Some(scores)) => scores,
+        (Some(v), None) => validate(&state.model, v, config.eval.val_images, &config.eval, device),
+        (None, _) => (run.last_psnr, None),
     };
     let eval_seconds = run.eval_seconds + e.elapsed().as_secs_f64();
     Ok(SceneFit {

@@ -143,6 +143,10 @@ pub struct LoopRun {
     pub work: usize,
     /// The training PSNR of the last applied step (NaN before one).
     pub last_psnr: f64,
+    /// The validation (PSNR, SSIM) of the last step, when the loop made one (a task that
+    /// validates always does at the last step it trains): what the state scores as it ends,
+    /// so that a trainer need not validate it again.
+    pub last_validation: Option<(f64, Option<f64>)>,
     pub stop: StopReason,
     pub rollbacks: usize,
 }
@@ -165,6 +169,7 @@ pub fn train_loop<T: TrainTask>(
     let mut guard = DivergenceGuard::new(t.divergence);
     let (mut train_seconds, mut eval_seconds, mut work) = (0.0, 0.0, 0usize);
     let mut last_psnr = f64::NAN;
+    let mut last_validation = None;
     let mut stop = StopReason::Steps;
     let mut next_eval = 0;
     let stopped = |step| Err(FitError::Stopped { step });
@@ -203,6 +208,7 @@ pub fn train_loop<T: TrainTask>(
             let e = Instant::now();
             let (p, s) = task.validate(&state);
             eval_seconds += e.elapsed().as_secs_f64();
+            last_validation = last.then_some((p, s));
             (Some(p), s)
         } else {
             (None, None)
@@ -242,7 +248,8 @@ pub fn train_loop<T: TrainTask>(
     if task.checkpoint(&state).is_break() {
         return stopped(state.step());
     }
-    Ok((state, LoopRun { train_seconds, eval_seconds, work, last_psnr, stop, rollbacks: guard.rollbacks }))
+    let rollbacks = guard.rollbacks;
+    Ok((state, LoopRun { train_seconds, eval_seconds, work, last_psnr, last_validation, stop, rollbacks }))
 }
 
 #[cfg(test)]
@@ -331,6 +338,7 @@ mod tests {
         );
         assert_eq!((s.step, run.work, run.stop, run.rollbacks), (6, 60, StopReason::Steps, 0));
         assert_eq!(run.last_psnr, 6.0);
+        assert_eq!(run.last_validation, Some((6.0, None)), "the last step's validation is handed on");
     }
 
     #[test]
