@@ -21,6 +21,14 @@ use crate::train::memory::{MemoryEstimate, PER_ACTIVATION, PER_PARAMETER, mlp_pa
 /// The finest hash grid a config may ask for (cells per axis); the vertex coordinates are
 /// 32-bit, and instant-ngp's largest scenes use a few thousand.
 pub const MAX_HASH_RESOLUTION: usize = 1 << 16;
+/// The most hash levels (`model.ngp.levels`).
+pub const MAX_LEVELS: usize = 32;
+/// The largest `log2` of a level's table (`model.ngp.log2_table`: 2²⁴ rows).
+pub const MAX_LOG2_TABLE: u32 = 24;
+/// The finest occupancy grid (`model.ngp.grid_resolution`, cells per axis).
+pub const MAX_GRID_RESOLUTION: usize = 512;
+/// The most octaves of `encoding = "frequency"` (2¹⁵·π is as fine as f32 positions resolve).
+pub const MAX_FREQUENCIES: usize = 16;
 
 /// The config keys that size the ngp field's MLPs and NeRF-W's latents.
 const MLP_KEYS: &str = "model.ngp.density_width, model.ngp.density_depth, model.ngp.geo_features, \
@@ -64,23 +72,26 @@ impl MethodConfig for NgpModelConfig {
         };
         auto_at_least("model.ngp.levels", n.levels, 1)?;
         if let Auto::Value(l) = n.levels
-            && l > 32
+            && l > MAX_LEVELS
         {
-            return Err(checks.bad("model.ngp.levels", format!("{l} must be at most 32")));
+            return Err(checks.bad("model.ngp.levels", format!("{l} must be at most {MAX_LEVELS}")));
         }
         for (key, v) in
             [("model.ngp.log2_table", n.log2_table), ("model.ngp.max_log2_table", Auto::Value(n.max_log2_table))]
         {
             if let Auto::Value(t) = v
-                && !(10..=24).contains(&t)
+                && !(10..=MAX_LOG2_TABLE).contains(&t)
             {
-                return Err(checks.bad(key, format!("{t} must lie in 10..=24")));
+                return Err(checks.bad(key, format!("{t} must lie in 10..={MAX_LOG2_TABLE}")));
             }
         }
-        if !(1..=16).contains(&n.frequencies) {
+        if !(1..=MAX_FREQUENCIES).contains(&n.frequencies) {
             return Err(checks.bad(
                 "model.ngp.frequencies",
-                format!("{} must lie in 1..=16 (2^15·π is as fine as f32 positions resolve)", n.frequencies),
+                format!(
+                    "{} must lie in 1..={MAX_FREQUENCIES} (2^15·π is as fine as f32 positions resolve)",
+                    n.frequencies
+                ),
             ));
         }
         checks.at_least("model.ngp.features_per_level", n.features_per_level, 1)?;
@@ -98,9 +109,9 @@ impl MethodConfig for NgpModelConfig {
         }
         auto_at_least("model.ngp.grid_resolution", n.grid_resolution, 1)?;
         if let Auto::Value(g) = n.grid_resolution
-            && g > 512
+            && g > MAX_GRID_RESOLUTION
         {
-            return Err(checks.bad("model.ngp.grid_resolution", format!("{g} must be at most 512")));
+            return Err(checks.bad("model.ngp.grid_resolution", format!("{g} must be at most {MAX_GRID_RESOLUTION}")));
         }
         for (key, v) in [
             ("model.ngp.density_width", n.density_width),
@@ -232,19 +243,19 @@ impl MethodConfig for NgpModelConfig {
             if (lo..=hi).contains(&v) { Ok(()) } else { Err(format!("{what} = {v} is outside {lo}..={hi}")) }
         };
         // The MLPs' and the table's sizes are parameters: the parameter count bounds them.
-        within("grid_resolution", self.grid_resolution, 1, 512)?;
+        within("grid_resolution", self.grid_resolution, 1, MAX_GRID_RESOLUTION)?;
         if !(self.step.is_finite() && self.step > 0.0) {
             return Err(format!("step = {} is not a positive length", self.step));
         }
         match &self.field.encoding {
             SpatialEncodingConfig::Hash(h) => {
-                within("hash levels", h.levels, 1, 32)?;
+                within("hash levels", h.levels, 1, MAX_LEVELS)?;
                 within("hash features", h.features, 1, 1024)?;
-                within("hash log2_table", h.log2_table as usize, 1, 24)?;
+                within("hash log2_table", h.log2_table as usize, 1, MAX_LOG2_TABLE as usize)?;
                 within("hash base_resolution", h.base_resolution, 1, MAX_HASH_RESOLUTION)?;
                 within("hash finest_resolution", h.finest_resolution, 1, MAX_HASH_RESOLUTION)
             }
-            SpatialEncodingConfig::Frequency(c) => within("frequencies", c.frequencies, 1, 16),
+            SpatialEncodingConfig::Frequency(c) => within("frequencies", c.frequencies, 1, MAX_FREQUENCIES),
         }
     }
 
