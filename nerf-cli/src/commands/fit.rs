@@ -15,7 +15,7 @@ use nerf_core::train::{
     fit_scene, human_bytes, training_memory,
 };
 use nerf_data::{SceneSplit, Split, load_split, load_val_split};
-use nerf_run::run::image_checkpoint::{check_stored_config, write_checkpoint};
+use nerf_run::run::image_checkpoint::{stored_config, write_checkpoint};
 use nerf_run::run::image_target::load_image;
 use nerf_run::run::lock::RunLock;
 use nerf_run::run::metrics_line::{MetricsLine, truncate_metrics};
@@ -407,17 +407,14 @@ fn resume(
     let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
     // Held until the resumed fit ends: a second writer would interleave metrics.jsonl.
     let _lock = RunLock::acquire(run)?;
+    let old = stored_config(run, &info.config, &info.config_hash)?;
     let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
-    let old = load_config_str(&info.config, &origin, &[])?.config;
-    check_stored_config(run, &info.config, &info.config_hash, &old)?;
     let loaded = load_config_str(&info.config, &origin, sets)?;
     for w in &loaded.warnings {
         eprintln!("warning: {w}");
     }
     let new = loaded.config;
-    if !new.model.kind.is_scene() {
-        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
-    }
+    resumable(&new, run)?;
     check_resume_edits(run, &old, &new)?;
     let diffs = config_differences(&old, &new);
     if !diffs.is_empty() && !force {
@@ -474,6 +471,14 @@ fn resume(
     run_scene_fit(&new, train, RunPlace::Existing(run), Some(state), quiet, limit, view)
 }
 
+/// Refuses to resume an image fit (only scene runs keep what a resume needs).
+fn resumable(config: &RunConfig, run: &Path) -> Result<()> {
+    if !config.model.kind.is_scene() {
+        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
+    }
+    Ok(())
+}
+
 /// `fit --resume` of a run with no checkpoint yet: its `config.toml` (with `sets`) from step 0.
 fn restart(
     run: &Path,
@@ -488,9 +493,7 @@ fn restart(
         eprintln!("warning: {w}");
     }
     let config = loaded.config;
-    if !config.model.kind.is_scene() {
-        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
-    }
+    resumable(&config, run)?;
     eprintln!(
         "{}: no checkpoint yet (the fit stopped before its first): starting it again from step 0 with its config.toml",
         run.display()

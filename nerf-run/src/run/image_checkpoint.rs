@@ -42,16 +42,21 @@ pub fn write_checkpoint(run: &RunDir, step: usize, config: &RunConfig, model: &C
     run.write("checkpoint.json", serde_json::to_string_pretty(&info)?.as_bytes())
 }
 
-/// Checks that the config a checkpoint stores is intact (its hash) and describes the same run
-/// as `config` (the run's `config.toml`, both read with today's schema, so a key renamed
-/// since the checkpoint was written still matches).
-pub fn check_stored_config(run: &Path, stored: &str, stored_hash: &str, config: &RunConfig) -> Result<()> {
+/// The config a checkpoint stores (`stored`, its text), checked to be intact against its hash
+/// and read with today's schema (so a key renamed since the checkpoint was written reads as
+/// its new name).
+pub fn stored_config(run: &Path, stored: &str, stored_hash: &str) -> Result<RunConfig> {
     if format!("{:016x}", fnv1a(stored)) != stored_hash {
         bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
     }
     let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
-    let stored = load_config_str(stored, &origin, &[])?.config;
-    if &stored != config {
+    Ok(load_config_str(stored, &origin, &[])?.config)
+}
+
+/// Checks that the config a checkpoint stores is intact ([`stored_config`]) and describes the
+/// same run as `config` (the run's `config.toml`).
+pub fn check_stored_config(run: &Path, stored: &str, stored_hash: &str, config: &RunConfig) -> Result<()> {
+    if &stored_config(run, stored, stored_hash)? != config {
         bail!("{}: config.toml differs from the config its checkpoint was trained with", run.display());
     }
     Ok(())

@@ -5,8 +5,9 @@
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use nerf_core::config::{DataKind, RunConfig, fnv1a, load_config, load_config_str};
+use nerf_core::config::{DataKind, RunConfig, load_config};
 
+use crate::run::image_checkpoint::stored_config;
 use crate::run::resume::config_differences;
 use crate::run::scene_data::check_scene_data;
 
@@ -21,12 +22,7 @@ pub fn edits_since_checkpoint(run: &Path, config: &RunConfig) -> Result<Vec<Stri
     let (Some(stored), Some(hash)) = (info["config"].as_str(), info["config_hash"].as_str()) else {
         return Ok(Vec::new());
     };
-    if format!("{:016x}", fnv1a(stored)) != hash {
-        bail!("{}: the config stored in checkpoint.json does not match its hash", run.display());
-    }
-    let origin = format!("{} (checkpoint config)", info_path.display());
-    let stored = load_config_str(stored, &origin, &[])?.config;
-    Ok(config_differences(&stored, config))
+    Ok(config_differences(&stored_config(run, stored, hash)?, config))
 }
 
 /// `run/config.toml`, resolved as the run saved it, with the data path replaced by `data`
