@@ -14,6 +14,13 @@ fn scratch(name: &str) -> std::path::PathBuf {
     common::scratch("hostile", name)
 }
 
+/// Fits quickstart-ngp for 4 steps into `run` (a small scene run with a checkpoint).
+fn fit_tiny_ngp(run: &Path) {
+    let preset = configs().join("quickstart-ngp.toml");
+    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(run), "--quiet", "--set", "train.steps=4"]);
+    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+}
+
 /// A bench or sweep suite in `dir` over the image preset, with `head` (TOML) and `runs`.
 fn suite(dir: &Path, head: &str, runs: &[&str]) -> std::path::PathBuf {
     let config = configs().join("image-pe.toml");
@@ -187,9 +194,7 @@ fn a_closed_pipe_ends_the_command_quietly() {
 fn a_run_directory_being_written_is_refused_to_a_second_writer() {
     let dir = scratch("lock");
     let run = dir.join("run");
-    let preset = configs().join("quickstart-ngp.toml");
-    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
-    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    fit_tiny_ngp(&run);
     assert!(!run.join(".lock").exists(), "a finished fit releases its lock");
     let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).expect("metrics");
     // Process 1 always runs: the lock names a live writer.
@@ -209,9 +214,7 @@ fn a_run_directory_being_written_is_refused_to_a_second_writer() {
 fn an_edited_model_shape_in_a_checkpoint_is_refused_before_it_is_built() {
     let dir = scratch("shape");
     let run = dir.join("run");
-    let preset = configs().join("quickstart-ngp.toml");
-    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
-    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    fit_tiny_ngp(&run);
     let path = run.join("checkpoint.json");
     let original: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&path).expect("info")).expect("json");
@@ -241,9 +244,7 @@ fn an_edited_model_shape_in_a_checkpoint_is_refused_before_it_is_built() {
 fn an_edited_config_toml_is_refused_by_the_readers_and_the_resume_naming_the_keys() {
     let dir = scratch("edited");
     let run = dir.join("run");
-    let preset = configs().join("quickstart-ngp.toml");
-    let fitted = cli(&["fit", "--config", s(&preset), "--out", s(&run), "--quiet", "--set", "train.steps=4"]);
-    assert!(fitted.status.success(), "{}", String::from_utf8_lossy(&fitted.stderr));
+    fit_tiny_ngp(&run);
     let path = run.join("config.toml");
     let original = std::fs::read_to_string(&path).expect("config.toml");
     let edited = original.replacen("log_every = 25", "log_every = 5", 1);

@@ -97,14 +97,14 @@ pub struct SuiteRun {
 }
 
 impl Suite {
-    /// The keys of this suite that `command` does not read, as `suite.key` or `run LABEL: key`.
+    /// The keys of `suite_keys` set at the top and of `run_keys` set in a run, as `key` or
+    /// `run `LABEL`: key`.
     fn keys_set(&self, suite_keys: &[&str], run_keys: &[&str]) -> Vec<String> {
         let mut found = Vec::new();
         let top = [
             ("budget_steps", self.budget_steps.is_some()),
             ("seeds", self.seeds.is_some()),
             ("outcomes", self.outcomes.is_some()),
-            ("budget_seconds", self.budget_seconds.is_some()),
         ];
         found.extend(top.iter().filter(|(k, set)| *set && suite_keys.contains(k)).map(|(k, _)| (*k).to_owned()));
         for run in &self.runs {

@@ -148,14 +148,13 @@ fn read_request(stream: TcpStream, timeout: Duration) -> Result<Request, (TcpStr
     let mut buf = Vec::with_capacity(1024);
     let mut chunk = [0u8; 4096];
     let end = loop {
-        if let Some(i) = buf.windows(4).position(|w| w == b"\r\n\r\n") {
-            if i > MAX_HEAD {
-                return Err((stream, 431, format!("the request head is over {MAX_HEAD} bytes")));
-            }
-            break i;
-        }
-        if buf.len() > MAX_HEAD {
+        let found = buf.windows(4).position(|w| w == b"\r\n\r\n");
+        // The head's length, or what has come of it so far.
+        if found.unwrap_or(buf.len()) > MAX_HEAD {
             return Err((stream, 431, format!("the request head is over {MAX_HEAD} bytes")));
+        }
+        if let Some(i) = found {
+            break i;
         }
         match (&stream).read(&mut chunk) {
             Ok(0) => return Err((stream, 0, String::new())),
@@ -209,11 +208,6 @@ impl Listener {
         Self { timeout, ..self }
     }
 
-    /// The port it listens on.
-    pub fn port(&self) -> std::io::Result<u16> {
-        Ok(self.listener.local_addr()?.port())
-    }
-
     /// The address it listens on.
     pub fn local_addr(&self) -> std::io::Result<std::net::SocketAddr> {
         self.listener.local_addr()
@@ -237,9 +231,8 @@ impl Listener {
                 continue;
             }
             busy.fetch_add(1, Ordering::AcqRel);
-            let (busy, handle, timeout) = (busy.clone(), handle.clone(), self.timeout);
             let spawned = std::thread::Builder::new().name("viewer-connection".into()).spawn({
-                let busy = busy.clone();
+                let (busy, handle, timeout) = (busy.clone(), handle.clone(), self.timeout);
                 move || {
                     match read_request(stream, timeout) {
                         Ok(request) => handle(request),
@@ -278,8 +271,8 @@ mod tests {
 
     fn serve() -> (u16, std::net::SocketAddr, Arc<AtomicBool>, std::thread::JoinHandle<()>) {
         let listener = Listener::bind("127.0.0.1", 0).expect("bind").with_request_timeout(Duration::from_secs(5));
-        let port = listener.port().expect("port");
         let addr = listener.local_addr().expect("addr");
+        let port = addr.port();
         let stop = Arc::new(AtomicBool::new(false));
         let handle: Arc<dyn Fn(Request) + Send + Sync> = Arc::new(|mut r: Request| {
             let body = r.body(16).unwrap_or_default();

@@ -21,7 +21,7 @@
 //! (a JSON body makes a cross-site request preflighted, and this server grants no CORS). A
 //! camera path's name is checked by the path rule of every name that becomes a file
 //! (`run/slug.rs`): a name that is not a plain file name is refused, never rewritten into
-//! another one. At most [`MAX_REQUESTS`] connections are served at once, more get 503, and one
+//! another one. At most [`MAX_CONNECTIONS`] connections are served at once, more get 503, and one
 //! that sends no request within seconds is closed with 408 (`http.rs`). Bound to
 //! a non-loopback address (`--host 0.0.0.0`) the viewer answers any `Host`, and the commands
 //! warn that the model is then served to the network.
@@ -63,7 +63,7 @@ const MAX_RENDER_BODY: usize = 64 * 1024;
 /// The largest camera path a page may save.
 const MAX_PATH_BODY: usize = 4 * 1024 * 1024;
 /// Connections served at once (each holds a thread; an event stream holds one for its life).
-pub const MAX_REQUESTS: usize = 64;
+pub const MAX_CONNECTIONS: usize = 64;
 
 /// Where the viewer listens.
 #[derive(Debug, Clone)]
@@ -219,7 +219,7 @@ impl Viewer {
             let handler: Arc<dyn Fn(Request) + Send + Sync> = Arc::new(move |request| handle(&state, request));
             std::thread::Builder::new()
                 .name("viewer".into())
-                .spawn(move || listener.serve(MAX_REQUESTS, stop, handler))
+                .spawn(move || listener.serve(MAX_CONNECTIONS, stop, handler))
                 .context("cannot start the viewer's thread")?
         };
         Ok(Self { url, slot, stop, addr, accept: Some(accept) })
@@ -300,26 +300,22 @@ fn body(request: &mut Request, limit: usize) -> Result<Vec<u8>, Answer> {
 const ROUTES: [&str; 8] =
     ["/", "/index.html", "/viewer.js", "/viewer.css", "/api/info", "/api/cameras", "/api/metrics", "/api/events"];
 
-/// A request's header `name`, if it has one.
-fn header<'a>(request: &'a Request, name: &str) -> Option<&'a str> {
-    request.header(name)
-}
-
 /// The refusal of a request from where the viewer does not answer (see the module doc).
 fn refusal(hosts: &HostRule, request: &Request) -> Option<Answer> {
-    if let Some(host) = header(request, "Host")
+    if let Some(host) = request.header("Host")
         && !hosts.allows(host)
     {
         return Some(Answer::error(403, format!("the viewer does not answer for host {host:?}")));
     }
     if *request.method() == Method::Post {
-        if let Some(origin) = header(request, "Origin") {
+        if let Some(origin) = request.header("Origin") {
             let authority = origin.strip_prefix("http://").or_else(|| origin.strip_prefix("https://"));
             if !authority.is_some_and(|a| hosts.allows(a)) {
                 return Some(Answer::error(403, format!("requests from {origin} are not answered")));
             }
         }
-        if !header(request, "Content-Type")
+        if !request
+            .header("Content-Type")
             .is_some_and(|t| t.trim().to_ascii_lowercase().starts_with("application/json"))
         {
             return Some(Answer::error(415, "the body must be sent as Content-Type: application/json"));

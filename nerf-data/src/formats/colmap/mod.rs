@@ -248,7 +248,8 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                 ),
             });
         }
-        if let Some(d) = intrinsics(c).and_then(|k| k.distortion)
+        let pinhole = intrinsics(c);
+        if let Some(d) = pinhole.as_ref().and_then(|k| k.distortion)
             && !(d.k1.abs() <= MAX_RADIAL
                 && d.k2.abs() <= MAX_RADIAL
                 && d.p1.abs() <= MAX_TANGENTIAL
@@ -264,7 +265,7 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
                 ),
             });
         }
-        match intrinsics(c) {
+        match pinhole {
             Some(k) if c.width > 0 && c.height > 0 && k.fx > 0.0 && k.fy > 0.0 => cameras.push((c, k)),
             _ => {
                 return Err(DataError::BadKey {
