@@ -125,7 +125,9 @@ mod tests {
         let groups = vec![ParamGroup { name: "a.weight".into(), params: ids_a, schedule: frozen }];
         let before_a = values(model.a.weight.val());
         let before_b = values(model.b.weight.val());
-        let g_b = values(model.b.weight.val().grad(&loss(&model).backward()).expect("grad"));
+        let grads = loss(&model).backward();
+        let g_a = values(model.a.weight.val().grad(&grads).expect("grad"));
+        let g_b = values(model.b.weight.val().grad(&grads).expect("grad"));
         let mut optim = optimizer(&config);
         let stepped = step_groups(&mut optim, model.clone(), loss(&model).backward(), &groups, lr, 0, 1.0);
         assert_eq!(values(stepped.a.weight.val()), before_a, "the lr-0 group does not move");
@@ -134,13 +136,16 @@ mod tests {
             let want = f64::from(*old) - lr * f64::from(*g) / (f64::from(g.abs()) + eps);
             assert!((f64::from(*new) - want).abs() < 1e-6, "{new} against {want}");
         }
-        // A group at 0.5, halved by the guard's scale 0.5: moves by 0.25.
+        // A group at 0.5, halved by the guard's scale 0.5: Adam's first step at 0.25, which is
+        // (nearly) 0.25 where the gradient is far above ε and less where it is not (the
+        // weights are drawn at random: the closed form is the oracle, not the 0.25).
         let fast = GroupSchedule { lr: 0.5, final_ratio: 1.0, decay_steps: 1 };
         let groups = vec![ParamGroup { name: "a.weight".into(), params: vec![model.a.weight.id], schedule: fast }];
         let mut optim = optimizer(&config);
         let stepped = step_groups(&mut optim, model.clone(), loss(&model).backward(), &groups, lr, 0, 0.5);
-        for (new, old) in values(stepped.a.weight.val()).iter().zip(&before_a) {
-            assert!(((new - old).abs() - 0.25).abs() < 1e-3, "{old} → {new}");
+        for ((new, old), g) in values(stepped.a.weight.val()).iter().zip(&before_a).zip(&g_a) {
+            let want = f64::from(*old) - 0.25 * f64::from(*g) / (f64::from(g.abs()) + eps);
+            assert!((f64::from(*new) - want).abs() < 1e-6, "{old} → {new}, not {want}");
         }
         // No groups: the same as Burn's one step over every parameter.
         let mut one = optimizer(&config);
