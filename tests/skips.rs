@@ -13,9 +13,11 @@
 //   reader: `pip install plyfile`).
 // - `nerf_no_browser`: neither `chromium-headless-shell` nor `chromium` is on the PATH (the
 //   viewer's browser test: `apt-get install chromium-headless-shell`).
+// - `nerf_no_colmap`: `colmap` or `ffmpeg` is not on the PATH (`nerf-cli process`'s tests
+//   run the real programs: `apt-get install colmap ffmpeg`).
 //
 // `NERF_REQUIRE_WGPU=1`, `NERF_REQUIRE_DATA=1`, `NERF_REQUIRE_FONTS=1`,
-// `NERF_REQUIRE_PLYFILE=1` and `NERF_REQUIRE_BROWSER=1` (set by `.ci/run`)
+// `NERF_REQUIRE_PLYFILE=1`, `NERF_REQUIRE_BROWSER=1` and `NERF_REQUIRE_COLMAP=1` (set by `.ci/run`)
 // never skip: the tests run and fail where the machine lacks what they need. The decision is
 // made when the crate builds; after installing a driver or fetching the data, rebuild with
 // `touch tests/build.rs nerf-cli/build.rs`.
@@ -30,7 +32,7 @@ fn required(var: &str) -> bool {
 include!("../nerf-cli/src/vulkan_icd.rs");
 
 fn detect_skips(repo_root: &Path) {
-    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser"] {
+    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser", "nerf_no_colmap"] {
         println!("cargo::rustc-check-cfg=cfg({flag})");
     }
     for var in [
@@ -39,6 +41,7 @@ fn detect_skips(repo_root: &Path) {
         "NERF_REQUIRE_FONTS",
         "NERF_REQUIRE_PLYFILE",
         "NERF_REQUIRE_BROWSER",
+        "NERF_REQUIRE_COLMAP",
         "VK_ICD_FILENAMES",
         "VK_DRIVER_FILES",
     ] {
@@ -75,5 +78,8 @@ fn detect_skips(repo_root: &Path) {
     let browser = on_path("chromium-headless-shell") || on_path("chromium");
     if !(browser || required("NERF_REQUIRE_BROWSER")) {
         println!("cargo::rustc-cfg=nerf_no_browser");
+    }
+    if !((on_path("colmap") && on_path("ffmpeg")) || required("NERF_REQUIRE_COLMAP")) {
+        println!("cargo::rustc-cfg=nerf_no_colmap");
     }
 }

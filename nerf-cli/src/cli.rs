@@ -41,6 +41,9 @@ pub enum Command {
     /// Train Stereo Magnification's network (two images → an MPI) on a posed scene's training
     /// images and score it on the held-out views.
     Stereo(crate::commands::stereo::StereoArgs),
+    /// Pose a folder of photos or a video with COLMAP (and ffmpeg): writes a capture that
+    /// configs/colmap-ngp.toml fits.
+    Process(crate::commands::process::ProcessArgs),
 }
 
 #[derive(Debug, Args)]
@@ -109,6 +112,7 @@ where
         Command::Sweep(args) => crate::commands::sweep::sweep_command(&args),
         Command::Wild(args) => crate::commands::wild::wild_command(&args),
         Command::Stereo(args) => crate::commands::stereo::stereo_command(&args),
+        Command::Process(args) => crate::commands::process::process_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

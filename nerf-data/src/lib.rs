@@ -12,6 +12,7 @@
 //! | `image_data`, `byte_image`, `atomic_file` | float and 8-bit images, atomic writes |
 //! | `rng`, `vector`, `names`, `error` | the seeded generator, 3-vector helpers, config spellings, errors |
 
+pub mod alignment;
 mod atomic_file;
 mod background;
 mod byte_image;

@@ -11,10 +11,12 @@
 //! | [`charts`] | the bench's and the sweep's charts, inspect's camera plot, axis ticks |
 //! | [`view`] | the browser viewer: its server, page, camera requests and camera paths |
 //! | [`peak_memory`] | the process's peak resident memory |
+//! | [`process`] | `nerf-cli process`: photos or a video posed by COLMAP into a capture |
 
 pub mod bench;
 pub mod charts;
 pub mod peak_memory;
+pub mod process;
 pub mod run;
 pub mod suite;
 pub mod sweep;

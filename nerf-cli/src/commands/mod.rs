@@ -5,6 +5,7 @@ pub mod eval;
 pub mod export;
 pub mod fit;
 pub mod inspect;
+pub mod process;
 pub mod render;
 pub mod stereo;
 pub mod sweep;
