@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::background::Background;
 use crate::data_kind::DataKind;
 use crate::formats::colmap::options::ColmapOptions;
+use crate::pose_noise::PoseNoise;
 use crate::wild::WildOptions;
 
 /// `[data]`
@@ -47,6 +48,9 @@ pub struct DataSection {
     pub wild: WildOptions,
     /// `[data.colmap]`: the model and image folders of a COLMAP capture, and normalisation.
     pub colmap: ColmapOptions,
+    /// `[data.pose_noise]`: seeded errors added to the training poses (pose refinement
+    /// experiments).
+    pub pose_noise: PoseNoise,
 }
 
 impl Default for DataSection {
@@ -68,6 +72,7 @@ impl Default for DataSection {
             sky: false,
             wild: WildOptions::default(),
             colmap: ColmapOptions::default(),
+            pose_noise: PoseNoise::default(),
         }
     }
 }

@@ -90,6 +90,21 @@ fn ngp_values_are_checked_naming_the_key() {
         ("[model.ngp]\ngrid_fraction = 2.0\n", "`model.ngp.grid_fraction`", "must lie in [0, 1]"),
     ];
     assert_invalid(ngp, &cases);
+    let pose = [
+        ("[train.pose]\nenabled = true\nlr = 0.0\n", "`train.pose.lr`", "must be a finite number > 0"),
+        ("[train.pose]\nenabled = true\nlr_decay_steps = 0\n", "`train.pose.lr_decay_steps`", "at least 1"),
+        (
+            "[train.pose]\nenabled = true\n[model.ngp]\nencoding = \"frequency\"\n",
+            "`train.pose.enabled`",
+            "hash grid's positions",
+        ),
+        ("[train.pose]\nenabled = true\n[model.nerfw]\ntransient_dim = 8\n", "`train.pose.enabled`", "transient"),
+        ("[data.pose_noise]\nrotation_deg = 200.0\n", "`data.pose_noise.rotation_deg`", "[0, 180]"),
+        ("[data.pose_noise]\ntranslation = -1.0\n", "`data.pose_noise.translation`", "≥ 0"),
+    ];
+    assert_invalid(ngp, &pose);
+    let nerf = "[data]\nkind = \"procedural\"\n[model]\nkind = \"nerf\"\n[train.pose]\nenabled = true\n";
+    assert_invalid(nerf, &[("", "`train.pose.enabled`", "built on the ngp model")]);
     let e = load_config_str(ngp, "n.toml", &["train.precrop_fraction=0.0".into()]).expect_err("precrop");
     assert!(e.to_string().contains("`train.precrop_fraction`") && e.to_string().contains("must lie in (0, 1]"), "{e}");
     let e = load_config_str(&format!("{ngp}[model.ngp]\nlevels = \"many\"\n"), "n.toml", &[]).expect_err("type");

@@ -532,3 +532,45 @@ fn a_render_chunk_past_the_sample_budget_is_split_and_renders_the_same_image() {
     // The render is not trivially constant: an untrained field still absorbs somewhere.
     assert!(whole.opacity.iter().any(|&o| o > 0.01), "some opacity");
 }
+
+#[test]
+fn pose_corrections_move_training_rays_only_and_renders_use_the_poses_as_given() {
+    // The held-out protocol of `[train.pose]`: a render (eval, render, view) ignores the
+    // corrections; a training step moves each ray by its image's correction.
+    let sets = ["data.image_size=32".to_string(), "train.pose.enabled=true".to_string()];
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let device = Device::flex();
+    let shape = nerf_core::models::ngp::NgpModelConfig::from_run(&config, &train);
+    assert_eq!(shape.pose_images, Some(train.frames.len()));
+    let mut model = shape.init(&device);
+    let images = train.frames.len();
+    // Image 0 rotated by 0.05 rad about z and moved; the others keep the mean-free rest.
+    let mut values = vec![0.0f32; images * 6];
+    values[2] = 0.05 * images as f32;
+    values[3] = 0.1 * images as f32;
+    let pose = model.pose.as_mut().expect("pose corrections");
+    pose.corrections = Param::from_tensor(Tensor::from_data(TensorData::new(values, [images, 6]), &device));
+    let rays = train.image_rays(0, 0, 32 * 32);
+    let corrected = model.pose.as_ref().expect("pose").correct_host(&rays);
+    assert!(max_abs_diff(&corrected.origins, &rays.origins) > 0.09, "the training ray moves");
+    let plain = nerf_core::models::ngp::NgpModelConfig { pose_images: None, ..model.config.clone() }.init(&device);
+    let plain = nerf_core::models::SceneModel::Ngp(nerf_core::models::ngp::NgpModel {
+        field: model.field.clone(),
+        pose: None,
+        ..plain
+    });
+    let scene = nerf_core::models::SceneModel::Ngp(model);
+    let render = nerf_core::models::ForwardOptions::render(nerf_core::models::nerfw::appearance::Appearance::Mean);
+    let a: Vec<f32> = scene.forward(&rays, &device, &render, None).render.rgb.into_data().iter::<f32>().collect();
+    let b: Vec<f32> = plain.forward(&rays, &device, &render, None).render.rgb.into_data().iter::<f32>().collect();
+    assert_eq!(a, b, "a render uses the poses as given");
+    let step = nerf_core::models::ForwardOptions {
+        train_poses: true,
+        ..nerf_core::models::ForwardOptions::render(nerf_core::models::nerfw::appearance::Appearance::Mean)
+    };
+    let c: Vec<f32> = scene.forward(&rays, &device, &step, None).render.rgb.into_data().iter::<f32>().collect();
+    let d: Vec<f32> = plain.forward(&corrected, &device, &render, None).render.rgb.into_data().iter::<f32>().collect();
+    assert!(max_abs_diff(&c, &d) < 1e-5, "a training step renders the corrected rays");
+    assert!(max_abs_diff(&c, &a) > 1e-4, "and they differ from the given ones");
+}

@@ -227,7 +227,7 @@ fn model_probe_with(
         model.update_occupancy(&mut rng, 1, 0.5);
     }
     let rays = train.image_rays(1, 300, 400);
-    let options = ForwardOptions { sample_budget: 0, early_stop: true, appearance };
+    let options = ForwardOptions { sample_budget: 0, early_stop: true, appearance, train_poses: false };
     let out = model.forward(&rays, &options, Some(&mut Rng::new(6, 0)));
     let target = Tensor::<2>::from_data(TensorData::new(rays.colors.clone(), [rays.len(), 3]), &device);
     let grads = (out.render.rgb.clone() - target).powf_scalar(2.0).mean().backward();

@@ -7,7 +7,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use burn::module::Module;
-use nerf_core::config::{LoadedConfig, RunConfig, load_config, load_config_str};
+use nerf_core::config::{LoadedConfig, RunConfig, load_config};
 use nerf_core::models::SceneModelConfig;
 use nerf_core::train::memory::PER_PARAMETER;
 use nerf_core::train::{
@@ -15,15 +15,16 @@ use nerf_core::train::{
     fit_scene, human_bytes, training_memory,
 };
 use nerf_data::{SceneSplit, Split, load_split, load_val_split};
-use nerf_run::run::image_checkpoint::{stored_config, write_checkpoint};
+use nerf_run::run::image_checkpoint::write_checkpoint;
 use nerf_run::run::image_target::load_image;
 use nerf_run::run::lock::RunLock;
 use nerf_run::run::metrics_line::{MetricsLine, truncate_metrics};
-use nerf_run::run::resume::{check_resume_edits, config_differences, shape_differences};
+use nerf_run::run::pose_report::{POSES_FILE, pose_report};
+use nerf_run::run::resume::{plan_resume, ready_state, resumable};
 use nerf_run::run::run_dir::RunDir;
 use nerf_run::run::scene_checkpoint::{load_scene_checkpoint, read_info, write_scene_checkpoint};
 use nerf_run::run::scene_data::{DATA_FILE, check_scene_data, record_scene_data};
-use nerf_run::run::summary::{NgpSummary, Summary};
+use nerf_run::run::summary::Summary;
 use nerf_run::view::server::WeightSource;
 use nerf_run::view::{ModelSlot, ViewScene, Viewer, ViewerOptions};
 
@@ -350,37 +351,15 @@ fn run_scene_fit(
     }
     record_divergence(&run, &fit)?;
     let fit = fit.with_context(state)?;
-    let (w, h) = (train.frames[0].image.width, train.frames[0].image.height);
-    let summary = Summary {
-        steps: fit.state.step,
-        train_seconds: fit.train_seconds,
-        eval_seconds: fit.eval_seconds,
-        final_psnr: fit.final_psnr,
-        train_pixels: train.num_rays(),
-        val_pixels: val.as_ref().map(|v| v.num_rays()).unwrap_or(0),
-        final_ssim: fit.final_ssim,
-        baseline_psnr: fit.baseline_psnr,
-        rollbacks: fit.rollbacks,
-        params: fit.params,
-        samples_per_s: fit.rays_per_s,
-        rays_per_s: Some(fit.rays_per_s),
-        stopped_by: fit.stop.to_string(),
-        width: w,
-        height: h,
-        ngp: fit.state.model.ngp().map(|m| {
-            let u = m.usage();
-            NgpSummary {
-                samples_per_ray: fit.samples_per_ray,
-                grid_cells: u.grid_cells,
-                occupied_cells: u.occupied_cells,
-                table_rows: u.table_rows,
-                used_rows: u.used_rows,
-            }
-        }),
-        ..Summary::for_run(config)
-    };
+    let summary = Summary::for_scene_fit(config, &fit, &train, val.as_ref());
     if let (Some(n), false) = (&summary.ngp, quiet) {
         eprintln!("{}", n.report_line());
+    }
+    if let Some((s, entries)) = pose_report(&fit.state.model, &train) {
+        run.write(POSES_FILE, serde_json::to_string_pretty(&entries)?.as_bytes())?;
+        if !quiet {
+            eprintln!("{}", s.report_line());
+        }
     }
     run.write("summary.json", serde_json::to_string_pretty(&summary)?.as_bytes())?;
     if let Some(v) = &viewer {
@@ -402,81 +381,19 @@ fn resume(
     if !run.join("checkpoint.json").exists() && run.join("config.toml").is_file() {
         return restart(run, sets, quiet, limit, view);
     }
-    // The checkpoint carries the config it was trained with; config.toml may already show a
-    // later (possibly interrupted) resume's settings.
-    let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
     // Held until the resumed fit ends: a second writer would interleave metrics.jsonl.
     let _lock = RunLock::acquire(run)?;
-    let old = stored_config(run, &info.config, &info.config_hash)?;
-    let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
-    let loaded = load_config_str(&info.config, &origin, sets)?;
-    for w in &loaded.warnings {
+    let plan = plan_resume(run, sets, force, &|c| limit.check(&data_memory(c)))?;
+    for w in &plan.warnings {
         eprintln!("warning: {w}");
     }
-    let new = loaded.config;
-    resumable(&new, run)?;
-    check_resume_edits(run, &old, &new)?;
-    let diffs = config_differences(&old, &new);
-    if !diffs.is_empty() && !force {
-        bail!(
-            "the config differs from the checkpoint's in {} key(s): {}; pass --force to resume anyway",
-            diffs.len(),
-            diffs.join("; ")
-        );
+    let device = backend::usable_device(plan.new.backend)?;
+    let (mut state, _) = load_scene_checkpoint(run, &plan.old, &device)?;
+    for note in ready_state(run, &plan.new, &mut state)? {
+        eprintln!("{note}");
     }
-    // Keys that change the model's shape or kind cannot be forced: the checkpoint's weights
-    // belong to its own model, and training them under another config would be a lie.
-    limit.check(&data_memory(&new))?;
-    check_scene_data(run, &new)?;
-    let train = load_split(&new.data, Split::Train)?;
-    let changed = shape_differences(&info.model, &new, &train);
-    if !changed.is_empty() {
-        bail!(
-            "the new config changes the model the checkpoint holds ({}), which no resume can do, even with --force; \
-             start a new run with --config instead",
-            changed.join("; ")
-        );
-    }
-    let device = backend::usable_device(new.backend)?;
-    let (mut state, _) = load_scene_checkpoint(run, &old, &device)?;
-    // Killed during the final validation: the steps are done and the summary is missing. The
-    // fit below trains no step, validates and writes the summary.
-    let unfinished = state.step >= new.train.steps && !run.join("summary.json").exists();
-    if unfinished {
-        eprintln!(
-            "{}: all {} steps are done but the final validation and summary.json are missing: finishing them",
-            run.display(),
-            state.step
-        );
-    } else if state.step >= new.train.steps {
-        bail!(
-            "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
-            run.display(),
-            state.step,
-            new.train.steps,
-            state.step
-        );
-    }
-    if new.train.lr_decay_steps > 0 {
-        state.lr_horizon = new.train.lr_decay_steps;
-    }
-    let dropped = truncate_metrics(run, state.step)?;
-    if dropped > 0 {
-        eprintln!(
-            "{}: dropped {dropped} line(s) of metrics.jsonl past the checkpoint's step {}",
-            run.display(),
-            state.step
-        );
-    }
+    let (new, train) = (plan.new, plan.train);
     run_scene_fit(&new, train, RunPlace::Existing(run), Some(state), quiet, limit, view)
-}
-
-/// Refuses to resume an image fit (only scene runs keep what a resume needs).
-fn resumable(config: &RunConfig, run: &Path) -> Result<()> {
-    if !config.model.kind.is_scene() {
-        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
-    }
-    Ok(())
 }
 
 /// `fit --resume` of a run with no checkpoint yet: its `config.toml` (with `sets`) from step 0.

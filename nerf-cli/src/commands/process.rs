@@ -3,7 +3,6 @@
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Result;
 use nerf_run::process::{CameraSharing, Matcher, ProcessEvent, ProcessOptions, Source, process};
@@ -27,12 +26,14 @@ pub struct ProcessArgs {
     /// COLMAP's camera model: SIMPLE_RADIAL, RADIAL, OPENCV, PINHOLE or SIMPLE_PINHOLE.
     #[arg(long, value_name = "MODEL", default_value = "SIMPLE_RADIAL")]
     pub camera_model: String,
-    /// One camera shared by every image, or one per image (photos of different sizes or zooms).
-    #[arg(long, value_enum, default_value = "single")]
-    pub camera: CameraArg,
-    /// Which pairs COLMAP matches (auto: exhaustive for up to 300 photos, else sequential).
-    #[arg(long, value_enum, default_value = "auto")]
-    pub matcher: MatcherArg,
+    /// One camera shared by every image, or one per image (photos of different sizes or zooms):
+    /// single, per-image.
+    #[arg(long, default_value = "single")]
+    pub camera: CameraSharing,
+    /// Which pairs COLMAP matches: auto (exhaustive for up to 300 photos, else sequential),
+    /// exhaustive, sequential.
+    #[arg(long, default_value = "auto")]
+    pub matcher: Matcher,
     /// Also write images_F downscaled by F (repeatable, e.g. --downscale 2 --downscale 4).
     #[arg(long = "downscale", value_name = "F")]
     pub downscales: Vec<usize>,
@@ -47,24 +48,8 @@ pub struct ProcessArgs {
     pub ffmpeg: PathBuf,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum CameraArg {
-    Single,
-    PerImage,
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum MatcherArg {
-    Auto,
-    Exhaustive,
-    Sequential,
-}
-
 pub(crate) fn process_command(args: &ProcessArgs) -> Result<()> {
-    let timeout = match args.timeout {
-        Some(s) if !(s.is_finite() && s > 0.0 && s <= 1e7) => anyhow::bail!("--timeout {s}: seconds, from 0 to 10^7"),
-        s => s.map(Duration::from_secs_f64),
-    };
+    let timeout = nerf_run::process::timeout_from_seconds(args.timeout)?;
     let source = match (&args.images, &args.video) {
         (Some(dir), _) => Source::Images(dir.clone()),
         (None, Some(path)) => Source::Video { path: path.clone(), frames: args.frames },
@@ -74,36 +59,20 @@ pub(crate) fn process_command(args: &ProcessArgs) -> Result<()> {
         source,
         out: args.out.clone(),
         camera_model: args.camera_model.clone(),
-        camera: match args.camera {
-            CameraArg::Single => CameraSharing::Single,
-            CameraArg::PerImage => CameraSharing::PerImage,
-        },
-        matcher: match args.matcher {
-            MatcherArg::Auto => Matcher::Auto,
-            MatcherArg::Exhaustive => Matcher::Exhaustive,
-            MatcherArg::Sequential => Matcher::Sequential,
-        },
+        camera: args.camera,
+        matcher: args.matcher,
         downscales: args.downscales.clone(),
         timeout,
         colmap: args.colmap.clone(),
         ffmpeg: args.ffmpeg.clone(),
     };
-    let mut err = std::io::stderr();
     // A progress line is rewritten in place (`\r`) and ended by the stage's summary.
     let mut open_line = false;
     let mut on_event = |e: ProcessEvent| {
-        open_line = matches!(e, ProcessEvent::Progress { .. });
-        let _ = match e {
-            ProcessEvent::Stage { stage, detail } => writeln!(err, "{stage}: {detail}"),
-            ProcessEvent::Progress { stage, done, total: Some(t), what } => {
-                write!(err, "\r  {stage}: {done}/{t} {what}")
-            }
-            ProcessEvent::Progress { stage, done, total: None, what } => write!(err, "\r  {stage}: {done} {what}"),
-            ProcessEvent::Done { stage, seconds, summary } => {
-                writeln!(err, "\r  {stage} done in {seconds:.1} s: {summary}")
-            }
-            ProcessEvent::Note(note) => writeln!(err, "  note: {note}"),
-        };
+        let (line, ends) = e.line();
+        open_line = !ends;
+        let mut err = std::io::stderr();
+        let _ = if ends { writeln!(err, "{line}") } else { write!(err, "{line}") };
     };
     let result = process(&options, &mut on_event);
     if open_line {

@@ -36,5 +36,5 @@ pub use nerfw::NerfwSection;
 pub use ngp::NgpSection;
 pub use run::{Backend, RunConfig};
 pub use suggest::edit_distance;
-pub use train::{DivergencePolicy, TrainSection};
+pub use train::{DivergencePolicy, PoseSection, TrainSection};
 pub use validate::Checks;

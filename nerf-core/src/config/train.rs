@@ -32,6 +32,35 @@ pub struct TrainSection {
     pub precrop_fraction: f32,
     /// Non-finite loss or gradients: `"stop"` or `"rollback"`.
     pub divergence: DivergencePolicy,
+    /// `[train.pose]`: refine the training cameras' poses while fitting.
+    pub pose: PoseSection,
+}
+
+/// `[train.pose]`: per-training-image pose corrections (rotation and translation, nerfacto's
+/// SO3×R3 camera optimiser: `models/camera_opt`), a parameter group of their own with
+/// `lr · lr_final_ratio^(step / lr_decay_steps)`. Off by default; the ngp method with the hash
+/// grid, bounded or not, on world-space rays (not NDC).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PoseSection {
+    pub enabled: bool,
+    /// Adam learning rate of the corrections at step 0 (radians and scene units per step).
+    pub lr: f64,
+    pub lr_final_ratio: f64,
+    pub lr_decay_steps: usize,
+    /// The corrections' rate rises linearly from 0 over these first steps: while the field is
+    /// still a blur its pose gradient is noise, which moves correct poses away.
+    pub warmup_steps: usize,
+}
+
+impl Default for PoseSection {
+    /// nerfacto's decay (÷10 over 5 000 steps) from a third of its rate (3e-4, not 1e-3), after
+    /// a 200-step warm-up: on lego_100 (600 steps) the pair cost true poses 0.06 dB where
+    /// nerfacto's 1e-3 without warm-up cost 1.5, and recovered more of what perturbed poses
+    /// lost (79 % against 70 %; docs/results/pose.md).
+    fn default() -> Self {
+        Self { enabled: false, lr: 3e-4, lr_final_ratio: 0.1, lr_decay_steps: 5000, warmup_steps: 200 }
+    }
 }
 
 impl Default for TrainSection {
@@ -48,6 +77,7 @@ impl Default for TrainSection {
             precrop_steps: 0,
             precrop_fraction: 0.5,
             divergence: DivergencePolicy::Stop,
+            pose: PoseSection::default(),
         }
     }
 }

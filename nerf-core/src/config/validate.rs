@@ -78,6 +78,19 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
         return Err(bad("data.background", format!("colour {rgb:?} must lie in [0, 1]")));
     }
     SceneModelConfig::validate_method(c, &checks)?;
+    let noise = &c.data.pose_noise;
+    if !(noise.rotation_deg.is_finite() && (0.0..=180.0).contains(&noise.rotation_deg)) {
+        return Err(bad("data.pose_noise.rotation_deg", format!("{} must lie in [0, 180]", noise.rotation_deg)));
+    }
+    if !(noise.translation.is_finite() && noise.translation >= 0.0) {
+        return Err(bad("data.pose_noise.translation", format!("{} must be a length ≥ 0", noise.translation)));
+    }
+    if c.train.pose.enabled && c.model.kind != ModelKind::Ngp {
+        return Err(bad(
+            "train.pose.enabled",
+            format!("pose refinement is built on the ngp model; set model.kind = \"ngp\" (it is \"{}\")", c.model.kind),
+        ));
+    }
     let w = &c.model.nerfw;
     if (w.appearance_dim > 0 || w.transient_dim > 0) && c.model.kind != ModelKind::Ngp {
         let key = if w.appearance_dim > 0 { "model.nerfw.appearance_dim" } else { "model.nerfw.transient_dim" };

@@ -5,11 +5,13 @@
 //! upload of `N·L·8` rows and weights, a `select`, a product and a sum, and their autodiff) is
 //! its oracle.
 //!
-//! Backward: only the table has a gradient (positions are sample points, never trained),
+//! Backward: the table's gradient
 //! `∂L/∂table[r] = Σ_{points, corners with row r} w · ∂L/∂features`, a scatter-add. On the CPU
 //! it runs level by level: the levels own disjoint row ranges of the table, so threads write
 //! without atomics or private copies of the table, and each level's sum runs in point order, so
-//! the result does not depend on the thread count.
+//! the result does not depend on the thread count. Positions have a gradient only when they
+//! are tracked (pose refinement moves the sample points: `models/camera_opt`), `Jᵀ·∂L/∂features`
+//! ([`encode_position_grad_host`]), on the host on every backend.
 //!
 //! | backend | implementation |
 //! |---|---|
@@ -30,7 +32,7 @@
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, AutodiffBackend, Backend, Dispatch, TensorMetadata, backend_extension};
@@ -62,6 +64,16 @@ pub trait HashEncodeOps: Backend {
         grad: FloatTensor<Self>,
         geometry: HashGeometry,
         mode: AtomicAdd,
+    ) -> FloatTensor<Self>;
+
+    /// The positions' gradient `[N, 3]` from the features' gradient `grad` `[N, L·F]`
+    /// (`Jᵀ·grad`, [`encode_position_grad_host`]): pose refinement's path to the cameras.
+    #[fusion(dtype = grad, shape = Shape::new([positions[0], 3]))]
+    fn hash_encode_position_backward(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
     ) -> FloatTensor<Self>;
 }
 
@@ -190,6 +202,75 @@ pub fn encode_backward_host(geometry: &HashGeometry, positions: &[f32], grad: &[
     }
 }
 
+/// The positions' gradient on the host: `grad` `[N · L·F]` → `Jᵀ·grad` `[N · 3]`, with `J`
+/// the encoding's Jacobian `∂features/∂position` at `positions` `[N · 3]` (world units).
+/// Within a cell the trilinear blend is linear in each axis:
+/// `∂w_c/∂p_a = ±res/(max_a − min_a) · Π_{b≠a} w_{c,b}` (+ for the upper vertex), and 0 on an
+/// axis where the point lies outside the box (the normalisation clamps it), so
+/// `∂L/∂p_a = Σ_levels Σ_corners ∂w_c/∂p_a · (table[row_c] · grad_level)`: one pass over the
+/// corners, as the forward pass makes them.
+pub fn encode_position_grad_host(geometry: &HashGeometry, table: &[f32], positions: &[f32], grad: &[f32]) -> Vec<f32> {
+    let (levels, f) = (geometry.levels.len(), geometry.features);
+    let width = levels * f;
+    let n = positions.len() / 3;
+    // ∂u_a/∂p_a inside the box (the normalisation's slope), 0 where it clamps.
+    let slope: [f32; 3] = std::array::from_fn(|a| 1.0 / (geometry.aabb_max[a] - geometry.aabb_min[a]));
+    let mut out = par_zeros(n * 3);
+    out.par_chunks_mut(POINTS_PER_TASK * 3)
+        .zip(positions.par_chunks(POINTS_PER_TASK * 3))
+        .zip(grad.par_chunks(POINTS_PER_TASK * width))
+        .for_each(|((out, positions), grad)| {
+            for ((dst, p), g) in out.chunks_exact_mut(3).zip(positions.chunks_exact(3)).zip(grad.chunks_exact(width)) {
+                let u = geometry.normalise([p[0], p[1], p[2]]);
+                let du: [f32; 3] = std::array::from_fn(|a| {
+                    let inside = p[a] > geometry.aabb_min[a] && p[a] < geometry.aabb_max[a];
+                    if inside { slope[a] } else { 0.0 }
+                });
+                let mut acc = [0f32; 3];
+                for level in 0..levels {
+                    let lv = &geometry.levels[level];
+                    let res = lv.resolution as f32;
+                    let (rows, _) = geometry.corners(level, u);
+                    // The per-axis weights of the lower and upper vertex, as `corners` makes them.
+                    let frac: [f32; 3] = std::array::from_fn(|a| {
+                        let x = u[a] * res;
+                        x - ((x as usize).min(lv.resolution - 1)) as f32
+                    });
+                    let w = |a: usize, bit: usize| if bit == 1 { frac[a] } else { 1.0 - frac[a] };
+                    let g = &g[level * f..(level + 1) * f];
+                    let mut level_acc = [0f32; 3];
+                    for (corner, row) in rows.iter().enumerate() {
+                        let (bx, by, bz) = (corner & 1, corner >> 1 & 1, corner >> 2 & 1);
+                        let sign = |bit: usize| if bit == 1 { 1.0 } else { -1.0 };
+                        let (wx, wy, wz) = (w(0, bx), w(1, by), w(2, bz));
+                        let dot: f32 = table[row * f..(row + 1) * f].iter().zip(g).map(|(t, g)| t * g).sum();
+                        level_acc[0] += sign(bx) * wy * wz * dot;
+                        level_acc[1] += sign(by) * wx * wz * dot;
+                        level_acc[2] += sign(bz) * wx * wy * dot;
+                    }
+                    for a in 0..3 {
+                        acc[a] += res * du[a] * level_acc[a];
+                    }
+                }
+                dst.copy_from_slice(&acc);
+            }
+        });
+    out
+}
+
+fn position_backward_on<B: Backend>(
+    table: FloatTensor<B>,
+    positions: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    geometry: &HashGeometry,
+) -> FloatTensor<B> {
+    let device = grad.device();
+    let n = dims2::<B>(&positions)[0];
+    let out =
+        encode_position_grad_host(geometry, &read_f32::<B>(table), &read_f32::<B>(positions), &read_f32::<B>(grad));
+    write_f32::<B>(out, [n, 3], &device)
+}
+
 /// One disjoint slice of the table per level.
 fn level_slices<'a>(geometry: &HashGeometry, out: &'a mut [f32]) -> Vec<&'a mut [f32]> {
     let mut slices = Vec::with_capacity(geometry.levels.len());
@@ -302,6 +383,21 @@ impl HashEncodeOps for burn::backend::Flex {
             _ => encode_backward_on::<Self>(positions, grad, &geometry),
         }
     }
+
+    fn hash_encode_position_backward(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        match (flex_f32(&table), flex_f32(&positions), flex_f32(&grad)) {
+            (Some(t), Some(p), Some(g)) => {
+                let out = encode_position_grad_host(&geometry, t, p, g);
+                FlexTensor::from_data(TensorData::new(out, [p.len() / 3, 3]))
+            }
+            _ => position_backward_on::<Self>(table, positions, grad, &geometry),
+        }
+    }
 }
 
 /// `NdArray`: the host code on a copy of the data.
@@ -321,6 +417,15 @@ impl HashEncodeOps for burn::backend::NdArray {
         _mode: AtomicAdd,
     ) -> FloatTensor<Self> {
         encode_backward_on::<Self>(positions, grad, &geometry)
+    }
+
+    fn hash_encode_position_backward(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        position_backward_on::<Self>(table, positions, grad, &geometry)
     }
 }
 
@@ -350,21 +455,38 @@ impl HashEncodeOps for burn_cubecl::CubeBackend {
             encode_backward_on::<Self>(positions, grad, &geometry)
         }
     }
+
+    /// On the host (read back, computed, uploaded): only pose refinement asks for it.
+    fn hash_encode_position_backward(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        position_backward_on::<Self>(table, positions, grad, &geometry)
+    }
 }
 
-/// The backward step: the table's gradient from the output's.
+/// The backward step: the table's gradient from the output's, and the positions' when they
+/// are tracked (pose refinement).
 #[derive(Debug)]
 struct HashEncodeBackward;
 
-impl<B: HashEncodeOps> Backward<B, 1> for HashEncodeBackward {
-    /// The positions and the geometry.
-    type State = (FloatTensor<B>, HashGeometry);
+impl<B: HashEncodeOps> Backward<B, 2> for HashEncodeBackward {
+    /// The table, the positions and the geometry.
+    type State = (FloatTensor<B>, FloatTensor<B>, HashGeometry);
 
-    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
-        let (positions, geometry) = ops.state;
-        unary::<B, _>(ops.parents, ops.node, grads, |grad| {
-            B::hash_encode_backward(positions, grad, geometry, AtomicAdd::Auto)
-        });
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let (table, positions, geometry) = ops.state;
+        let grad = grads.consume::<B>(&ops.node);
+        let [table_node, positions_node] = ops.parents;
+        if let Some(node) = positions_node {
+            let d = B::hash_encode_position_backward(table, positions.clone(), grad.clone(), geometry.clone());
+            grads.register::<B>(node.id, d);
+        }
+        if let Some(node) = table_node {
+            grads.register::<B>(node.id, B::hash_encode_backward(positions, grad, geometry, AtomicAdd::Auto));
+        }
     }
 }
 
@@ -374,13 +496,15 @@ impl<B: HashEncodeOps, C: CheckpointStrategy> HashEncodeOps for Autodiff<B, C> {
         positions: FloatTensor<Self>,
         geometry: HashGeometry,
     ) -> FloatTensor<Self> {
-        let positions = <Self as AutodiffBackend>::inner(positions);
-        match HashEncodeBackward.prepare::<C>([table.node()]).compute_bound().stateful() {
+        match HashEncodeBackward.prepare::<C>([table.node(), positions.node()]).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let out = B::hash_encode(table.into_primitive(), positions.clone(), geometry.clone());
-                prep.finish((positions, geometry), out)
+                let (t, p) = (table.into_primitive(), positions.into_primitive());
+                let out = B::hash_encode(t.clone(), p.clone(), geometry.clone());
+                prep.finish((t, p, geometry), out)
             }
-            OpsKind::UnTracked(prep) => prep.finish(B::hash_encode(table.into_primitive(), positions, geometry)),
+            OpsKind::UnTracked(prep) => {
+                prep.finish(B::hash_encode(table.into_primitive(), positions.into_primitive(), geometry))
+            }
         }
     }
 
@@ -392,5 +516,20 @@ impl<B: HashEncodeOps, C: CheckpointStrategy> HashEncodeOps for Autodiff<B, C> {
     ) -> FloatTensor<Self> {
         let (positions, grad) = (<Self as AutodiffBackend>::inner(positions), <Self as AutodiffBackend>::inner(grad));
         <Self as AutodiffBackend>::from_inner(B::hash_encode_backward(positions, grad, geometry, mode))
+    }
+
+    fn hash_encode_position_backward(
+        table: FloatTensor<Self>,
+        positions: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        geometry: HashGeometry,
+    ) -> FloatTensor<Self> {
+        let inner = <Self as AutodiffBackend>::inner;
+        <Self as AutodiffBackend>::from_inner(B::hash_encode_position_backward(
+            inner(table),
+            inner(positions),
+            inner(grad),
+            geometry,
+        ))
     }
 }

@@ -15,12 +15,15 @@ pub struct ForwardOptions {
     pub early_stop: bool,
     /// NeRF-W: which latents the render uses (models without latents ignore it).
     pub appearance: Appearance,
+    /// A training step of a model with pose corrections (`[train.pose]`): move each ray by
+    /// its image's correction. Renders (held-out views among them) use the poses as given.
+    pub train_poses: bool,
 }
 
 impl ForwardOptions {
     /// A whole-image render: every ray, early termination, the latents `appearance` picks.
     pub fn render(appearance: Appearance) -> Self {
-        Self { sample_budget: 0, early_stop: true, appearance }
+        Self { sample_budget: 0, early_stop: true, appearance, train_poses: false }
     }
 }
 

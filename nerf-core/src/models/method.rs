@@ -59,18 +59,21 @@ pub struct ParamGroup {
 }
 
 /// A group's learning rate: `lr · final_ratio^(step / decay_steps)`, the run's exponential
-/// decay with the group's own constants.
+/// decay with the group's own constants, times `min(1, step / warmup_steps)` (a linear
+/// warm-up from 0; none when `warmup_steps` is 0).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct GroupSchedule {
     pub lr: f64,
     pub final_ratio: f64,
     pub decay_steps: usize,
+    pub warmup_steps: usize,
 }
 
 impl GroupSchedule {
     /// The rate at `step` (0-based).
     pub fn lr_at(&self, step: usize) -> f64 {
-        self.lr * self.final_ratio.powf(step as f64 / self.decay_steps.max(1) as f64)
+        let warmup = if self.warmup_steps == 0 { 1.0 } else { (step as f64 / self.warmup_steps as f64).min(1.0) };
+        warmup * self.lr * self.final_ratio.powf(step as f64 / self.decay_steps.max(1) as f64)
     }
 }
 

@@ -2,8 +2,9 @@
 //! in [`scene_model`] ([`SceneModel`], [`SceneModelConfig`]): plain NeRF ([`nerf`]),
 //! instant-ngp ([`ngp`], with its occupancy grid and ray marcher), NeRF in the Wild's
 //! additions to it ([`nerfw`]) and the multiplane image with Stereo Magnification's network
-//! ([`mpi`]).
+//! ([`mpi`]). [`camera_opt`] refines the training cameras' poses while fitting.
 
+pub mod camera_opt;
 pub mod forward_options;
 pub mod method;
 pub mod model_state;

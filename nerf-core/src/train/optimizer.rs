@@ -121,7 +121,7 @@ mod tests {
         let config = RunConfig::default();
         let lr = 0.01;
         let ids_a = vec![model.a.weight.id];
-        let frozen = GroupSchedule { lr: 0.0, final_ratio: 1.0, decay_steps: 1 };
+        let frozen = GroupSchedule { lr: 0.0, final_ratio: 1.0, decay_steps: 1, warmup_steps: 0 };
         let groups = vec![ParamGroup { name: "a.weight".into(), params: ids_a, schedule: frozen }];
         let before_a = values(model.a.weight.val());
         let before_b = values(model.b.weight.val());
@@ -139,7 +139,7 @@ mod tests {
         // A group at 0.5, halved by the guard's scale 0.5: Adam's first step at 0.25, which is
         // (nearly) 0.25 where the gradient is far above ε and less where it is not (the
         // weights are drawn at random: the closed form is the oracle, not the 0.25).
-        let fast = GroupSchedule { lr: 0.5, final_ratio: 1.0, decay_steps: 1 };
+        let fast = GroupSchedule { lr: 0.5, final_ratio: 1.0, decay_steps: 1, warmup_steps: 0 };
         let groups = vec![ParamGroup { name: "a.weight".into(), params: vec![model.a.weight.id], schedule: fast }];
         let mut optim = optimizer(&config);
         let stepped = step_groups(&mut optim, model.clone(), loss(&model).backward(), &groups, lr, 0, 0.5);
@@ -158,7 +158,7 @@ mod tests {
 
     #[test]
     fn a_group_schedule_decays_exponentially() {
-        let s = GroupSchedule { lr: 1e-3, final_ratio: 0.1, decay_steps: 5000 };
+        let s = GroupSchedule { lr: 1e-3, final_ratio: 0.1, decay_steps: 5000, warmup_steps: 0 };
         assert_eq!(s.lr_at(0), 1e-3);
         assert!((s.lr_at(5000) - 1e-4).abs() < 1e-12);
         assert!((s.lr_at(2500) - 1e-3 * 0.1f64.sqrt()).abs() < 1e-12);

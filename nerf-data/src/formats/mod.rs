@@ -95,6 +95,9 @@ pub fn load_split(data: &DataSection, split: Split) -> Result<SceneSplit, DataEr
     if data.wild.enabled && split == Split::Train {
         make_wild(&mut scene, &data.wild)?;
     }
+    if data.pose_noise.is_active() && split == Split::Train {
+        crate::pose_noise::perturb_poses(&mut scene, &data.pose_noise);
+    }
     Ok(scene)
 }
 

@@ -30,7 +30,7 @@ pub mod inputs;
 pub mod models;
 pub mod video;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
@@ -70,6 +70,42 @@ pub enum Matcher {
     Auto,
     Exhaustive,
     Sequential,
+}
+
+/// Parses the flag spellings (`single`, `per-image`; `auto`, `exhaustive`, `sequential`): the
+/// serde names, listed in the error.
+macro_rules! from_flag {
+    ($($t:ty: $names:literal),+) => {$(
+        impl std::str::FromStr for $t {
+            type Err = String;
+            fn from_str(s: &str) -> Result<Self, String> {
+                nerf_data::names::config_value(s).ok_or_else(|| format!("{s:?} is not one of {}", $names))
+            }
+        }
+    )+};
+}
+from_flag!(CameraSharing: "single, per-image", Matcher: "auto, exhaustive, sequential");
+
+/// `--timeout SECONDS` as a duration: more than 0, at most 10⁷.
+pub fn timeout_from_seconds(seconds: Option<f64>) -> Result<Option<Duration>> {
+    match seconds {
+        Some(s) if !(s.is_finite() && s > 0.0 && s <= 1e7) => bail!("--timeout {s}: seconds, from 0 to 10^7"),
+        s => Ok(s.map(Duration::from_secs_f64)),
+    }
+}
+
+impl ProcessEvent {
+    /// The event as the CLI prints it on stderr, and whether it ends its line (progress
+    /// rewrites one line in place).
+    pub fn line(&self) -> (String, bool) {
+        match self {
+            Self::Stage { stage, detail } => (format!("{stage}: {detail}"), true),
+            Self::Progress { stage, done, total: Some(t), what } => (format!("\r  {stage}: {done}/{t} {what}"), false),
+            Self::Progress { stage, done, total: None, what } => (format!("\r  {stage}: {done} {what}"), false),
+            Self::Done { stage, seconds, summary } => (format!("\r  {stage} done in {seconds:.1} s: {summary}"), true),
+            Self::Note(note) => (format!("  note: {note}"), true),
+        }
+    }
 }
 
 /// What `process` is asked to do.
@@ -360,9 +396,4 @@ pub fn preview(names: &[String]) -> String {
         s.push_str(&format!(" and {} more", names.len() - SHOWN));
     }
     s
-}
-
-/// Whether `path` is where a finished capture would be (a capture folder with `process.json`).
-pub fn is_capture(path: &Path) -> bool {
-    path.join("process.json").is_file() && path.join("sparse").join("0").is_dir()
 }

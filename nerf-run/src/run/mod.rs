@@ -9,6 +9,7 @@ pub mod legacy_checkpoint;
 pub mod lock;
 pub mod metrics_line;
 pub mod open;
+pub mod pose_report;
 pub mod resume;
 pub mod run_dir;
 pub mod scene_checkpoint;

@@ -12,10 +12,16 @@
 
 use std::path::Path;
 
-use anyhow::{Result, bail};
-use nerf_core::config::{RunConfig, load_config};
+use anyhow::{Context, Result, bail};
+use nerf_core::config::{RunConfig, load_config, load_config_str};
 use nerf_core::models::SceneModelConfig;
-use nerf_data::SceneSplit;
+use nerf_core::train::TrainState;
+use nerf_data::{SceneSplit, Split, load_split};
+
+use crate::run::image_checkpoint::stored_config;
+use crate::run::metrics_line::truncate_metrics;
+use crate::run::scene_checkpoint::{SceneCheckpointInfo, read_info};
+use crate::run::scene_data::check_scene_data;
 use serde_json::Value;
 
 /// Keys a resume may change without `--force`.
@@ -76,6 +82,106 @@ pub fn shape_differences(stored: &SceneModelConfig, new: &RunConfig, train: &Sce
     let json = |c: &SceneModelConfig| serde_json::to_value(c).unwrap_or_default();
     let described = SceneModelConfig::from_run(new, train).resume_shape(stored);
     json_differences("", &json(stored), &json(&described))
+}
+
+/// A resume's configs, checked ([`plan_resume`]).
+#[derive(Debug)]
+pub struct ResumePlan {
+    /// The checkpoint's config (hash-verified).
+    pub old: RunConfig,
+    /// The checkpoint's config with the resume's `--set`s.
+    pub new: RunConfig,
+    /// What loading `new` warned of.
+    pub warnings: Vec<String>,
+    pub info: SceneCheckpointInfo,
+    /// `new`'s training split.
+    pub train: SceneSplit,
+}
+
+/// Refuses to resume an image fit (only scene runs keep what a resume needs).
+pub fn resumable(config: &RunConfig, run: &Path) -> Result<()> {
+    if !config.model.kind.is_scene() {
+        bail!("--resume continues scene (NeRF) runs; {} is an image fit", run.display());
+    }
+    Ok(())
+}
+
+/// Reads and checks the resume of `run` with `sets`: the checkpoint's config (hash-verified),
+/// edits of config.toml since, the keys that differ (refused without `force`), `check_memory`,
+/// the data the run was trained on, and the model's shape (refused even with `force`).
+pub fn plan_resume(
+    run: &Path,
+    sets: &[String],
+    force: bool,
+    check_memory: &dyn Fn(&RunConfig) -> Result<()>,
+) -> Result<ResumePlan> {
+    // The checkpoint carries the config it was trained with; config.toml may already show a
+    // later (possibly interrupted) resume's settings.
+    let info = read_info(run).with_context(|| format!("{} has no scene checkpoint to resume", run.display()))?;
+    let old = stored_config(run, &info.config, &info.config_hash)?;
+    let origin = format!("{} (checkpoint config)", run.join("checkpoint.json").display());
+    let loaded = load_config_str(&info.config, &origin, sets)?;
+    let new = loaded.config;
+    resumable(&new, run)?;
+    check_resume_edits(run, &old, &new)?;
+    let diffs = config_differences(&old, &new);
+    if !diffs.is_empty() && !force {
+        bail!(
+            "the config differs from the checkpoint's in {} key(s): {}; pass --force to resume anyway",
+            diffs.len(),
+            diffs.join("; ")
+        );
+    }
+    check_memory(&new)?;
+    check_scene_data(run, &new)?;
+    let train = load_split(&new.data, Split::Train)?;
+    // Keys that change the model's shape or kind cannot be forced: the checkpoint's weights
+    // belong to its own model, and training them under another config would be a lie.
+    let changed = shape_differences(&info.model, &new, &train);
+    if !changed.is_empty() {
+        bail!(
+            "the new config changes the model the checkpoint holds ({}), which no resume can do, even with --force; \
+             start a new run with --config instead",
+            changed.join("; ")
+        );
+    }
+    Ok(ResumePlan { old, new, warnings: loaded.warnings, info, train })
+}
+
+/// Readies the loaded `state` of `run` to go on under `new`: refuses a run already at
+/// `train.steps`, unless its final validation and summary are missing (then the fit trains no
+/// step and finishes them); keeps a set `train.lr_decay_steps`; drops metrics lines past the
+/// checkpoint. Returns what to tell the user.
+pub fn ready_state(run: &Path, new: &RunConfig, state: &mut TrainState) -> Result<Vec<String>> {
+    let mut notes = Vec::new();
+    let unfinished = state.step >= new.train.steps && !run.join("summary.json").exists();
+    if unfinished {
+        notes.push(format!(
+            "{}: all {} steps are done but the final validation and summary.json are missing: finishing them",
+            run.display(),
+            state.step
+        ));
+    } else if state.step >= new.train.steps {
+        bail!(
+            "{} is already at step {} of train.steps = {}; extend it with --set train.steps=N (N > {})",
+            run.display(),
+            state.step,
+            new.train.steps,
+            state.step
+        );
+    }
+    if new.train.lr_decay_steps > 0 {
+        state.lr_horizon = new.train.lr_decay_steps;
+    }
+    let dropped = truncate_metrics(run, state.step)?;
+    if dropped > 0 {
+        notes.push(format!(
+            "{}: dropped {dropped} line(s) of metrics.jsonl past the checkpoint's step {}",
+            run.display(),
+            state.step
+        ));
+    }
+    Ok(notes)
 }
 
 #[cfg(test)]

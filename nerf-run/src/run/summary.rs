@@ -1,6 +1,8 @@
 //! `summary.json`: the typed record of a finished run (fields of the CLI contract and more).
 
 use nerf_core::config::RunConfig;
+use nerf_core::train::SceneFit;
+use nerf_data::SceneSplit;
 use serde::{Deserialize, Serialize};
 
 /// The contents of `summary.json`.
@@ -45,6 +47,9 @@ pub struct Summary {
     /// NGP runs: what the scene used of the model.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ngp: Option<NgpSummary>,
+    /// Pose refinement's corrections (`[train.pose]`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose: Option<crate::run::pose_report::PoseSummary>,
 }
 
 /// The NGP part of a summary: the chosen sizes and what the scene used of them.
@@ -89,6 +94,40 @@ impl Summary {
     /// A summary of a run of `config` with the fields every run shares filled in (backend,
     /// data, config hash, version, peak memory so far) and the trainer's figures left at zero
     /// for the caller to set: `Summary { steps, .., ..Summary::for_run(config) }`.
+    /// The summary of a finished scene fit of `config` on `train` (validated on `val`).
+    pub fn for_scene_fit(config: &RunConfig, fit: &SceneFit, train: &SceneSplit, val: Option<&SceneSplit>) -> Self {
+        let (w, h) = train.frames.first().map_or((0, 0), |f| (f.image.width, f.image.height));
+        Self {
+            steps: fit.state.step,
+            train_seconds: fit.train_seconds,
+            eval_seconds: fit.eval_seconds,
+            final_psnr: fit.final_psnr,
+            train_pixels: train.num_rays(),
+            val_pixels: val.map_or(0, |v| v.num_rays()),
+            final_ssim: fit.final_ssim,
+            baseline_psnr: fit.baseline_psnr,
+            rollbacks: fit.rollbacks,
+            params: fit.params,
+            samples_per_s: fit.rays_per_s,
+            rays_per_s: Some(fit.rays_per_s),
+            stopped_by: fit.stop.to_string(),
+            width: w,
+            height: h,
+            ngp: fit.state.model.ngp().map(|m| {
+                let u = m.usage();
+                NgpSummary {
+                    samples_per_ray: fit.samples_per_ray,
+                    grid_cells: u.grid_cells,
+                    occupied_cells: u.occupied_cells,
+                    table_rows: u.table_rows,
+                    used_rows: u.used_rows,
+                }
+            }),
+            pose: crate::run::pose_report::pose_report(&fit.state.model, train).map(|(s, _)| s),
+            ..Self::for_run(config)
+        }
+    }
+
     pub fn for_run(config: &RunConfig) -> Self {
         let data_path = match (config.data.path.is_empty(), config.model.kind.is_scene()) {
             (false, _) => config.data.path.clone(),
@@ -119,6 +158,7 @@ impl Summary {
             config_hash: config.hash_hex(),
             nerf_cli_version: env!("CARGO_PKG_VERSION").into(),
             ngp: None,
+            pose: None,
         }
     }
 }

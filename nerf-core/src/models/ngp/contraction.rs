@@ -14,6 +14,7 @@
 //! disparity beyond the inner box; a ray ends where its contracted point is within one step of
 //! the outer boundary, `‖y‖∞ ≥ h_min / step`.
 
+use burn::prelude::*;
 use nerf_data::Aabb;
 
 /// The contraction of a model whose box (the contracted space) is `outer`.
@@ -43,6 +44,22 @@ impl SceneContraction {
         let n = self.norm(p);
         let scale = if n <= 1.0 { 1.0 } else { (2.0 - 1.0 / n) / n };
         std::array::from_fn(|a| self.centre[a] + (p[a] - self.centre[a]) * scale)
+    }
+
+    /// [`contract`](Self::contract) row by row on tensors, differentiable in `p` (pose
+    /// refinement moves world points: `models/camera_opt`). `n' = max(n, 1)` keeps the inner
+    /// box the identity (`s(1) = 1`, and no gradient through the clamp there).
+    ///
+    /// # Shapes
+    /// - `p`: `[n, 3]`; returns `[n, 3]`
+    pub fn contract_rows(&self, p: Tensor<2>) -> Tensor<2> {
+        let device = p.device();
+        let row = |v: [f32; 3]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [1, 3]), &device);
+        let (centre, half) = (row(self.centre), row(self.half));
+        let offset = p - centre.clone();
+        let n = (offset.clone() / half).abs().max_dim(1).clamp_min(1.0); // [n, 1]
+        let s = (n.clone().recip().neg() + 2.0) / n;
+        centre + offset * s
     }
 
     /// The world step at `p` for a contracted step of `step` (see the module doc).
@@ -83,6 +100,34 @@ mod tests {
         assert!(far[0] < 4.0 && far[0] > 3.999 && far[1] > -2.0, "{far:?}");
         let (a, b) = (c.contract([2.0, 0.0, 2.0]), c.contract([2.0 + 1e-4, 0.0, 2.0]));
         assert!((a[0] - b[0]).abs() < 2e-4);
+    }
+
+    #[test]
+    fn the_tensor_contraction_is_the_host_one_and_its_gradient_the_finite_difference() {
+        let c = c();
+        let points = [[0.3f32, -0.5, 2.5], [8.0, 0.5, 2.0], [-3.0, 4.0, 1.0], [1.0, -0.5, 9.0]];
+        let device = burn::prelude::Device::flex().autodiff();
+        let flat: Vec<f32> = points.iter().flatten().copied().collect();
+        let p = Tensor::<2>::from_data(TensorData::new(flat, [4, 3]), &device).require_grad();
+        let out = c.contract_rows(p.clone());
+        let values: Vec<f32> = out.clone().into_data().iter::<f32>().collect();
+        let weights = [0.3f32, -1.0, 0.7];
+        let w = Tensor::<2>::from_data(TensorData::new(weights.repeat(4), [4, 3]), &device);
+        let grads = (out * w).sum().backward();
+        let g: Vec<f32> = p.grad(&grads).expect("grad").into_data().iter::<f32>().collect();
+        let objective = |q: [f32; 3]| -> f32 { c.contract(q).iter().zip(weights).map(|(a, b)| a * b).sum() };
+        for (i, q) in points.iter().enumerate() {
+            let host = c.contract(*q);
+            for a in 0..3 {
+                assert!((values[i * 3 + a] - host[a]).abs() < 1e-5, "{q:?}");
+                let h = 1e-3f32;
+                let (mut lo, mut hi) = (*q, *q);
+                lo[a] -= h;
+                hi[a] += h;
+                let fd = (objective(hi) - objective(lo)) / (2.0 * h);
+                assert!((fd - g[i * 3 + a]).abs() < 2e-3, "{q:?} axis {a}: {fd} vs {}", g[i * 3 + a]);
+            }
+        }
     }
 
     #[test]

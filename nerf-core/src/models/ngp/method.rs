@@ -5,12 +5,12 @@
 use burn::prelude::*;
 use nerf_data::{Aabb, RayBatchCpu, Rng, SceneSplit};
 
-use crate::config::ngp::{Contraction, Marcher};
+use crate::config::ngp::{Contraction, Marcher, NgpEncoding};
 use crate::config::{Auto, Checks, ConfigError, DataKind, ModelKind, RunConfig};
 use crate::encoding::SpatialEncodingConfig;
 use crate::kernels::Kernels;
 use crate::models::forward_options::ForwardOptions;
-use crate::models::method::{AdamSettings, MethodConfig, SceneMethod};
+use crate::models::method::{AdamSettings, GroupSchedule, MethodConfig, ParamGroup, SceneMethod};
 use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
 use crate::models::nerfw::latent_table::LatentTable;
@@ -151,6 +151,28 @@ impl MethodConfig for NgpModelConfig {
                     .to_owned(),
             ));
         }
+        let pose = &c.train.pose;
+        if pose.enabled {
+            checks.positive("train.pose.lr", pose.lr)?;
+            checks.positive("train.pose.lr_final_ratio", pose.lr_final_ratio)?;
+            checks.at_least("train.pose.lr_decay_steps", pose.lr_decay_steps, 1)?;
+            let why = if n.encoding != NgpEncoding::Hash {
+                Some(
+                    "the gradient reaches the poses through the hash grid's positions: set model.ngp.encoding = \"hash\"",
+                )
+            } else if c.model.kernels != Kernels::Fused {
+                Some("the fused hash kernel gives the sample positions their gradient: set model.kernels = \"fused\"")
+            } else if c.data.kind == DataKind::Llff && c.data.ndc {
+                Some("NDC rays are not camera rays: set data.ndc = false")
+            } else if c.model.nerfw.transient_dim > 0 {
+                Some("the transient field does not carry the pose gradient: set model.nerfw.transient_dim = 0")
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(checks.bad("train.pose.enabled", format!("pose refinement cannot run here: {why}")));
+            }
+        }
         if n.marcher == Marcher::Device {
             let why = if c.model.kernels == Kernels::Tensor {
                 Some("the tensor kernels look the hash rows up from host positions: set model.kernels = \"fused\"")
@@ -208,7 +230,11 @@ impl MethodConfig for NgpModelConfig {
         if w.transient_dim > 0 {
             layers += e + tdim + tw * td + 5.0;
         }
-        let per_sample = fc.encoding.per_point_activations() + 2.0 * layers + 64.0;
+        let mut per_sample = fc.encoding.per_point_activations() + 2.0 * layers + 64.0;
+        if config.train.pose.enabled {
+            // Pose refinement: the samples rebuilt as tracked tensors (positions, rays' parts).
+            per_sample += 16.0;
+        }
         m.add(
             "one step's samples",
             &format!(
@@ -313,6 +339,7 @@ impl SceneMethod for NgpModel {
             sample_budget: n.sample_budget,
             early_stop: self.culled >= 0.2 || step.is_multiple_of(8),
             appearance: if static_only { Appearance::PerImageStatic } else { Appearance::PerImage },
+            train_poses: self.pose.is_some(),
         }
     }
 
@@ -375,5 +402,23 @@ impl SceneMethod for NgpModel {
 
     fn latent_images(&self) -> Option<usize> {
         Some(self.config.field.nerfw.images).filter(|n| *n > 0)
+    }
+
+    /// The pose corrections (`[train.pose]`), at their own rate and schedule.
+    fn param_groups(&self, config: &RunConfig) -> Vec<ParamGroup> {
+        let p = &config.train.pose;
+        self.pose
+            .iter()
+            .map(|pose| ParamGroup {
+                name: "pose".into(),
+                params: vec![pose.corrections.id],
+                schedule: GroupSchedule {
+                    lr: p.lr,
+                    final_ratio: p.lr_final_ratio,
+                    decay_steps: p.lr_decay_steps,
+                    warmup_steps: p.warmup_steps,
+                },
+            })
+            .collect()
     }
 }

@@ -20,6 +20,7 @@ use crate::kernels::{
     Kernels, MarchGrid, PackedLayout, cube, packed_composite, packed_composite_on, ray_march_count, ray_march_fill,
     ray_transmittance_count, rays_tensor, starts_within_budget,
 };
+use crate::models::camera_opt::PoseCorrections;
 use crate::models::forward_options::ForwardOptions;
 use crate::models::nerfw::appearance::Appearance;
 use crate::models::nerfw::composite::render_packed_nerfw;
@@ -29,6 +30,7 @@ use crate::models::ngp::field::{NgpField, NgpFieldConfig};
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
 use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, peek_jitters, transmittance_mask};
 use crate::models::ngp::sizing::NgpSizing;
+use crate::ops::chunked_select::select_rows;
 use crate::render::packed::render_packed;
 use crate::render::volume::RenderOutput;
 
@@ -61,6 +63,9 @@ pub struct NgpModelConfig {
     /// before it was stored lack it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sizing: Option<NgpSizing>,
+    /// Training images whose poses are refined (`[train.pose]`; absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pose_images: Option<usize>,
 }
 
 impl NgpModelConfig {
@@ -70,6 +75,7 @@ impl NgpModelConfig {
         NgpModel {
             field: self.field.init(device),
             grid: OccupancyGrid::new(self.grid_resolution, aabb, self.grid_density_threshold, self.grid_decay),
+            pose: self.pose_images.map(|n| PoseCorrections::new(n, device)),
             culled: 1.0,
             config: self.clone(),
         }
@@ -106,6 +112,8 @@ impl NgpOutput {
 #[derive(Module, Debug)]
 pub struct NgpModel {
     pub field: NgpField,
+    /// The training cameras' pose corrections (`[train.pose]`).
+    pub pose: Option<PoseCorrections>,
     /// Updated before training steps ([`before_step`](Self::before_step)), saved with
     /// checkpoints; not a parameter.
     #[module(skip)]
@@ -291,6 +299,29 @@ impl NgpModel {
         NgpOutput { render, rays: n_rays, marched, samples: count, transient: None }
     }
 
+    /// The samples of `packed` rebuilt as tensors from the pose corrections, in field space
+    /// (see `models/camera_opt`): `P = o'(τ) + t·d'(ω)` from the rays as `given`, contracted
+    /// in an unbounded scene. Their values are the marched positions' (to float rounding);
+    /// encoding them gives the corrections a gradient.
+    ///
+    /// # Shapes
+    /// - returns `[packed.len(), 3]`
+    fn pose_positions(&self, pose: &PoseCorrections, given: &RayBatchCpu, packed: &PackedSamples) -> Tensor<2> {
+        let device = self.field.device();
+        let (n_rays, n) = (packed.rays(), packed.len());
+        let t2 = |v: &[f32], rows: usize, cols: usize| {
+            Tensor::<2>::from_data(TensorData::new(v[..rows * cols].to_vec(), [rows, cols]), &device)
+        };
+        let images: Vec<i32> = given.image[..n_rays].iter().map(|i| *i as i32).collect();
+        let (o, d) = pose.correct_rows(t2(&given.origins, n_rays, 3), t2(&given.directions, n_rays, 3), &images);
+        let rows: Vec<i32> = packed.ray.iter().map(|r| *r as i32).collect();
+        let world = select_rows(o, &rows) + select_rows(d, &rows) * t2(&packed.t, n, 1);
+        match self.contraction() {
+            Some(c) => c.contract_rows(world),
+            None => world,
+        }
+    }
+
     /// Renders a batch (see the module doc). `options.sample_budget` caps the samples per
     /// batch by rendering only the first rays (0 = all rays); `options.early_stop` runs the
     /// gradient-free density pass for early ray termination (when the config's
@@ -299,9 +330,14 @@ impl NgpModel {
     /// images). Without `rng` (a render, not a training step) a NeRF-W render also composites
     /// each field alone.
     pub fn forward(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
-        if self.marches_on_device() {
+        let pose = self.pose.as_ref().filter(|_| options.train_poses);
+        if self.marches_on_device() && pose.is_none() {
             return self.forward_device(rays, options, rng);
         }
+        // Pose refinement: the corrected rays are marched (camera_opt's module doc).
+        let corrected = pose.map(|p| p.correct_host(rays));
+        let given = rays;
+        let rays = corrected.as_ref().unwrap_or(rays);
         let device = self.field.device();
         let rendering = rng.is_none();
         let (early_stop, appearance) = (options.early_stop, &options.appearance);
@@ -317,7 +353,14 @@ impl NgpModel {
         } else {
             marched
         };
-        let points = self.field.position_encoding.prepare(&packed.positions);
+        // With pose corrections the samples are encoded from tensors that carry their gradient.
+        let points = match pose.filter(|_| !packed.is_empty()) {
+            Some(p) => {
+                let positions = self.pose_positions(p, given, &packed);
+                SpatialPoints::Positions { count: packed.len(), positions: Box::new(positions) }
+            }
+            None => self.field.position_encoding.prepare(&packed.positions),
+        };
         let background =
             Tensor::<2>::from_data(TensorData::new(rays.background[..n_rays * 3].to_vec(), [n_rays, 3]), &device);
         if packed.is_empty() {

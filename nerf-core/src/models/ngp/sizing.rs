@@ -152,6 +152,7 @@ impl NgpModelConfig {
                 grid_resolution: grid,
                 step,
             }),
+            pose_images: config.train.pose.enabled.then_some(train.frames.len()),
         }
     }
 }
