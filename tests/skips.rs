@@ -32,7 +32,9 @@ fn required(var: &str) -> bool {
 include!("../nerf-cli/src/vulkan_icd.rs");
 
 fn detect_skips(repo_root: &Path) {
-    for flag in ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser", "nerf_no_colmap"] {
+    let flags =
+        ["nerf_no_wgpu", "nerf_no_data", "nerf_no_fonts", "nerf_no_plyfile", "nerf_no_browser", "nerf_no_colmap"];
+    for flag in flags {
         println!("cargo::rustc-check-cfg=cfg({flag})");
     }
     for var in [

@@ -105,8 +105,9 @@ fn refinement_recovers_perturbed_poses_and_keeps_true_ones() {
     let after = pose_errors(shift, Some(&dir.join("refined/poses.json")));
     let recovered = (refined - noisy) / (truth - noisy);
     eprintln!(
-        "lego_100, {STEPS}: true {truth:.2} dB, noisy {noisy:.2}, noisy + refinement {refined:.2} ({:.0} % recovered), \
-         true + refinement {true_refined:.2}; pose error {:.3}° / {:.4} → {:.3}° / {:.4} (noise {NOISE_DEG}°, {shift:.4})",
+        "lego_100, {STEPS}: true {truth:.2} dB, noisy {noisy:.2}, noisy + refinement {refined:.2} \
+         ({:.0} % recovered), true + refinement {true_refined:.2}; pose error {:.3}° / {:.4} → {:.3}° / {:.4} \
+         (noise {NOISE_DEG}°, {shift:.4})",
         100.0 * recovered,
         before.0,
         before.1,

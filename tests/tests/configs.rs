@@ -96,7 +96,7 @@ fn ngp_values_are_checked_naming_the_key() {
         (
             "[train.pose]\nenabled = true\n[model.ngp]\nencoding = \"frequency\"\n",
             "`train.pose.enabled`",
-            "hash grid's positions",
+            "through the hash grid",
         ),
         ("[train.pose]\nenabled = true\n[model.nerfw]\ntransient_dim = 8\n", "`train.pose.enabled`", "transient"),
         ("[data.pose_noise]\nrotation_deg = 200.0\n", "`data.pose_noise.rotation_deg`", "[0, 180]"),

@@ -15,11 +15,12 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 
 /// How to install COLMAP, in the one line a machine without it gets.
-pub const COLMAP_INSTALL: &str = "COLMAP is not installed (no `colmap` on PATH): install it with `apt-get install colmap` \
-     (Debian, Ubuntu), `brew install colmap` (macOS) or from https://colmap.github.io/install.html, or pass --colmap PATH";
+pub const COLMAP_INSTALL: &str = "COLMAP is not installed (no `colmap` on PATH): install it with \
+     `apt-get install colmap` (Debian, Ubuntu), `brew install colmap` (macOS) or from \
+     https://colmap.github.io/install.html, or pass --colmap PATH";
 /// The same for ffmpeg.
-pub const FFMPEG_INSTALL: &str = "ffmpeg is not installed (no `ffmpeg` on PATH): install it with `apt-get install ffmpeg` \
-     (Debian, Ubuntu) or `brew install ffmpeg` (macOS), or pass --ffmpeg PATH";
+pub const FFMPEG_INSTALL: &str = "ffmpeg is not installed (no `ffmpeg` on PATH): install it with \
+     `apt-get install ffmpeg` (Debian, Ubuntu) or `brew install ffmpeg` (macOS), or pass --ffmpeg PATH";
 
 /// A progress line of COLMAP's, parsed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -196,17 +196,11 @@ pub fn process(options: &ProcessOptions, on_event: &mut dyn FnMut(ProcessEvent))
 }
 
 fn check_options(options: &ProcessOptions) -> Result<()> {
-    let model = nerf_data::formats::colmap::model::CameraModel::from_name(&options.camera_model);
-    match model {
+    const READ: &str = "OPENCV, SIMPLE_RADIAL, RADIAL, PINHOLE or SIMPLE_PINHOLE";
+    match nerf_data::formats::colmap::model::CameraModel::from_name(&options.camera_model) {
         Some(m) if m.is_supported() => {}
-        Some(m) => bail!(
-            "--camera-model {}: the loader cannot undistort it (use OPENCV, SIMPLE_RADIAL, RADIAL, PINHOLE or SIMPLE_PINHOLE)",
-            m.name
-        ),
-        None => bail!(
-            "--camera-model {:?} is not a COLMAP camera model (OPENCV, SIMPLE_RADIAL, RADIAL, PINHOLE or SIMPLE_PINHOLE)",
-            options.camera_model
-        ),
+        Some(m) => bail!("--camera-model {}: the loader cannot undistort it (use {READ})", m.name),
+        None => bail!("--camera-model {:?} is not a COLMAP camera model ({READ})", options.camera_model),
     }
     for &f in &options.downscales {
         if !(2..=64).contains(&f) {

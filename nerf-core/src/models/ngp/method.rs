@@ -157,9 +157,7 @@ impl MethodConfig for NgpModelConfig {
             checks.positive("train.pose.lr_final_ratio", pose.lr_final_ratio)?;
             checks.at_least("train.pose.lr_decay_steps", pose.lr_decay_steps, 1)?;
             let why = if n.encoding != NgpEncoding::Hash {
-                Some(
-                    "the gradient reaches the poses through the hash grid's positions: set model.ngp.encoding = \"hash\"",
-                )
+                Some("the poses' gradient reaches them through the hash grid: set model.ngp.encoding = \"hash\"")
             } else if c.model.kernels != Kernels::Fused {
                 Some("the fused hash kernel gives the sample positions their gradient: set model.kernels = \"fused\"")
             } else if c.data.kind == DataKind::Llff && c.data.ndc {
