@@ -574,3 +574,46 @@ fn pose_corrections_move_training_rays_only_and_renders_use_the_poses_as_given()
     assert!(max_abs_diff(&c, &d) < 1e-5, "a training step renders the corrected rays");
     assert!(max_abs_diff(&c, &a) > 1e-4, "and they differ from the given ones");
 }
+
+/// The pose corrections' gradient after one training forward pass and a loss, on `backend`.
+fn pose_gradient(backend: Backend) -> Vec<f32> {
+    let sets = ["data.image_size=32".to_string(), "train.pose.enabled=true".to_string()];
+    let config = load_config(&repo_root().join("configs/quickstart-ngp.toml"), &sets).expect("preset").config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let device = nerf_cli::backend::device(backend).autodiff();
+    let mut model = nerf_core::models::ngp::NgpModelConfig::from_run(&config, &train).init(&device);
+    let images = train.frames.len();
+    let values: Vec<f32> = (0..images * 6).map(|i| 0.004 * ((i * 7 % 11) as f32 - 5.0)).collect();
+    let pose = model.pose.as_mut().expect("pose corrections");
+    pose.corrections = Param::from_tensor(Tensor::from_data(TensorData::new(values, [images, 6]), &device));
+    let rays = train.sample_rays(&mut Rng::new(4, 0), 512, nerf_data::BatchOptions::default());
+    let options = nerf_core::models::ForwardOptions {
+        train_poses: true,
+        ..nerf_core::models::ForwardOptions::render(nerf_core::models::nerfw::appearance::Appearance::Mean)
+    };
+    let out = model.forward(&rays, &options, None);
+    let target = Tensor::<2>::from_data(TensorData::new(rays.colors[..out.rays * 3].to_vec(), [out.rays, 3]), &device);
+    let grads = (out.render.rgb - target).powf_scalar(2.0).mean().backward();
+    let corrections = model.pose.as_ref().expect("pose").corrections.val();
+    corrections.grad(&grads).expect("the corrections have a gradient").into_data().iter::<f32>().collect()
+}
+
+#[test]
+fn the_pose_gradient_agrees_on_flex_and_ndarray() {
+    let (a, b) = (pose_gradient(Backend::Flex), pose_gradient(Backend::Ndarray));
+    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 1e-9 && a.iter().all(|v| v.is_finite()), "no pose gradient: {a:?}");
+    let d = max_abs_diff(&a, &b);
+    assert!(d <= 1e-3 * scale, "flex vs ndarray: max |Δ| {d} of {scale}");
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_pose_gradient_agrees_on_wgpu() {
+    require_wgpu("the_pose_gradient_agrees_on_wgpu");
+    let (a, b) = (pose_gradient(Backend::Flex), pose_gradient(Backend::Wgpu));
+    let scale = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    let d = max_abs_diff(&a, &b);
+    eprintln!("pose gradient, flex vs wgpu: max |Δ| {d:.3e} of {scale:.3e}");
+    assert!(scale > 1e-9 && d <= 1e-2 * scale, "flex vs wgpu: max |Δ| {d} of {scale}");
+}
