@@ -32,6 +32,7 @@ mod scene;
 pub mod vector;
 mod wild;
 
+pub use alignment::axis_angle;
 pub use atomic_file::{atomic_write, atomic_write_with, remove_stale_temporaries};
 pub use background::Background;
 pub use byte_image::ByteImage;
@@ -45,7 +46,7 @@ pub use formats::npy::{NpyArray, npy_bytes, parse_npy, read_npy};
 pub use formats::{detect_kind, load_scene, load_split, load_val_split};
 pub use image_data::ImageData;
 pub use paths::join_inside;
-pub use pose_noise::{PoseNoise, axis_angle, perturb_poses};
+pub use pose_noise::{PoseNoise, perturb_poses};
 pub use procedural::image::procedural_image;
 pub use procedural::scene::{CAMERA_RADIUS, FOV_X, ProceduralScene, Sphere};
 pub use procedural::sky::{SKY_RADIUS, Sky};

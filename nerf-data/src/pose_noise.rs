@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::alignment::{axis_angle, mat_mul};
 use crate::rng::Rng;
 use crate::scene::SceneSplit;
 
@@ -37,18 +38,6 @@ fn unit(rng: &mut Rng) -> [f64; 3] {
     }
 }
 
-/// The rotation by `angle` radians about unit `axis`, row-major (Rodrigues).
-pub fn axis_angle(axis: [f64; 3], angle: f64) -> [[f64; 3]; 3] {
-    let (s, c) = angle.sin_cos();
-    let [x, y, z] = axis;
-    let t = 1.0 - c;
-    [
-        [c + x * x * t, x * y * t - z * s, x * z * t + y * s],
-        [y * x * t + z * s, c + y * y * t, y * z * t - x * s],
-        [z * x * t - y * s, z * y * t + x * s, c + z * z * t],
-    ]
-}
-
 /// Applies `noise` to every camera of `split` (see the module doc).
 pub fn perturb_poses(split: &mut SceneSplit, noise: &PoseNoise) {
     for (i, frame) in split.frames.iter_mut().enumerate() {
@@ -56,14 +45,10 @@ pub fn perturb_poses(split: &mut SceneSplit, noise: &PoseNoise) {
         let r = axis_angle(unit(&mut rng), noise.rotation_deg.to_radians());
         let shift = unit(&mut rng).map(|v| v * noise.translation);
         let m = frame.camera.c2w;
-        let mut out = m;
-        for row in 0..3 {
-            for col in 0..3 {
-                out[row][col] = (0..3).map(|k| r[row][k] * f64::from(m[k][col])).sum::<f64>() as f32;
-            }
-            out[row][3] = (f64::from(m[row][3]) + shift[row]) as f32;
-        }
-        frame.camera.c2w = out;
+        let rotated = mat_mul(r, [0, 1, 2].map(|i| [0, 1, 2].map(|j| f64::from(m[i][j]))));
+        frame.camera.c2w = std::array::from_fn(|i| {
+            [rotated[i][0] as f32, rotated[i][1] as f32, rotated[i][2] as f32, (f64::from(m[i][3]) + shift[i]) as f32]
+        });
     }
 }
 

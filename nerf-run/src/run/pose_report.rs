@@ -4,6 +4,7 @@
 //! `tau`: scene units; the mean-free values the fit used, `models/camera_opt`).
 
 use nerf_core::models::SceneModel;
+use nerf_core::models::camera_opt::PoseCorrections;
 use nerf_data::SceneSplit;
 use serde::{Deserialize, Serialize};
 
@@ -36,14 +37,16 @@ pub fn pose_report(model: &SceneModel, train: &SceneSplit) -> Option<(PoseSummar
     let values = pose.effective_host();
     let entries: Vec<PoseEntry> = values
         .iter()
-        .zip(pose.magnitudes())
         .enumerate()
-        .map(|(i, (c, (rotation_deg, translation)))| PoseEntry {
-            image: train.frames.get(i).map_or_else(|| format!("#{i}"), |f| f.name.clone()),
-            rotation_deg,
-            translation,
-            omega: [c[0], c[1], c[2]],
-            tau: [c[3], c[4], c[5]],
+        .map(|(i, c)| {
+            let (rotation_deg, translation) = PoseCorrections::magnitude(c);
+            PoseEntry {
+                image: train.frames.get(i).map_or_else(|| format!("#{i}"), |f| f.name.clone()),
+                rotation_deg,
+                translation,
+                omega: [c[0], c[1], c[2]],
+                tau: [c[3], c[4], c[5]],
+            }
         })
         .collect();
     let n = entries.len().max(1) as f64;

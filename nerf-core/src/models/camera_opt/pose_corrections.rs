@@ -20,6 +20,7 @@
 use burn::module::Param;
 use burn::prelude::*;
 use nerf_data::RayBatchCpu;
+use nerf_data::alignment::{axis_angle, mat_vec};
 
 use crate::ops::chunked_select::select_rows;
 
@@ -45,19 +46,14 @@ pub fn cross_rows(a: Tensor<2>, b: Tensor<2>) -> Tensor<2> {
     )
 }
 
-/// `R(ω)·d` on the host (the module doc's formula), in f64.
+/// `R(ω)·d` on the host, in f64: the rotation by `|ω|` about `ω/|ω|` (nerf-data's Rodrigues
+/// matrix, the module doc's formula written as a matrix).
 pub fn rotate(w: [f64; 3], d: [f64; 3]) -> [f64; 3] {
     let theta = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-    let (a, b) = if theta < 1e-12 {
-        (1.0, 0.5)
-    } else {
-        (theta.sin() / theta, 0.5 * ((theta / 2.0).sin() / (theta / 2.0)).powi(2))
-    };
-    let cross =
-        |u: [f64; 3], v: [f64; 3]| [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]];
-    let wd = cross(w, d);
-    let wwd = cross(w, wd);
-    std::array::from_fn(|k| d[k] + a * wd[k] + b * wwd[k])
+    if theta == 0.0 {
+        return d;
+    }
+    mat_vec(axis_angle(w.map(|v| v / theta), theta), d)
 }
 
 /// `R(ω)·d` row by row, differentiable in `ω`.
@@ -98,15 +94,11 @@ impl PoseCorrections {
         v.chunks_exact(6).map(|c| std::array::from_fn(|k| f64::from(c[k]))).collect()
     }
 
-    /// Each image's correction: its rotation in degrees and its translation's length.
-    pub fn magnitudes(&self) -> Vec<(f64, f64)> {
-        self.effective_host()
-            .iter()
-            .map(|c| {
-                let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-                (norm(&c[..3]).to_degrees(), norm(&c[3..]))
-            })
-            .collect()
+    /// One image's correction `[ω, τ]` (of [`effective_host`](Self::effective_host)) as its
+    /// rotation in degrees and its translation's length.
+    pub fn magnitude(c: &[f64; 6]) -> (f64, f64) {
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        (norm(&c[..3]).to_degrees(), norm(&c[3..]))
     }
 
     /// `rays` with each ray's origin and direction corrected by its image's correction, on the
@@ -202,7 +194,7 @@ mod tests {
         ));
         let expect = rotate([0.01, 0.0, 0.0], [0.0, 1.0, 0.0]);
         assert!((f64::from(c.directions[2]) - expect[2]).abs() < 1e-7 && expect[2] > 0.0099);
-        let m = p.magnitudes();
+        let m = [PoseCorrections::magnitude(&e[0])];
         assert!((m[0].0 - 0.01f64.to_degrees()).abs() < 1e-5 && (m[0].1 - (0.02f64).sqrt() * 1.0).abs() < 1e-6);
     }
 }
