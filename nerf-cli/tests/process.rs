@@ -247,6 +247,19 @@ fn bad_input_is_a_clear_error_that_leaves_no_capture() {
     std::fs::remove_file(photos.join("b.png")).expect("rm");
     png("b.png", 32, 24);
 
+    // Flags out of their bounds, refused before anything runs (no COLMAP is needed to see it).
+    let refused = |extra: &[&str], needle: &str| {
+        let mut args = vec!["--images", s(&photos), "--out", s(&cap)];
+        args.extend_from_slice(extra);
+        assert_fails(&process(&args), &cap, needle);
+    };
+    refused(&["--camera-model", "PINHOLEX"], "\"PINHOLEX\" is not a COLMAP camera model");
+    refused(&["--camera-model", "OPENCV_FISHEYE"], "OPENCV_FISHEYE: the loader cannot undistort it");
+    refused(&["--downscale", "1"], "--downscale 1: a factor from 2 to 64");
+    refused(&["--timeout", "0"], "--timeout 0: seconds");
+    let video = dir.join("v.mp4");
+    std::fs::write(&video, b"x").expect("write");
+    assert_fails(&process(&["--video", s(&video), "--frames", "1", "--out", s(&cap)]), &cap, "--frames 1: from 2 to");
     // No COLMAP: one line saying how to install it.
     let missing = dir.join("no-such-colmap");
     let o = process(&["--images", s(&photos), "--out", s(&cap), "--colmap", s(&missing)]);
