@@ -442,6 +442,24 @@ fn parallel_cameras_without_points_warn_that_the_depth_is_a_guess() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn outward_cameras_without_points_are_refused_saying_what_is_missing() {
+    // Two cameras at one spot looking opposite ways (COLMAP's +z, and turned 180° about y):
+    // no common focus, and no sparse point to say how far the scene is.
+    let dir = scratch("outward");
+    hand_model(&dir, (64, 48));
+    std::fs::write(dir.join("images.txt"), "1 1 0 0 0 0 0 0 1 a.png\n\n2 0 0 1 0 0 0 0 1 b.png\n\n").expect("w");
+    std::fs::remove_file(dir.join("points3D.txt")).expect("rm");
+    let data = DataSection { holdout_every: 1000, ..colmap_data(&dir, Path::new("images"), true) };
+    let e = load_split(&data, Split::Train).expect_err("nothing to frame");
+    let text = e.to_string();
+    assert!(
+        text.contains("images.txt") && text.contains("look outward") && text.contains("no sparse points"),
+        "{text}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Fits ngp on `train` and scores `val` (8 images) with the lego-ngp preset, `steps` steps.
 fn ngp_fit_psnr(train: &nerf_data::SceneSplit, val: &nerf_data::SceneSplit, steps: usize) -> f64 {
     use nerf_core::train::{SceneEvent, fit_scene};

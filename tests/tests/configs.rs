@@ -148,6 +148,28 @@ fn the_device_marcher_is_refused_where_it_cannot_march_saying_why() {
 }
 
 #[test]
+fn cone_stepping_and_the_distortion_loss_are_refused_where_they_cannot_run() {
+    let ngp = "[data]\nkind = \"procedural\"\n[train]\nbatch_size = 64\n[model]\nkind = \"ngp\"\n[model.ngp]\n";
+    assert_invalid(
+        ngp,
+        &[
+            ("cone_angle = 0.004\n", "`model.ngp.cone_angle`", "set model.ngp.contraction = \"mipnerf360\""),
+            ("contraction = \"mipnerf360\"\ncone_angle = 2.0\n", "`model.ngp.cone_angle`", "[0, 1]"),
+            ("distortion = -0.1\n", "`model.ngp.distortion`", "finite weight ≥ 0"),
+            ("distortion = 0.01\nmarcher = \"device\"\n", "`model.ngp.marcher`", "set model.ngp.distortion = 0"),
+        ],
+    );
+    let ok = load_config_str(
+        &format!("{ngp}contraction = \"mipnerf360\"\ncone_angle = 0.004\ndistortion = 0.01\ncull_unseen = false\n"),
+        "c.toml",
+        &[],
+    )
+    .expect("an unbounded scene takes both");
+    let n = &ok.config.model.ngp;
+    assert!((n.cone_angle - 0.004).abs() < 1e-9 && (n.distortion - 0.01).abs() < 1e-9 && !n.cull_unseen);
+}
+
+#[test]
 fn a_scene_model_without_a_batch_size_says_why_it_needs_one() {
     // The default 0 means "every pixel", which is right for an image fit and meaningless for
     // a scene: the error says so instead of "0 must be at least 1".
@@ -312,7 +334,16 @@ fn every_sweep_suite_expands_into_runs_that_resolve() {
     names.sort();
     assert_eq!(
         names,
-        ["image", "mpi_fern", "nerf_lego_100", "nerf_lego_100_collapse", "ngp_lego_100", "sky_ngp", "wild_lego_100"]
+        [
+            "captures",
+            "image",
+            "mpi_fern",
+            "nerf_lego_100",
+            "nerf_lego_100_collapse",
+            "ngp_lego_100",
+            "sky_ngp",
+            "wild_lego_100"
+        ]
     );
 }
 

@@ -363,19 +363,23 @@ fn exports_of_a_contracted_model_read_its_field_at_contracted_world_points() {
 
 #[test]
 fn on_an_unbounded_scene_the_contraction_models_the_sky_that_a_box_smears() {
-    // quickstart-sky as it is (400 steps): the spheres under a textured sky 25 units out. The
-    // box (cameras inside it) can only paint the sky at the wrong depth; the contraction puts
-    // it where it is.
+    // quickstart-sky as it is (400 steps): the spheres under a textured sky 25 units out. A
+    // ±2 box (cameras inside it) can only paint the sky at the wrong depth; the contraction
+    // puts it where it is.
     let contracted = fit_preset("configs/quickstart-sky.toml", &["eval.val_images=8"]);
-    let boxed = fit_preset("configs/quickstart-sky.toml", &["eval.val_images=8", "model.ngp.contraction=\"none\""]);
+    let boxed = fit_preset(
+        "configs/quickstart-sky.toml",
+        &["eval.val_images=8", "model.ngp.contraction=\"none\"", "model.ngp.aabb=[-2, -2, -2, 2, 2, 2]"],
+    );
     let constant = contracted.baseline_psnr.expect("a val split");
     eprintln!(
         "under the sky: contracted {:.2} dB, box {:.2} dB, constant image {constant:.2} dB",
         contracted.final_psnr, boxed.final_psnr
     );
-    // Measured (seed 0): contracted 24.45 dB on the 8 val views, the ±2 box 14.97 dB (its
-    // training PSNR is 27: it fits the training views with sky painted at the wrong depth),
-    // the best constant image 16.28 dB; configs/sweeps/sky_ngp.toml has 8 seeds of each.
+    // Measured (seed 0): contracted over ±6 27.71 dB on the 8 val views (over ±2, the preset
+    // before docs/results/captures.md, 24.43), the ±2 box 14.97 dB (its training PSNR is 27:
+    // it fits the training views with sky painted at the wrong depth), the best constant
+    // image 16.28 dB; configs/sweeps/sky_ngp.toml has 8 seeds of each.
     assert!(contracted.final_psnr > constant + 4.0, "contracted {} vs constant {constant}", contracted.final_psnr);
     assert!(
         contracted.final_psnr > boxed.final_psnr + 5.0,
@@ -616,4 +620,87 @@ fn the_pose_gradient_agrees_on_wgpu() {
     let d = max_abs_diff(&a, &b);
     eprintln!("pose gradient, flex vs wgpu: max |Δ| {d:.3e} of {scale:.3e}");
     assert!(scale > 1e-9 && d <= 1e-2 * scale, "flex vs wgpu: max |Δ| {d} of {scale}");
+}
+
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn culling_the_cells_no_camera_sees_never_takes_a_training_rays_sample() {
+    // The fox (a real capture, its ±6 box): the cells `cull_unseen` marks are many, and no
+    // training ray has a sample in one (the oracle: march every border pixel and a lattice
+    // of pixels of every training view through an all-occupied grid), bounded or contracted.
+    use nerf_core::models::ngp::visibility::seen_cells;
+    use nerf_core::models::ngp::{MarchOptions, OccupancyGrid, SceneContraction, march};
+    use nerf_data::formats::instant_ngp::load_instant_ngp;
+    use nerf_data::{DataSection, RayBatchCpu, Split};
+    let root = nerf_tests::shared_data("culling_the_cells_no_camera_sees", "instant_ngp/fox");
+    let opts = DataSection { skip_missing: true, downscale: 8, ..DataSection::default() };
+    let train = load_instant_ngp(&root, Split::Train, &opts).expect("fox");
+    let cameras: Vec<nerf_data::Camera> = train.frames.iter().map(|f| f.camera.clone()).collect();
+    let mut rays = RayBatchCpu::default();
+    for cam in &cameras {
+        for row in 0..cam.height {
+            for col in 0..cam.width {
+                let border = row == 0 || col == 0 || row + 1 == cam.height || col + 1 == cam.width;
+                if border || (row % 16 == 3 && col % 16 == 5) {
+                    let (o, d) = cam.pixel_ray(row, col);
+                    rays.origins.extend_from_slice(&o);
+                    rays.directions.extend_from_slice(&d);
+                    rays.near.push(train.near);
+                    rays.far.push(train.far);
+                }
+            }
+        }
+    }
+    let aabb = train.scene_box;
+    for contracted in [false, true] {
+        let contraction = contracted.then(|| SceneContraction::new(&aabb));
+        let mut grid = OccupancyGrid::new(64, aabb, 1.0, 0.9);
+        grid.mark_unseen(&seen_cells(&grid, contraction.as_ref(), &cameras));
+        let unseen = grid.unseen_cells();
+        eprintln!("contracted {contracted}: {unseen} of {} cells unseen", grid.cells());
+        // Measured: 1 683 of 262 144 in the box (the fox's cameras see nearly all of it),
+        // many more contracted (the shell behind the cameras).
+        assert!(unseen > 0 && unseen < grid.cells(), "{unseen}");
+        let step = 0.5 * (aabb.max[0] - aabb.min[0]) / 64.0;
+        let options = MarchOptions { step, max_samples: 4096, sample_budget: 0, contraction, cone_angle: 0.0 };
+        let samples = march(&rays, &aabb, None, options, None);
+        assert!(samples.len() > 100 * rays.len() / 2, "{} samples", samples.len());
+        for (i, p) in samples.positions.chunks_exact(3).enumerate() {
+            let cell = grid.cell_of([p[0], p[1], p[2]]);
+            assert!(cell.is_none_or(|c| grid.density[c] >= 0.0), "sample {i} at {p:?} lies in an unseen cell");
+        }
+    }
+}
+
+#[test]
+fn the_distortion_loss_is_a_training_regulariser_that_renders_never_carry() {
+    // quickstart-sky's model with the loss on: a training forward returns the weighted loss,
+    // finite and positive, whose gradient reaches the hash table; a render (no rng) and a
+    // model with the loss off return none. The weight scales it exactly.
+    let mut config = load_config(&repo_root().join("configs/quickstart-sky.toml"), &[]).expect("preset").config;
+    let train = nerf_data::load_split(&config.data, nerf_data::Split::Train).expect("train");
+    let device = Device::flex().autodiff();
+    let rays = train.image_rays(0, 200, 300);
+    let options = nerf_core::models::ForwardOptions { early_stop: false, ..Default::default() };
+    let mut losses = Vec::new();
+    for weight in [0.0f32, 0.01, 0.03] {
+        config.model.ngp.distortion = weight;
+        let model = nerf_core::models::ngp::NgpModelConfig::from_run(&config, &train).init(&device);
+        let render = model.forward(&rays, &options, None);
+        assert!(render.regulariser.is_none(), "a render carries no regulariser");
+        let out = model.forward(&rays, &options, Some(&mut Rng::new(3, 3)));
+        match out.regulariser {
+            None => assert_eq!(weight, 0.0, "weight {weight}: no regulariser"),
+            Some(r) => {
+                let value = tensor_values(r.clone())[0];
+                let grads = r.backward();
+                let table = model.field.position_encoding.hash().expect("hash").table.val();
+                let g = tensor_values(table.grad(&grads).expect("the loss reaches the table"));
+                assert!(value.is_finite() && value > 0.0 && g.iter().any(|v| *v != 0.0), "{value}");
+                losses.push(value / weight);
+            }
+        }
+    }
+    // Same seed, same rays, same weights: the loss per unit weight is the same.
+    assert!((losses[0] - losses[1]).abs() < 1e-4 * losses[0], "{losses:?}");
 }

@@ -72,7 +72,7 @@ const STEP: f32 = 0.02;
 const MAX_SAMPLES: usize = 60;
 
 fn options(sample_budget: usize) -> MarchOptions {
-    MarchOptions { step: STEP, max_samples: MAX_SAMPLES, sample_budget, contraction: None }
+    MarchOptions { step: STEP, max_samples: MAX_SAMPLES, sample_budget, contraction: None, cone_angle: 0.0 }
 }
 
 /// The device marcher on `device`: counts, the starts within `budget`, the samples.
@@ -95,6 +95,7 @@ fn device_march(
         t: td.iter().step_by(2).copied().collect(),
         delta: td.iter().skip(1).step_by(2).copied().collect(),
         ray: tensor_values(s.ray).iter().map(|r| *r as usize).collect(),
+        ..Default::default()
     };
     (counts, out)
 }

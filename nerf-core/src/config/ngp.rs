@@ -62,6 +62,14 @@ pub struct NgpSection {
     /// Unbounded scenes: `"mipnerf360"` contracts the world beyond the inner half of `aabb`
     /// into its outer half (`models/ngp/contraction.rs`); `"none"` keeps to the box.
     pub contraction: Contraction,
+    /// Occupancy cells no training camera sees are never occupied (instant-ngp, nerfacc).
+    pub cull_unseen: bool,
+    /// Unbounded scenes: instant-ngp's cone stepping, a world step of at least
+    /// `cone_angle · distance` (instant-ngp on real scenes: 1/256); 0 = the contracted step.
+    pub cone_angle: f32,
+    /// Weight of mip-NeRF 360's distortion loss on the training rays' weights
+    /// (`render/distortion.rs`; nerfacto: 0.002); 0 = off. Marches on the host.
+    pub distortion: f32,
     /// The old spelling of `model.kernels`, read for this release only: the loader moves it to
     /// `model.kernels` before the config is built, so it is always `None` here and never written.
     #[serde(default, skip_serializing, rename = "kernels")]
@@ -149,6 +157,9 @@ impl Default for NgpSection {
             early_stop: 1e-4,
             sample_budget: 65536,
             contraction: Contraction::None,
+            distortion: 0.0,
+            cone_angle: 0.0,
+            cull_unseen: true,
             old_kernels: None,
             marcher: Marcher::Auto,
         }

@@ -184,6 +184,11 @@ pub trait SceneMethod: Module + Sized {
         Ok(())
     }
 
+    /// Before the first step of a fit (a fresh one or a resumed one): what the model learns
+    /// from the training split beyond its rays (ngp marks the occupancy cells no training
+    /// camera sees). Deterministic in `train`, so a resume repeats it to the same effect.
+    fn prepare(&mut self, _config: &RunConfig, _train: &SceneSplit) {}
+
     /// Samples a render call may evaluate ([`ForwardOptions::sample_budget`]; 0 = no cap):
     /// methods that sample a fixed number per ray are bounded by the ray chunk already.
     fn render_sample_budget(&self) -> usize {

@@ -176,6 +176,11 @@ macro_rules! scene_methods {
                 match self { $(Self::$variant(m) => SceneMethod::restore_state(m, state),)+ }
             }
 
+            /// Before a fit's first step ([`SceneMethod::prepare`]).
+            pub fn prepare(&mut self, config: &RunConfig, train: &SceneSplit) {
+                match self { $(Self::$variant(m) => SceneMethod::prepare(m, config, train),)+ }
+            }
+
             /// Samples a render call may evaluate ([`ForwardOptions::sample_budget`]; 0 = no cap).
             pub fn render_sample_budget(&self) -> usize {
                 match self { $(Self::$variant(m) => SceneMethod::render_sample_budget(m),)+ }

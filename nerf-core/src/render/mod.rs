@@ -1,6 +1,7 @@
 //! Rays to pixels: the ray batch, the samplers along rays, differentiable volume rendering
 //! (padded and packed samples) and the photometric losses.
 
+pub mod distortion;
 pub mod losses;
 pub mod packed;
 pub mod ray_batch;

@@ -22,6 +22,9 @@ pub struct StepReport {
     pub val_ssim: Option<f64>,
     /// Samples (pixels) per training second, averaged since the start.
     pub samples_per_s: f64,
+    /// Scene fits: field evaluations (with gradients) per training ray over the steps since
+    /// the previous report.
+    pub samples_per_ray: Option<f64>,
 }
 
 /// Why training stopped (`stopped_by` in `summary.json`: `"steps"` or `"max_seconds"`).

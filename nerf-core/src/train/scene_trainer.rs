@@ -130,7 +130,8 @@ pub fn fit_scene(
         return Err(FitError::EmptyImage);
     }
     let train_device = device.clone().autodiff();
-    let state = resume.unwrap_or_else(|| TrainState::new(config, train, device));
+    let mut state = resume.unwrap_or_else(|| TrainState::new(config, train, device));
+    state.model.prepare(config, train);
     if let Some(images) = state.model.latent_images().filter(|n| *n != train.frames.len()) {
         return Err(FitError::SceneMismatch(format!(
             "the model has NeRF-W latents for {images} training images but {} has {}; resume with the same scene",
@@ -151,6 +152,8 @@ pub fn fit_scene(
             random_background: config.data.background == Background::Random,
         },
         samples: 0,
+        rays: 0,
+        reported: (0, 0),
         empty_steps: 0,
         observer,
     };
@@ -194,6 +197,10 @@ struct SceneTask<'a> {
     batch_options: BatchOptions,
     /// Field evaluations with gradients, over the applied steps.
     samples: usize,
+    /// Rays of the applied steps.
+    rays: usize,
+    /// `samples` and `rays` at the last report.
+    reported: (usize, usize),
     /// Steps in a row whose rays took no sample.
     empty_steps: usize,
     observer: &'a mut dyn FnMut(SceneEvent<'_>) -> ControlFlow<()>,
@@ -235,6 +242,7 @@ impl TrainTask for SceneTask<'_> {
             return Ok((state, StepOutcome::Diverged { reason, lr }));
         }
         self.samples += out.samples;
+        self.rays += out.rays;
         if let Some(raw_grads) = raw_grads {
             let model = state.model;
             state.model = step_groups(&mut state.optim, model, raw_grads, &self.groups, lr, step, state.lr_scale);
@@ -260,7 +268,10 @@ impl TrainTask for SceneTask<'_> {
         (self.observer)(SceneEvent::Weights { step: state.step, model: &state.model })
     }
 
-    fn report(&mut self, report: StepReport) -> ControlFlow<()> {
+    fn report(&mut self, mut report: StepReport) -> ControlFlow<()> {
+        let (samples, rays) = (self.samples - self.reported.0, self.rays - self.reported.1);
+        report.samples_per_ray = (rays > 0).then(|| samples as f64 / rays as f64);
+        self.reported = (self.samples, self.rays);
         (self.observer)(SceneEvent::Step(report))
     }
 

@@ -224,6 +224,7 @@ pub fn train_loop<T: TrainTask>(
                 val_psnr,
                 val_ssim,
                 samples_per_s: work as f64 / train_seconds.max(1e-9),
+                samples_per_ray: None,
             };
             if task.report(report).is_break() {
                 return stopped(done);

@@ -27,6 +27,9 @@ pub struct MetricsLine {
     /// Rays per training second (the ray-based models).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rays_per_s: Option<f64>,
+    /// Scene fits: field evaluations per training ray since the previous line.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub samples_per_ray: Option<f64>,
     /// Pixels per training second (the image fit).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub samples_per_s: Option<f64>,
@@ -59,6 +62,7 @@ impl MetricsLine {
             psnr: r.psnr,
             rays_per_s: per_s.filter(|_| rays),
             samples_per_s: per_s.filter(|_| !rays),
+            samples_per_ray: r.samples_per_ray,
             step: r.step as u64,
             val_psnr: r.val_psnr,
             val_ssim: r.val_ssim,
@@ -117,6 +121,7 @@ mod tests {
             val_psnr: val,
             val_ssim: val.map(|_| 0.9),
             samples_per_s: 1024.0,
+            samples_per_ray: None,
         }
     }
 

@@ -60,6 +60,9 @@ pub struct NgpSummary {
     pub samples_per_ray: f64,
     pub grid_cells: usize,
     pub occupied_cells: usize,
+    /// Cells no training camera sees (`model.ngp.cull_unseen`; never occupied).
+    #[serde(default)]
+    pub unseen_cells: usize,
     /// Hash table rows per level, and those touched by points in occupied cells.
     pub table_rows: Vec<usize>,
     pub used_rows: Vec<usize>,
@@ -81,11 +84,12 @@ impl NgpSummary {
             )
         };
         format!(
-            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %){table}",
+            "ngp: {:.1} samples per ray; {} of {} grid cells occupied ({:.1} %; {} seen by no training camera){table}",
             self.samples_per_ray,
             self.occupied_cells,
             self.grid_cells,
             100.0 * self.occupied_cells as f64 / self.grid_cells.max(1) as f64,
+            self.unseen_cells,
         )
     }
 }
@@ -119,6 +123,7 @@ impl Summary {
                     samples_per_ray: fit.samples_per_ray,
                     grid_cells: u.grid_cells,
                     occupied_cells: u.occupied_cells,
+                    unseen_cells: u.unseen_cells,
                     table_rows: u.table_rows,
                     used_rows: u.used_rows,
                 }

@@ -46,6 +46,20 @@ impl SceneContraction {
         std::array::from_fn(|a| self.centre[a] + (p[a] - self.centre[a]) * scale)
     }
 
+    /// The world point whose field position is `q` (the inverse of
+    /// [`contract`](Self::contract)); points on or past the outer boundary (‖·‖∞ ≥ 2, the
+    /// world's infinity) come back at ‖y‖∞ = 10⁴.
+    pub fn uncontract(&self, q: [f32; 3]) -> [f32; 3] {
+        let m = self.norm(q);
+        if m <= 1.0 {
+            return q;
+        }
+        // y = s·q with ‖y‖ = 1/(2 − m): s = 1/(m(2 − m)).
+        let m = m.min(2.0 - 1e-4);
+        let scale = 1.0 / (m * (2.0 - m));
+        std::array::from_fn(|a| self.centre[a] + (q[a] - self.centre[a]) * scale)
+    }
+
     /// [`contract`](Self::contract) row by row on tensors, differentiable in `p` (pose
     /// refinement moves world points: `models/camera_opt`). `n' = max(n, 1)` keeps the inner
     /// box the identity (`s(1) = 1`, and no gradient through the clamp there).
@@ -80,6 +94,17 @@ mod tests {
 
     fn c() -> SceneContraction {
         SceneContraction::new(&Aabb { min: [-4.0, -2.0, 0.0], max: [4.0, 2.0, 4.0] })
+    }
+
+    #[test]
+    fn uncontract_inverts_contract() {
+        let c = c();
+        for p in [[0.3f32, -0.2, 0.1], [5.0, 1.0, -2.0], [-40.0, 3.0, 7.0], [0.0, 900.0, 0.0]] {
+            let back = c.uncontract(c.contract(p));
+            let err = (0..3).map(|a| (back[a] - p[a]).abs()).fold(0.0, f32::max);
+            let size = p.iter().map(|v| v.abs()).fold(1.0, f32::max);
+            assert!(err < 1e-4 * size * size.max(1.0), "{p:?} -> {back:?}");
+        }
     }
 
     #[test]

@@ -15,6 +15,7 @@ use crate::models::model_state::{ModelState, StateError};
 use crate::models::nerfw::appearance::Appearance;
 use crate::models::nerfw::latent_table::LatentTable;
 use crate::models::ngp::model::{CULLED, NgpModel, NgpModelConfig, OCCUPANCY, OCCUPANCY_UPDATES};
+use crate::models::ngp::visibility::seen_cells;
 use crate::models::scene_output::SceneOutput;
 use crate::train::memory::{MemoryEstimate, PER_ACTIVATION, PER_PARAMETER, mlp_params};
 
@@ -171,6 +172,20 @@ impl MethodConfig for NgpModelConfig {
                 return Err(checks.bad("train.pose.enabled", format!("pose refinement cannot run here: {why}")));
             }
         }
+        if !(0.0..=1.0).contains(&n.cone_angle) {
+            return Err(checks.bad("model.ngp.cone_angle", format!("{} must lie in [0, 1]", n.cone_angle)));
+        }
+        if n.cone_angle > 0.0 && n.contraction == Contraction::None {
+            return Err(checks.bad(
+                "model.ngp.cone_angle",
+                "cone stepping marches unbounded scenes: set model.ngp.contraction = \"mipnerf360\" (a bounded \
+                 scene's step is fixed)"
+                    .to_string(),
+            ));
+        }
+        if !(n.distortion.is_finite() && n.distortion >= 0.0) {
+            return Err(checks.bad("model.ngp.distortion", format!("{} must be a finite weight ≥ 0", n.distortion)));
+        }
         if n.marcher == Marcher::Device {
             let why = if c.model.kernels == Kernels::Tensor {
                 Some("the tensor kernels look the hash rows up from host positions: set model.kernels = \"fused\"")
@@ -178,6 +193,8 @@ impl MethodConfig for NgpModelConfig {
                 Some("an unbounded (contracted) scene marches on the host: set model.ngp.contraction = \"none\"")
             } else if c.model.nerfw.transient_dim > 0 {
                 Some("the transient field's composite reads the samples on the host: set model.nerfw.transient_dim = 0")
+            } else if n.distortion > 0.0 {
+                Some("the distortion loss reads the host marcher's ray distances: set model.ngp.distortion = 0")
             } else {
                 None
             };
@@ -318,7 +335,7 @@ impl SceneMethod for NgpModel {
             samples: out.samples,
             marched: out.marched,
             transient: out.transient,
-            regulariser: None,
+            regulariser: out.regulariser,
         }
     }
 
@@ -371,6 +388,17 @@ impl SceneMethod for NgpModel {
 
     fn render_sample_budget(&self) -> usize {
         NgpModel::render_sample_budget(self)
+    }
+
+    /// With `model.ngp.cull_unseen`, the occupancy cells no training camera sees are marked
+    /// unseen (`models/ngp/visibility.rs`). A training choice, not part of the model's shape:
+    /// a resume marks them as its config says.
+    fn prepare(&mut self, config: &RunConfig, train: &SceneSplit) {
+        if config.model.ngp.cull_unseen {
+            let cameras: Vec<nerf_data::Camera> = train.frames.iter().map(|f| f.camera.clone()).collect();
+            let seen = seen_cells(&self.grid, self.contraction().as_ref(), &cameras);
+            self.grid.mark_unseen(&seen);
+        }
     }
 
     /// The static field's densities.

@@ -10,6 +10,7 @@ pub mod occupancy_grid;
 pub mod ray_marcher;
 pub mod sizing;
 pub mod usage;
+pub mod visibility;
 
 pub use contraction::SceneContraction;
 pub use field::{NgpField, NgpFieldConfig};

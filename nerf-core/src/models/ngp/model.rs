@@ -28,9 +28,10 @@ use crate::models::nerfw::transient_render::TransientRender;
 use crate::models::ngp::contraction::SceneContraction;
 use crate::models::ngp::field::{NgpField, NgpFieldConfig};
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
-use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, peek_jitters, transmittance_mask};
+use crate::models::ngp::ray_marcher::{MarchOptions, PackedSamples, march, peek_jitters, transmittance_mask_in_rounds};
 use crate::models::ngp::sizing::NgpSizing;
 use crate::ops::chunked_select::select_rows;
+use crate::render::distortion::packed_distortion;
 use crate::render::packed::render_packed;
 use crate::render::volume::RenderOutput;
 
@@ -59,6 +60,13 @@ pub struct NgpModelConfig {
     /// Where rays are marched (checkpoints written before it lack it: `auto`).
     #[serde(default)]
     pub marcher: Marcher,
+    /// Weight of the distortion loss in training (checkpoints written before it lack it: 0;
+    /// not written when 0, so their shapes keep their bytes and checksums).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub distortion: f32,
+    /// Cone stepping of an unbounded model (as `distortion`: absent means 0).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub cone_angle: f32,
     /// What the `"auto"` sizing saw and chose (`from_run` fills it; checkpoints written
     /// before it was stored lack it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -66,6 +74,10 @@ pub struct NgpModelConfig {
     /// Training images whose poses are refined (`[train.pose]`; absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pose_images: Option<usize>,
+}
+
+fn is_zero(v: &f32) -> bool {
+    *v == 0.0
 }
 
 impl NgpModelConfig {
@@ -95,6 +107,8 @@ pub struct NgpOutput {
     /// NeRF-W's transient parts, when the field has a transient head and the render is
     /// [`Appearance::PerImage`] (then `render` is the static + transient composite).
     pub transient: Option<TransientRender>,
+    /// The weighted distortion loss of a training batch (`model.ngp.distortion > 0`).
+    pub regulariser: Option<Tensor<1>>,
 }
 
 impl NgpOutput {
@@ -104,7 +118,7 @@ impl NgpOutput {
         let device = background.device();
         let zeros = Tensor::zeros([1], &device);
         let render = render_packed(zeros, Tensor::zeros([1, 3], &device), ray_start, &[], &[], background);
-        Self { render, rays: ray_start.len() - 1, marched, samples: 0, transient: None }
+        Self { render, rays: ray_start.len() - 1, marched, samples: 0, transient: None, regulariser: None }
     }
 }
 
@@ -206,6 +220,7 @@ impl NgpModel {
             max_samples: self.config.max_samples,
             sample_budget,
             contraction: self.contraction(),
+            cone_angle: self.config.cone_angle,
         };
         march(rays, &self.grid.aabb, Some(&self.grid), options, rng)
     }
@@ -296,7 +311,7 @@ impl NgpModel {
         let (out, _) = self.field.forward_nerfw(&points, sh, &options.appearance, &images);
         let r = packed_composite_on(out.sigma, out.rgb, background, samples.t_delta, &samples.ray_start);
         let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
-        NgpOutput { render, rays: n_rays, marched, samples: count, transient: None }
+        NgpOutput { render, rays: n_rays, marched, samples: count, transient: None, regulariser: None }
     }
 
     /// The samples of `packed` rebuilt as tensors from the pose corrections, in field space
@@ -331,7 +346,9 @@ impl NgpModel {
     /// each field alone.
     pub fn forward(&self, rays: &RayBatchCpu, options: &ForwardOptions, rng: Option<&mut Rng>) -> NgpOutput {
         let pose = self.pose.as_ref().filter(|_| options.train_poses);
-        if self.marches_on_device() && pose.is_none() {
+        // The distortion loss reads the host marcher's ray distances.
+        let distortion = (rng.is_some() && self.config.distortion > 0.0).then_some(self.config.distortion);
+        if self.marches_on_device() && pose.is_none() && distortion.is_none() {
             return self.forward_device(rays, options, rng);
         }
         // Pose refinement: the corrected rays are marched (camera_opt's module doc).
@@ -347,8 +364,7 @@ impl NgpModel {
         let packed = if early_stop && self.config.early_stop > 0.0 && !marched.is_empty() {
             // Gradient-free and chunked, so memory stays bounded however many samples survive
             // the grid (early in training almost all of them).
-            let sigma = self.density_at_field(&marched.positions);
-            let keep = transmittance_mask(&marched, &sigma, self.config.early_stop);
+            let keep = transmittance_mask_in_rounds(&marched, |p| self.density_at_field(p), self.config.early_stop);
             marched.filter(&keep)
         } else {
             marched
@@ -376,6 +392,11 @@ impl NgpModel {
             _ => Vec::new(),
         };
         let (out, transient) = self.field.forward_nerfw(&points, sh, appearance, &images);
+        let regulariser = distortion.filter(|_| packed.s.len() == packed.len()).map(|weight| {
+            let diagonal = (0..3).map(|a| (self.grid.aabb.max[a] - self.grid.aabb.min[a]).powi(2)).sum::<f32>().sqrt();
+            packed_distortion(out.sigma.clone(), &packed.ray_start, &packed.delta, &packed.s, &packed.ds, diagonal)
+                * weight
+        });
         match transient {
             None if self.field.position_encoding.kernels() == Kernels::Fused => {
                 let samples = packed.len();
@@ -383,11 +404,12 @@ impl NgpModel {
                 let layout = PackedLayout { ray_start: packed.ray_start, t: packed.t, delta: packed.delta };
                 let r = packed_composite(out.sigma, out.rgb, background, &layout);
                 let render = RenderOutput { rgb: r.rgb, depth: r.depth, opacity: r.opacity, weights: None };
-                NgpOutput { render, rays: n_rays, marched: marched_count, samples, transient: None }
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples, transient: None, regulariser }
             }
             None => {
                 let render = render_packed(out.sigma, out.rgb, &packed.ray_start, &packed.t, &packed.delta, background);
-                NgpOutput { render, rays: n_rays, marched: marched_count, samples: packed.len(), transient: None }
+                let samples = packed.len();
+                NgpOutput { render, rays: n_rays, marched: marched_count, samples, transient: None, regulariser }
             }
             Some(tr) => {
                 let w = &self.config.field.nerfw;
@@ -415,6 +437,7 @@ impl NgpModel {
                     marched: marched_count,
                     samples: packed.len(),
                     transient: Some(transient),
+                    regulariser,
                 }
             }
         }

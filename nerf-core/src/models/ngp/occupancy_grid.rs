@@ -8,6 +8,13 @@
 //! `0.01 / step`), and the mean rule keeps a young, low-density field from being emptied. Before
 //! the first update every cell is occupied. The grid lives on the CPU (the marcher reads it per
 //! sample) and is saved with each checkpoint.
+//!
+//! Cells no training camera sees ([`mark_unseen`](OccupancyGrid::mark_unseen), from
+//! `models/ngp/visibility.rs`) hold the density −1 (instant-ngp's `mark_untrained_density_grid`,
+//! nerfacc's `mark_invisible_cells`): never occupied, never evaluated, left out of the mean.
+//! Nothing trains the field there, so whatever density its hash rows give such a cell (rows it
+//! shares with seen cells) would otherwise keep it occupied: fog that no photo constrains.
+//! The −1 is part of the densities a checkpoint saves.
 
 use nerf_data::Aabb;
 
@@ -106,14 +113,34 @@ impl OccupancyGrid {
         std::array::from_fn(|a| self.aabb.min[a] + idx[a] as f32 * size[a])
     }
 
-    /// The cells to evaluate next: all of them for the first `warmup` updates, then every
-    /// occupied cell plus each other cell with probability `fraction`; one jittered point each.
+    /// Marks the cells `seen` says no training camera sees as unseen (density −1, see the
+    /// module doc). `seen` has one entry per cell.
+    pub fn mark_unseen(&mut self, seen: &[bool]) {
+        for (d, s) in self.density.iter_mut().zip(seen) {
+            if !s {
+                *d = -1.0;
+            }
+        }
+        self.refresh();
+    }
+
+    /// Cells marked unseen.
+    pub fn unseen_cells(&self) -> usize {
+        self.density.iter().filter(|d| **d < 0.0).count()
+    }
+
+    /// The cells to evaluate next: all seen cells for the first `warmup` updates, then every
+    /// occupied cell plus each other seen cell with probability `fraction`; one jittered point
+    /// each.
     pub fn query(&self, rng: &mut Rng, warmup: usize, fraction: f64) -> GridQuery {
         let all = self.updates < warmup;
         let size = self.cell_size();
         let mut cells = Vec::new();
         let mut points = Vec::new();
         for c in 0..self.cells() {
+            if self.density[c] < 0.0 {
+                continue;
+            }
             if all || self.occupied[c] || rng.uniform() < fraction {
                 let corner = self.cell_corner(c);
                 cells.push(c);
@@ -127,27 +154,32 @@ impl OccupancyGrid {
 
     /// Folds the densities `sigma` measured at `query`'s points into the grid.
     pub fn apply(&mut self, query: &GridQuery, sigma: &[f32]) {
-        for d in &mut self.density {
+        for d in self.density.iter_mut().filter(|d| **d > 0.0) {
             *d *= self.decay;
         }
         for (c, s) in query.cells.iter().zip(sigma) {
-            let s = if s.is_finite() { *s } else { f32::MAX };
-            self.density[*c] = self.density[*c].max(s);
+            let s = if s.is_finite() { s.max(0.0) } else { f32::MAX };
+            if self.density[*c] >= 0.0 {
+                self.density[*c] = self.density[*c].max(s);
+            }
         }
         self.updates += 1;
         self.refresh();
     }
 
-    /// The effective threshold: `min(threshold, mean density)`.
+    /// The effective threshold: `min(threshold, mean density of the seen cells)`.
     pub fn effective_threshold(&self) -> f32 {
-        let mean = self.density.iter().map(|d| f64::from(*d)).sum::<f64>() / self.cells().max(1) as f64;
-        self.threshold.min(mean as f32)
+        let (sum, n) =
+            self.density.iter().filter(|d| **d >= 0.0).fold((0.0f64, 0usize), |(s, n), d| (s + f64::from(*d), n + 1));
+        self.threshold.min((sum / n.max(1) as f64) as f32)
     }
 
-    /// Recomputes `occupied` from `density` (all occupied before the first update).
+    /// Recomputes `occupied` from `density` (every seen cell occupied before the first update).
     pub fn refresh(&mut self) {
         if self.updates == 0 {
-            self.occupied.iter_mut().for_each(|o| *o = true);
+            for (o, d) in self.occupied.iter_mut().zip(&self.density) {
+                *o = *d >= 0.0;
+            }
             return;
         }
         let thr = self.effective_threshold();
@@ -217,6 +249,33 @@ mod tests {
         // The ball stays occupied (mean rule) and empty space is skipped.
         let occ = grid.occupied_cells();
         assert!(occ > 0 && occ < 200, "{occ}");
+    }
+
+    #[test]
+    fn unseen_cells_are_never_occupied_evaluated_or_averaged() {
+        let mut grid = OccupancyGrid::new(4, Aabb::cube(1.0), 10.0, 0.5);
+        let seen: Vec<bool> = (0..64).map(|c| c % 4 != 0).collect();
+        grid.mark_unseen(&seen);
+        assert_eq!((grid.unseen_cells(), grid.occupied_cells()), (16, 48), "unseen from the start");
+        let mut rng = Rng::new(2, 2);
+        let q = grid.query(&mut rng, 5, 1.0);
+        assert!(q.cells.iter().all(|c| seen[*c]) && q.cells.len() == 48, "only seen cells are evaluated");
+        // Seen cells at density 2 (mean 2 over the seen cells: the threshold is 2, not 1.5).
+        grid.apply(&q, &vec![2.0; q.cells.len()]);
+        assert!((grid.effective_threshold() - 2.0).abs() < 1e-6, "{}", grid.effective_threshold());
+        let mut hot = grid.query(&mut rng, 5, 1.0);
+        hot.cells.push(0); // a stray density for an unseen cell changes nothing
+        let mut sigma = vec![3.0; hot.cells.len()];
+        sigma[0] = 9.0;
+        grid.apply(&hot, &sigma);
+        assert_eq!(grid.density[0], -1.0);
+        assert!(!grid.occupied[0]);
+        let back = {
+            let mut b = OccupancyGrid::new(4, Aabb::cube(1.0), 10.0, 0.5);
+            b.restore(&grid.density_bytes(), grid.updates).expect("sizes");
+            b
+        };
+        assert_eq!(back.unseen_cells(), 16, "checkpoints keep the mark");
     }
 
     #[test]

@@ -36,6 +36,9 @@ pub struct MarchOptions {
     pub sample_budget: usize,
     /// Unbounded scenes: march in the contracted space of this contraction (see the module doc).
     pub contraction: Option<SceneContraction>,
+    /// Unbounded scenes: instant-ngp's cone stepping, a world step of at least
+    /// `cone_angle · distance` from the origin (0: the contracted step alone).
+    pub cone_angle: f32,
 }
 
 /// Packed samples of a ray batch.
@@ -51,6 +54,13 @@ pub struct PackedSamples {
     pub delta: Vec<f32>,
     /// `[samples]` the ray each sample belongs to.
     pub ray: Vec<usize>,
+    /// `[samples]` each sample's midpoint along its ray in marching units: world distance
+    /// from the origin on a bounded ray, distance in contracted space (steps of `step`, from
+    /// the ray's first step) on an unbounded one. Only differences along one ray mean
+    /// anything (the distortion loss's `s`, `render/distortion.rs`).
+    pub s: Vec<f32>,
+    /// `[samples]` each sample's interval in the units of `s`.
+    pub ds: Vec<f32>,
 }
 
 impl PackedSamples {
@@ -84,6 +94,10 @@ impl PackedSamples {
                     out.t.push(self.t[i]);
                     out.delta.push(self.delta[i]);
                     out.ray.push(r);
+                    if !self.s.is_empty() {
+                        out.s.push(self.s[i]);
+                        out.ds.push(self.ds[i]);
+                    }
                 }
             }
             out.ray_start.push(out.t.len());
@@ -164,6 +178,8 @@ pub fn march(
                 out.t.extend_from_slice(&part.t[a..b]);
                 out.delta.extend_from_slice(&part.delta[a..b]);
                 out.ray.extend_from_slice(&part.ray[a..b]);
+                out.s.extend_from_slice(&part.s[a..b]);
+                out.ds.extend_from_slice(&part.ds[a..b]);
                 out.ray_start.push(out.len());
             }
         }
@@ -196,11 +212,14 @@ fn march_ray(
     } else {
         let ray = BoundedRay { origin: o, direction: d, near: rays.near[r], far: rays.far[r], jitter };
         let occupied = |p: [f32; 3]| grid.is_none_or(|g| g.is_occupied(p));
+        let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
         ray.walk(aabb, options.step.max(1e-6), options.max_samples, occupied, |p, t, delta| {
             out.positions.extend_from_slice(&p);
             out.t.push(t);
             out.delta.push(delta);
             out.ray.push(r);
+            out.s.push(t * norm);
+            out.ds.push(delta);
         });
     }
 }
@@ -280,10 +299,15 @@ fn march_contracted(
     let step = options.step.max(1e-6);
     let end = c.end_norm(step);
     let at = |s: f32| [o[0] + s * u[0], o[1] + s * u[1], o[2] + s * u[2]];
-    let mut s = s0 + jitter * c.world_step(at(s0), step);
+    let world_step = |s: f32| c.world_step(at(s), step).max(options.cone_angle * s);
+    let mut s = s0 + jitter * world_step(s0);
     let mut kept = 0;
+    // The sample's distance in contracted space: one `step` per contracted step taken (more
+    // where the cone's step is the longer one).
+    let mut contracted = 0.0;
     while kept < options.max_samples {
-        let dt = c.world_step(at(s), step);
+        let dt = world_step(s);
+        let ds = step * dt / c.world_step(at(s), step);
         let mid = s + 0.5 * dt;
         let p = at(mid);
         if c.norm(p) >= end {
@@ -295,9 +319,12 @@ fn march_contracted(
             out.t.push(mid / norm);
             out.delta.push(dt);
             out.ray.push(r);
+            out.s.push(contracted + 0.5 * ds);
+            out.ds.push(ds);
             kept += 1;
         }
         s += dt;
+        contracted += ds;
     }
 }
 
@@ -313,6 +340,63 @@ pub fn transmittance_mask(samples: &PackedSamples, sigma: &[f32], epsilon: f32) 
         let (start, end) = (samples.ray_start[r], samples.ray_start[r + 1]);
         let kept = kept_before_opaque((start..end).map(|i| (sigma[i], samples.delta[i])), epsilon);
         keep[start + kept..end].iter_mut().for_each(|k| *k = false);
+    }
+    keep
+}
+
+/// The first round's samples per ray of [`transmittance_mask_in_rounds`].
+pub const FIRST_ROUND: usize = 8;
+
+/// [`transmittance_mask`] without the density of every marched sample: the densities come
+/// from `density` (positions `[n · 3]` → `[n]`) in rounds, each the next samples of the rays
+/// still transparent (`FIRST_ROUND` each, doubling every round, as instant-ngp's renderer
+/// grows its steps per round while rays terminate). A ray's densities are asked for only up
+/// to its termination (and at most one round past it), so a ray that meets a surface costs
+/// what it keeps, not what the occupancy grid let through. The mask equals
+/// `transmittance_mask(samples, σ, epsilon)` with all densities: the same suffix rule,
+/// applied as the densities arrive.
+pub fn transmittance_mask_in_rounds(
+    samples: &PackedSamples,
+    mut density: impl FnMut(&[f32]) -> Vec<f32>,
+    epsilon: f32,
+) -> Vec<bool> {
+    let n_rays = samples.rays();
+    let mut keep = vec![true; samples.len()];
+    if epsilon <= 0.0 {
+        return keep;
+    }
+    // Per ray: the next sample to read and the optical depth before it.
+    let mut next: Vec<usize> = samples.ray_start[..n_rays].to_vec();
+    let mut optical = vec![0.0f32; n_rays];
+    let mut alive: Vec<usize> = (0..n_rays).filter(|&r| samples.ray_start[r + 1] > samples.ray_start[r]).collect();
+    let mut round = FIRST_ROUND;
+    while !alive.is_empty() {
+        let spans: Vec<(usize, usize)> =
+            alive.iter().map(|&r| (next[r], (next[r] + round).min(samples.ray_start[r + 1]))).collect();
+        let positions: Vec<f32> =
+            spans.iter().flat_map(|&(a, b)| samples.positions[a * 3..b * 3].iter().copied()).collect();
+        let sigma = density(&positions);
+        let mut offset = 0;
+        let mut still = Vec::with_capacity(alive.len());
+        for (&r, &(a, b)) in alive.iter().zip(&spans) {
+            let end = samples.ray_start[r + 1];
+            let mut terminated = false;
+            for i in a..b {
+                if (-optical[r]).exp() < epsilon {
+                    keep[i..end].iter_mut().for_each(|k| *k = false);
+                    terminated = true;
+                    break;
+                }
+                optical[r] += sigma[offset + i - a].max(0.0) * samples.delta[i];
+            }
+            offset += b - a;
+            next[r] = b;
+            if !terminated && b < end {
+                still.push(r);
+            }
+        }
+        alive = still;
+        round *= 2;
     }
     keep
 }
@@ -357,7 +441,7 @@ mod tests {
             &rays,
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None, cone_angle: 0.0 },
             None,
         );
         assert_eq!(p.len(), 8);
@@ -373,7 +457,7 @@ mod tests {
             &one_ray([-3.0, 0.1, 0.2], [2.0, 0.0, 0.0], 1.25, 1.5),
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None, cone_angle: 0.0 },
             None,
         );
         assert_eq!(clipped.len(), 2);
@@ -382,7 +466,7 @@ mod tests {
             &one_ray([-3.0, 2.0, 0.0], [1.0, 0.0, 0.0], 0.0, 10.0),
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None },
+            MarchOptions { step: 0.25, max_samples: 100, sample_budget: 0, contraction: None, cone_angle: 0.0 },
             None,
         );
         assert_eq!(miss.ray_start, vec![0, 0]);
@@ -412,7 +496,7 @@ mod tests {
             rays.near.push(0.5);
             rays.far.push(6.0);
         }
-        let opts = MarchOptions { step: 0.05, max_samples: 1000, sample_budget: 0, contraction: None };
+        let opts = MarchOptions { step: 0.05, max_samples: 1000, sample_budget: 0, contraction: None, cone_angle: 0.0 };
         let dense = march(&rays, &aabb, None, opts, None);
         let sparse = march(&rays, &aabb, Some(&grid), opts, None);
         let want: Vec<bool> = dense.positions.chunks_exact(3).map(|p| grid.is_occupied([p[0], p[1], p[2]])).collect();
@@ -433,7 +517,7 @@ mod tests {
             &rays,
             &Aabb::cube(1.0),
             None,
-            MarchOptions { step: 0.1, max_samples: 7, sample_budget: 20, contraction: None },
+            MarchOptions { step: 0.1, max_samples: 7, sample_budget: 20, contraction: None, cone_angle: 0.0 },
             None,
         );
         assert_eq!(p.rays(), 3, "rays stop once 20 samples are packed");
@@ -463,10 +547,13 @@ mod tests {
                     options.max_samples,
                     |p| grid.is_occupied(p),
                     |p, t, d| {
+                        let norm = rays.directions[r * 3..r * 3 + 3].iter().map(|v| v * v).sum::<f32>().sqrt();
                         out.positions.extend_from_slice(&p);
                         out.t.push(t);
                         out.delta.push(d);
                         out.ray.push(r);
+                        out.s.push(t * norm.max(1e-12));
+                        out.ds.push(d);
                     },
                 );
                 out.ray_start.push(out.len());
@@ -495,7 +582,8 @@ mod tests {
             rays.far.push(if i % 4 == 0 { 2.5 } else { 6.0 });
         }
         for budget in [0, 1, 700, 5_000, 40_000, 10_000_000] {
-            let options = MarchOptions { step: 0.02, max_samples: 90, sample_budget: budget, contraction: None };
+            let options =
+                MarchOptions { step: 0.02, max_samples: 90, sample_budget: budget, contraction: None, cone_angle: 0.0 };
             let (mut a, mut b) = (Rng::new(8, 1), Rng::new(8, 1));
             let threaded = march(&rays, &aabb, Some(&grid), options, Some(&mut a));
             let want = sequential(&rays, &grid, options, &mut b);
@@ -513,6 +601,7 @@ mod tests {
             t: vec![0.0; 6],
             delta: vec![1.0; 6],
             ray: vec![0, 0, 0, 0, 1, 1],
+            ..Default::default()
         };
         // Ray 0: T before samples = 1, e^-1, e^-11 (< 1e-4), … ; ray 1 stays transparent.
         let keep = transmittance_mask(&p, &[1.0, 10.0, 1.0, 1.0, 0.0, 0.0], 1e-4);
@@ -521,11 +610,75 @@ mod tests {
     }
 
     #[test]
+    fn rounds_keep_what_all_densities_keep_and_ask_for_fewer() {
+        // Rays of 0..300 samples through a made-up density (a wall at a ray-dependent depth,
+        // fog elsewhere): the mask in rounds is the full mask, and far fewer densities were
+        // asked for than marched.
+        let mut p = PackedSamples { ray_start: vec![0], ..Default::default() };
+        let mut rng = Rng::new(6, 2);
+        for r in 0..200 {
+            let k = (rng.uniform() * 300.0) as usize;
+            for i in 0..k {
+                p.positions.extend_from_slice(&[i as f32, r as f32, 0.0]);
+                p.t.push(i as f32);
+                p.delta.push(0.05);
+                p.ray.push(r);
+            }
+            p.ray_start.push(p.t.len());
+        }
+        let field = |q: &[f32]| -> f32 { if q[0] > 20.0 + (q[1] % 40.0) { 80.0 } else { 0.3 } };
+        let all: Vec<f32> = p.positions.chunks_exact(3).map(field).collect();
+        for eps in [1e-4, 0.3, 0.0] {
+            let mut asked = 0;
+            let rounds = transmittance_mask_in_rounds(
+                &p,
+                |q| {
+                    asked += q.len() / 3;
+                    q.chunks_exact(3).map(field).collect()
+                },
+                eps,
+            );
+            assert_eq!(rounds, transmittance_mask(&p, &all, eps), "ε {eps}");
+            if eps > 0.0 {
+                let kept = rounds.iter().filter(|k| **k).count();
+                assert!(asked < 3 * kept && asked < p.len() / 2, "ε {eps}: {asked} asked, {kept} kept of {}", p.len());
+            }
+        }
+    }
+
+    #[test]
+    fn cone_stepping_grows_the_inner_steps_with_distance() {
+        // Outer box [−4, 4]³ (inner [−2, 2]³), step 0.1; from x = −1.9 along +x, |d| = 1.
+        let outer = Aabb::cube(4.0);
+        let c = SceneContraction::new(&outer);
+        let ray = one_ray([-1.9, 0.0, 0.0], [1.0, 0.0, 0.0], 0.0, 1.0);
+        let plain =
+            MarchOptions { step: 0.1, max_samples: 10_000, sample_budget: 0, contraction: Some(c), cone_angle: 0.0 };
+        let cone = MarchOptions { cone_angle: 0.1, ..plain };
+        let (a, b) = (march(&ray, &outer, None, plain, None), march(&ray, &outer, None, cone, None));
+        // Each step is the longer of the contracted step and 0.1 · the distance from the origin.
+        let mut start = 0.0f32;
+        for (i, (t, d)) in b.t.iter().zip(&b.delta).enumerate() {
+            let want = c.world_step([-1.9 + start, 0.0, 0.0], 0.1).max(0.1 * start);
+            assert!((d - want).abs() < 1e-4 * want.max(1.0), "step {i}: {d} vs {want}");
+            assert!((t - (start + 0.5 * d)).abs() < 1e-3 * start.max(1.0), "{t}");
+            start += d;
+        }
+        assert!(b.len() < a.len() && b.len() > 10, "{} against {}", b.len(), a.len());
+        // The contracted distance advances by each step's contracted length.
+        for i in 1..b.len() {
+            let gap = b.s[i] - b.s[i - 1];
+            assert!((gap - 0.5 * (b.ds[i] + b.ds[i - 1])).abs() < 1e-4, "{gap}");
+        }
+    }
+
+    #[test]
     fn contracted_rays_leave_the_box_and_step_evenly_in_contracted_space() {
         // Outer box [−4, 4]³: inner box [−2, 2]³. A ray from the centre along +x, |d| = 2.
         let outer = Aabb::cube(4.0);
         let c = SceneContraction::new(&outer);
-        let opts = MarchOptions { step: 0.1, max_samples: 10_000, sample_budget: 0, contraction: Some(c) };
+        let opts =
+            MarchOptions { step: 0.1, max_samples: 10_000, sample_budget: 0, contraction: Some(c), cone_angle: 0.0 };
         let p = march(&one_ray([0.0, 0.3, -0.2], [2.0, 0.0, 0.0], 0.0, 1.0), &outer, None, opts, None);
         // Inside the inner box: world steps of 0.1 (20 of them to x = 2), positions unchanged.
         assert!((p.delta[0] - 0.1).abs() < 1e-6 && (p.positions[0] - 0.05).abs() < 1e-6);

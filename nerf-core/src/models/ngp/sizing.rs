@@ -144,6 +144,8 @@ impl NgpModelConfig {
             early_stop: n.early_stop,
             contraction: n.contraction,
             marcher: n.marcher,
+            distortion: n.distortion,
+            cone_angle: n.cone_angle,
             sizing: Some(NgpSizing {
                 box_pixels: pixels,
                 levels,

@@ -10,6 +10,9 @@ use crate::models::ngp::model::{DENSITY_CHUNK, NgpModel};
 pub struct NgpUsage {
     pub grid_cells: usize,
     pub occupied_cells: usize,
+    /// Cells no training camera sees (`model.ngp.cull_unseen`).
+    #[serde(default)]
+    pub unseen_cells: usize,
     /// Rows per level (empty when the field's encoding is not a hash grid).
     pub table_rows: Vec<usize>,
     /// Rows per level touched by points in occupied cells (empty likewise).
@@ -22,7 +25,13 @@ impl NgpModel {
     pub fn usage(&self) -> NgpUsage {
         let Some(enc) = self.field.position_encoding.hash() else {
             let cells = (self.grid.cells(), self.grid.occupied_cells());
-            return NgpUsage { grid_cells: cells.0, occupied_cells: cells.1, table_rows: vec![], used_rows: vec![] };
+            return NgpUsage {
+                grid_cells: cells.0,
+                occupied_cells: cells.1,
+                unseen_cells: self.grid.unseen_cells(),
+                table_rows: vec![],
+                used_rows: vec![],
+            };
         };
         let layout = enc.level_layout();
         let finest = layout.last().map_or(1, |l| l.resolution);
@@ -48,6 +57,7 @@ impl NgpModel {
         NgpUsage {
             grid_cells: self.grid.cells(),
             occupied_cells: self.grid.occupied_cells(),
+            unseen_cells: self.grid.unseen_cells(),
             table_rows: layout.iter().map(|l| l.rows).collect(),
             used_rows: enc.used_rows(&touched),
         }

@@ -35,7 +35,7 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use self::model::{ColmapCamera, ColmapImage, ColmapModel, quaternion_to_matrix};
-use self::normalize::{CameraAxes, Framing, frame_capture, rotation_to_z};
+use self::normalize::{CameraAxes, FAR_CAMERA, Framing, FramingNote, frame_capture, rotation_to_z};
 use super::blender::check_missing;
 use crate::camera::{Camera, Distortion};
 use crate::data_section::DataSection;
@@ -317,13 +317,31 @@ pub fn load_colmap(path: &Path, split: Split, options: &DataSection) -> Result<S
         })
         .collect();
     let all_depths: Vec<f64> = depths.iter().flatten().copied().collect();
-    let framing = frame_capture(&axes, &all_depths)
-        .ok_or_else(|| DataError::BadKey { path: images_file.clone(), message: "no cameras to frame".into() })?;
-    if !framing.converging && all_depths.is_empty() {
-        warnings.push(format!(
-            "{}: the cameras look in parallel and there are no sparse points: the scene depth is a guess",
-            files.dir.display()
-        ));
+    let (framing, notes) = frame_capture(&axes, &all_depths)
+        .map_err(|message| DataError::BadKey { path: images_file.clone(), message })?;
+    for note in notes {
+        let dir = files.dir.display();
+        warnings.push(match note {
+            FramingNote::DepthGuessed { depth } => format!(
+                "{dir}: the cameras look in parallel and there are no sparse points: the scene depth is a guess \
+                 (5 median camera spreads, {depth:.3} model units)"
+            ),
+            FramingNote::Outward => format!(
+                "{dir}: the cameras look outward: the box is centred on their middle (median per axis), its half-size \
+                 the \
+                 median sparse-point depth (use model.ngp.contraction = \"mipnerf360\" for what lies beyond)"
+            ),
+            FramingNote::FarCameras(far) => {
+                let names: Vec<&str> = far.iter().take(5).map(|&i| images[i].name.as_str()).collect();
+                format!(
+                    "{dir}: {} camera(s) lie more than {FAR_CAMERA}× the median camera distance from the centre \
+                     ({}{}): the box's size is a median over the cameras, so they do not set it; check their poses",
+                    far.len(),
+                    names.join(", "),
+                    if far.len() > 5 { ", …" } else { "" }
+                )
+            }
+        });
     }
     let world = World::new(&framing, o.normalize);
 
