@@ -299,15 +299,15 @@ fn march_contracted(
     let step = options.step.max(1e-6);
     let end = c.end_norm(step);
     let at = |s: f32| [o[0] + s * u[0], o[1] + s * u[1], o[2] + s * u[2]];
-    let world_step = |s: f32| c.world_step(at(s), step).max(options.cone_angle * s);
-    let mut s = s0 + jitter * world_step(s0);
+    let mut s = s0 + jitter * c.world_step(at(s0), step).max(options.cone_angle * s0);
     let mut kept = 0;
     // The sample's distance in contracted space: one `step` per contracted step taken (more
     // where the cone's step is the longer one).
     let mut contracted = 0.0;
     while kept < options.max_samples {
-        let dt = world_step(s);
-        let ds = step * dt / c.world_step(at(s), step);
+        let contracted_step = c.world_step(at(s), step);
+        let dt = contracted_step.max(options.cone_angle * s);
+        let ds = step * dt / contracted_step;
         let mid = s + 0.5 * dt;
         let p = at(mid);
         if c.norm(p) >= end {
