@@ -488,6 +488,35 @@ fn eval_on_an_all_white_copy_scores_the_white_floor() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The 400² preset on the real lego_400 for a few steps on CI's budget: it loads the 100
+/// training images, sizes the 2^19 table, trains, and renders and scores a whole 400² val
+/// frame (through a still-full occupancy grid, the most samples a frame marches), within a
+/// bounded peak memory.
+#[test]
+#[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]
+fn lego_400_fits_a_few_steps_and_scores_a_full_val_frame() {
+    let dir = scratch("lego-400");
+    let run = dir.join("run");
+    let data = common::configs().join("../../shared/data/nerf_synthetic/lego_400");
+    let path = format!("data.path={:?}", data.to_str().expect("utf8"));
+    let preset = common::configs().join("lego-400.toml");
+    let mut args = vec!["fit", "--config", preset.to_str().expect("utf8"), "--out", run.to_str().expect("utf8")];
+    let sets = [path.as_str(), "train.steps=6", "train.max_seconds=0", "eval.at_seconds=[]", "eval.val_images=1"];
+    args.push("--quiet");
+    for set in &sets {
+        args.extend(["--set", set]);
+    }
+    ok(&cli(&args));
+    let s = read_summary(&run);
+    assert_eq!((s.width, s.height, s.steps), (400, 400, 6));
+    assert!(s.final_psnr.is_finite() && s.final_psnr > 5.0, "{}", s.final_psnr);
+    // The 12 levels' rows (4 913 … 2^19) × 2 features plus the MLPs, as the table pins.
+    assert_eq!(s.params, 8_500_397, "parameters");
+    let rss = s.peak_rss_mib.expect("peak RSS");
+    assert!(rss < 3072.0, "peak RSS {rss} MiB");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// The LLFF path end to end: a few steps on fern (NDC rays), then the spiral render.
 #[test]
 #[cfg_attr(nerf_no_data, ignore = "../shared/data is absent")]

@@ -200,6 +200,45 @@ fn a_killed_sweep_resumes_where_it_stopped() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A scene run killed after a checkpoint (here: during its final validation, the last
+/// checkpoint written and no summary) is resumed from that checkpoint by the next sweep, not
+/// run again: its outcome records the step it resumed from, its final PSNR is the first
+/// attempt's, and its log holds both attempts.
+#[test]
+fn a_killed_run_with_a_checkpoint_is_resumed_from_it() {
+    let dir = scratch("resume-checkpoint");
+    let suite = write_suite(&dir, "resumeck", "seeds = [3]\n[outcomes]\nstall_db = 0.0");
+    let out = dir.join("out");
+    ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
+    let run = out.join("runs/tiny_s3");
+    let first = outcome(&out, "tiny_s3");
+    assert!(first.get("resumed_from").is_none(), "{first}");
+    assert!(run.join("checkpoint.json").is_file(), "the run kept no checkpoint");
+    for f in ["outcome.json", "summary.json"] {
+        std::fs::remove_file(run.join(f)).expect(f);
+    }
+    let log_before = std::fs::read_to_string(out.join("logs/tiny_s3.log")).expect("log");
+    ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
+    let second = outcome(&out, "tiny_s3");
+    assert_eq!(second["resumed_from"], 200, "{second}");
+    assert_eq!(second["final_psnr"], first["final_psnr"]);
+    assert_eq!(second["steps"], first["steps"]);
+    let log = std::fs::read_to_string(out.join("logs/tiny_s3.log")).expect("log");
+    assert!(
+        log.starts_with(&log_before) && log.len() > log_before.len(),
+        "the resumed attempt's log replaced the first"
+    );
+    // A stale fingerprint (another plan's run in the folder) is not resumed but run again.
+    std::fs::remove_file(run.join("outcome.json")).expect("outcome");
+    std::fs::remove_file(run.join("summary.json")).expect("summary");
+    std::fs::write(out.join("logs/tiny_s3.fingerprint"), "another plan").expect("stamp");
+    ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
+    let third = outcome(&out, "tiny_s3");
+    assert!(third.get("resumed_from").is_none(), "{third}");
+    assert_eq!(third["final_psnr"], first["final_psnr"], "a rerun from step 0 is the same run");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
     let dir = scratch("slurm");
@@ -208,6 +247,9 @@ fn the_slurm_array_runs_the_same_tasks_and_collect_draws_them() {
     let stdout = ok(&cli(&["sweep", "--suite", s(&suite), "--emit", "slurm", s(&job), "--jobs", "3"]));
     assert!(stdout.contains("2 runs as a Slurm array"), "{stdout}");
     let script = std::fs::read_to_string(job.join("sweep.sbatch")).expect("script");
+    // Slurm opens the --output file before the script's own `mkdir` runs (found on a real
+    // slurmd: "Could not open stdout file"): the folder exists once emitted.
+    assert!(job.join("logs").is_dir(), "--emit slurm made no logs folder");
     let job_abs = job.canonicalize().expect("abs");
     for needle in [
         "#!/bin/bash\n".to_owned(),

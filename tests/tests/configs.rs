@@ -90,6 +90,10 @@ fn ngp_values_are_checked_naming_the_key() {
         ("[model.ngp]\ngrid_fraction = 2.0\n", "`model.ngp.grid_fraction`", "must lie in [0, 1]"),
     ];
     assert_invalid(ngp, &cases);
+    // The lazy Adam step is the fused op's: refused on the tensor path.
+    let sets = ["model.kernels=\"tensor\"".to_owned()];
+    let e = load_config_str(&format!("{ngp}[model.ngp]\nlazy_adam = true\n"), "case.toml", &sets).expect_err("lazy");
+    assert!(e.to_string().contains("`model.ngp.lazy_adam`") && e.to_string().contains("needs model.kernels"), "{e}");
     let pose = [
         ("[train.pose]\nenabled = true\nlr = 0.0\n", "`train.pose.lr`", "must be a finite number > 0"),
         ("[train.pose]\nenabled = true\nlr_decay_steps = 0\n", "`train.pose.lr_decay_steps`", "at least 1"),

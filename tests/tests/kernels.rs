@@ -577,7 +577,7 @@ where
 fn assert_adam_fused_equals_burn(backend: Backend) {
     let device = nerf_cli::backend::device(backend);
     // instant-ngp's β₂ and ε; 10 000 rows: 70 000 values, three of the host pass's tasks.
-    let fused = FusedAdam { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15 };
+    let fused = FusedAdam { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, lazy: false };
     let burn = AdamConfig::new().with_beta_2(0.99).with_epsilon(1e-15).build();
     for rows in [1, 10_000] {
         let (a, b) = (adam_trace(&burn, &device, rows, 6), adam_trace(&fused, &device, rows, 6));
@@ -587,6 +587,88 @@ fn assert_adam_fused_equals_burn(backend: Backend) {
         let worst = a.iter().zip(&b).map(|(x, y)| (x - y).abs() / x.abs().max(1e-3)).fold(0.0f32, f32::max);
         assert!(worst <= 1e-6, "{backend:?}, {rows} rows: fused Adam is {worst} from Burn's (relative)");
     }
+}
+
+/// The lazy step (`kernels/adam.rs`) against its two oracles on `backend`: where no gradient
+/// value is 0 it is the dense step bit for bit, over several steps; where rows are untouched
+/// (gradient 0) in some steps, each value follows Adam's recurrences in f64 applied only at
+/// the steps that touched it, with the global step count in the bias corrections, and an
+/// untouched value keeps its parameter and moments exactly.
+fn assert_lazy_adam(backend: Backend) {
+    let device = nerf_cli::backend::device(backend);
+    let (b1, b2, eps, lr) = (0.9f32, 0.99f32, 1e-15f32, 0.01f32);
+    let dense = FusedAdam { beta_1: b1, beta_2: b2, epsilon: eps, lazy: false };
+    let lazy = FusedAdam { lazy: true, ..dense };
+    let (rows, width, steps) = (3000, 4, 5);
+    let mut rng = Rng::new(5, 11);
+    let param0: Vec<f32> = (0..rows * width).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect();
+    // Every value non-zero (|g| ≥ 0.1): the same steps.
+    let full: Vec<Vec<f32>> = (0..steps)
+        .map(|_| {
+            (0..rows * width)
+                .map(|_| (rng.uniform_in(0.1, 1.0) * if rng.uniform() < 0.5 { -1.0 } else { 1.0 }) as f32)
+                .collect()
+        })
+        .collect();
+    // Row r is untouched at step t when (r + t) % 3 == 0: its gradient row is exactly 0.
+    let sparse: Vec<Vec<f32>> = full
+        .iter()
+        .enumerate()
+        .map(|(t, g)| g.iter().enumerate().map(|(i, v)| if (i / width + t) % 3 == 0 { 0.0 } else { *v }).collect())
+        .collect();
+    let run = |optim: &FusedAdam, grads: &[Vec<f32>]| -> Vec<Vec<f32>> {
+        let tensor = |v: &[f32]| Tensor::<2>::from_data(TensorData::new(v.to_vec(), [rows, width]), &device);
+        let (mut param, mut state) = (tensor(&param0), None);
+        let mut out = Vec::new();
+        for g in grads {
+            let (p, s): (Tensor<2>, Option<AdamState<2>>) = optim.step(f64::from(lr), param, tensor(g), state);
+            let s = s.expect("state");
+            out.push(tensor_values(p.clone()));
+            out.push(tensor_values(s.momentum.moment_1.clone()));
+            out.push(tensor_values(s.momentum.moment_2.clone()));
+            (param, state) = (p, Some(s));
+        }
+        out
+    };
+    assert_eq!(run(&lazy, &full), run(&dense, &full), "{backend:?}: lazy ≠ dense with every row touched");
+    let got = run(&lazy, &sparse);
+    let (mut p, mut m, mut v): (Vec<f64>, Vec<f64>, Vec<f64>) =
+        (param0.iter().map(|x| f64::from(*x)).collect(), vec![0.0; rows * width], vec![0.0; rows * width]);
+    let mut untouched_checked = 0;
+    for (t, g) in sparse.iter().enumerate() {
+        let time = t as i32 + 1;
+        let (c1, c2) = (1.0 - f64::from(b1).powi(time), 1.0 - f64::from(b2).powi(time));
+        for i in 0..rows * width {
+            let gi = f64::from(g[i]);
+            if gi == 0.0 {
+                // Exactly the previous step's values (or the start's).
+                let before = |k: usize| if t == 0 { [param0[i], 0.0, 0.0][k] } else { got[3 * (t - 1) + k][i] };
+                assert_eq!([got[3 * t][i], got[3 * t + 1][i], got[3 * t + 2][i]], [before(0), before(1), before(2)]);
+                untouched_checked += 1;
+                continue;
+            }
+            m[i] = f64::from(b1) * m[i] + (1.0 - f64::from(b1)) * gi;
+            v[i] = f64::from(b2) * v[i] + (1.0 - f64::from(b2)) * gi * gi;
+            p[i] -= f64::from(lr) * (m[i] / c1) / ((v[i] / c2).sqrt() + f64::from(eps));
+        }
+        let worst = (0..rows * width).map(|i| (f64::from(got[3 * t][i]) - p[i]).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-5, "{backend:?}, step {}: the lazy step is {worst} from its f64 oracle", t + 1);
+    }
+    assert!(untouched_checked > rows * width * steps / 4, "{untouched_checked} untouched values checked");
+}
+
+#[test]
+fn the_lazy_adam_step_is_dense_where_touched_and_leaves_untouched_rows_on_the_cpu_backends() {
+    for backend in [Backend::Flex, Backend::Ndarray] {
+        assert_lazy_adam(backend);
+    }
+}
+
+#[test]
+#[cfg_attr(nerf_no_wgpu, ignore = "no Vulkan driver for wgpu (apt-get install mesa-vulkan-drivers libvulkan1)")]
+fn the_lazy_adam_step_is_dense_where_touched_and_leaves_untouched_rows_on_wgpu() {
+    require_wgpu("the_lazy_adam_step_is_dense_where_touched_and_leaves_untouched_rows_on_wgpu");
+    assert_lazy_adam(Backend::Wgpu);
 }
 
 #[test]
@@ -611,7 +693,7 @@ fn the_fused_adam_step_overwrites_only_unshared_tensors() {
     let device = Device::flex();
     let values: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
     let tensor = || Tensor::<1>::from_data(TensorData::new(values.clone(), [1000]), &device);
-    let step = AdamStep { lr: 0.1, beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, time: 1 };
+    let step = AdamStep { lr: 0.1, beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, time: 1, lazy: false };
     let param = tensor();
     let held = param.clone();
     let (moved, m, v) = adam_step(param, tensor(), tensor().zeros_like(), tensor().zeros_like(), step);

@@ -117,7 +117,7 @@ fn each_method_picks_its_optimiser_settings() {
     let (mut config, _) = preset("configs/quickstart-ngp.toml", &SMALL);
     config.model.kernels = Kernels::Fused;
     let ngp = SceneModelConfig::adam(&config);
-    assert_eq!(ngp, AdamSettings { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, kernels: Kernels::Fused });
+    assert_eq!(ngp, AdamSettings { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, kernels: Kernels::Fused, lazy: false });
     config.model.kind = ModelKind::Nerf;
     config.model.kernels = Kernels::Tensor;
     assert_eq!(SceneModelConfig::adam(&config), AdamSettings::default());

@@ -39,6 +39,10 @@ pub struct EvalArgs {
     /// 8-bit), to eval-<split>/targets/, under the render's file name.
     #[arg(long)]
     pub targets: bool,
+    /// Rays per render call (default: the run's eval.chunk); each call's samples stay within
+    /// the model's render budget whatever the chunk.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_048_576))]
+    pub chunk: Option<u32>,
 }
 
 /// One image's scores.
@@ -65,8 +69,10 @@ pub struct EvalReport {
 
 /// A frame's name as the stem of its render's file: an image extension dropped (LLFF's
 /// `images_8/image008.png` is written as `images_8_image008.png`, not `….png.png`), and
-/// characters other than letters, digits, `-`, `_` and `.` replaced by `_`.
+/// characters other than letters, digits, `-`, `_` and `.` replaced by `_`, leading `./` and
+/// dots dropped (a Blender split's `./val/r_0` was written as the hidden file `._val_r_0.png`).
 fn file_name(name: &str) -> String {
+    let name = name.trim_start_matches(['.', '/']);
     let lower = name.to_ascii_lowercase();
     let stem =
         [".png", ".jpg", ".jpeg"].iter().find(|e| lower.ends_with(*e)).map_or(name, |e| &name[..name.len() - e.len()]);
@@ -79,6 +85,7 @@ pub(crate) fn eval_command(args: &EvalArgs) -> Result<()> {
     if let Some(a) = args.appearance {
         config.eval.appearance = a.into();
     }
+    config.eval.chunk = args.chunk.map_or(config.eval.chunk, |c| c as usize);
     let split = Split::from(args.split);
     let device = backend::usable_device(config.backend)?;
     let out_dir = args.run.join(format!("eval-{split}"));
@@ -157,7 +164,8 @@ mod tests {
     fn render_file_names_drop_the_image_extension() {
         assert_eq!(file_name("images_8/image008.png"), "images_8_image008");
         assert_eq!(file_name("frames/IMG_01.JPG"), "frames_IMG_01");
-        assert_eq!(file_name("./val/r_0"), "._val_r_0");
+        assert_eq!(file_name("./val/r_0"), "val_r_0");
+        assert_eq!(file_name(".hidden.png"), "hidden");
         assert_eq!(file_name("val_000"), "val_000");
     }
 }

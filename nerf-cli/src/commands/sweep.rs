@@ -16,7 +16,7 @@ use nerf_run::charts::sweep_charts::draw_sweep_charts;
 use nerf_run::sweep::execute::{log_path, run_plan, run_task};
 use nerf_run::sweep::outcome::Outcome;
 use nerf_run::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
-use nerf_run::sweep::slurm::{sbatch_script, tasks_tsv};
+use nerf_run::sweep::slurm::emit_slurm;
 use nerf_run::sweep::suite::{Plan, load_sweep_suite, plan};
 
 /// Arguments of `sweep`.
@@ -126,21 +126,8 @@ pub(crate) fn sweep_command(args: &SweepArgs) -> Result<()> {
         if format != "slurm" {
             bail!("--emit {format}: the one format is `slurm`");
         }
-        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let dir = dir.canonicalize().with_context(|| format!("cannot resolve {}", dir.display()))?;
-        // `#SBATCH` lines are not shell: the folder is pasted there unquoted.
-        let shown = dir.display().to_string();
-        if shown.chars().any(|c| c.is_control() || c.is_whitespace() || "'\"$`\\".contains(c)) {
-            bail!(
-                "--emit slurm {shown:?}: the sweep folder goes into #SBATCH lines, unquoted; use a path without \
-                 spaces, quotes, $, ` or \\"
-            );
-        }
-        write_plan(&plan, &dir)?;
         let exe = std::env::current_exe().context("cannot find the nerf-cli executable")?;
-        let script = dir.join("sweep.sbatch");
-        nerf_data::atomic_write(&script, sbatch_script(&plan, &exe, &dir, args.jobs.unwrap_or(0)).as_bytes())?;
-        nerf_data::atomic_write(&dir.join("tasks.tsv"), tasks_tsv(&plan).as_bytes())?;
+        let (dir, script) = emit_slurm(&plan, &dir, &exe, args.jobs.unwrap_or(0))?;
         println!(
             "sweep {}: {} runs as a Slurm array -> {}\n  sbatch {}\n  nerf-cli sweep --collect {}",
             plan.name,

@@ -50,6 +50,9 @@ pub struct NgpSection {
     pub grid_warmup: usize,
     /// Fraction of the other cells evaluated per update after the warm-up.
     pub grid_fraction: f64,
+    /// At most this many of the other cells evaluated per update (0: no cap), so that an
+    /// update's cost does not grow with the grid (`OccupancyGrid::capped_fraction`).
+    pub grid_max_random: usize,
     /// Marching step in world units; auto = half an occupancy cell.
     pub step: Auto<f32>,
     pub max_samples: usize,
@@ -64,6 +67,9 @@ pub struct NgpSection {
     pub contraction: Contraction,
     /// Occupancy cells no training camera sees are never occupied (instant-ngp, nerfacc).
     pub cull_unseen: bool,
+    /// Adam leaves the values whose gradient is exactly 0 (hash rows no sample touched) as they
+    /// are, moments included (`kernels/adam.rs`; tiny-cuda-nn's rule). Needs fused kernels.
+    pub lazy_adam: bool,
     /// Unbounded scenes: instant-ngp's cone stepping, a world step of at least
     /// `cone_angle · distance` (instant-ngp on real scenes: 1/256); 0 = the contracted step.
     pub cone_angle: f32,
@@ -152,6 +158,7 @@ impl Default for NgpSection {
             grid_update_every: 8,
             grid_warmup: 4,
             grid_fraction: 0.25,
+            grid_max_random: 65536,
             step: Auto::Auto,
             max_samples: 1024,
             early_stop: 1e-4,
@@ -160,6 +167,7 @@ impl Default for NgpSection {
             distortion: 0.0,
             cone_angle: 0.0,
             cull_unseen: true,
+            lazy_adam: false,
             old_kernels: None,
             marcher: Marcher::Auto,
         }

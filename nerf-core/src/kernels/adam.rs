@@ -16,6 +16,14 @@
 //! | `Flex` | one multithreaded pass, in place on the parameter and moments when unshared |
 //! | `NdArray`, `Cube` (wgpu, CUDA) | the backend's own elementwise ops, in Burn's order |
 //! | `Autodiff` | the inner backend's (an optimiser step is never differentiated) |
+//!
+//! **Lazy** steps ([`AdamStep::lazy`]) leave every value whose gradient is exactly `0` as it
+//! is: its parameter value and both moments keep their values (neither decays), and the bias
+//! corrections use the optimiser's one step count `t`. Where every gradient value is non-zero a
+//! lazy step is the dense step bit for bit. This is tiny-cuda-nn's rule for the hash encoding's
+//! parameters (instant-ngp: a hash row no sample of the batch touched gets a zero gradient and
+//! is skipped) and TensorFlow's `LazyAdam`; on the CPU it turns the untouched rows' seven
+//! memory passes into one read of the gradient.
 
 // `NdArray` is deprecated upstream but still one of the project's backends; the macro's
 // generated dispatch names it outside any item an attribute could cover.
@@ -42,6 +50,8 @@ pub struct AdamStep {
     pub beta_2: f32,
     pub epsilon: f32,
     pub time: usize,
+    /// Skip every value whose gradient is exactly 0 (see the module doc).
+    pub lazy: bool,
 }
 
 impl AdamStep {
@@ -104,8 +114,12 @@ pub fn adam_host(param: &mut [f32], grad: &[f32], moment_1: &mut [f32], moment_2
         .zip(grad.par_chunks(VALUES_PER_TASK))
         .zip(moment_1.par_chunks_mut(VALUES_PER_TASK))
         .zip(moment_2.par_chunks_mut(VALUES_PER_TASK));
+    let lazy = step.lazy;
     chunks.for_each(|(((p, g), m), v)| {
         for (((p, g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            if lazy && *g == 0.0 {
+                continue;
+            }
             *m = *m * b1 + *g * c1;
             *v = *v * b2 + (*g * *g) * c2;
             let update = (*m * factor) / (v.sqrt() + epsilon);
@@ -115,8 +129,31 @@ pub fn adam_host(param: &mut [f32], grad: &[f32], moment_1: &mut [f32], moment_2
 }
 
 /// Burn's sequence of elementwise ops on any backend (what the `NdArray` and `Cube` backends
-/// run, and the flex fallback for tensors it cannot read in place).
+/// run, and the flex fallback for tensors it cannot read in place); a lazy step keeps the old
+/// values where the gradient is 0.
 fn composed<B: Backend>(
+    param: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    moment_1: FloatTensor<B>,
+    moment_2: FloatTensor<B>,
+    step: AdamStep,
+) -> (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>) {
+    if !step.lazy {
+        return composed_dense::<B>(param, grad, moment_1, moment_2, step);
+    }
+    let bool_dtype = burn::backend::get_device_settings::<B>(&grad.device()).bool_dtype;
+    let untouched = B::float_equal_elem(grad.clone(), Scalar::from(0.0f32), bool_dtype);
+    let (old_p, old_m, old_v) = (param.clone(), moment_1.clone(), moment_2.clone());
+    let (p, m, v) = composed_dense::<B>(param, grad, moment_1, moment_2, step);
+    (
+        B::float_mask_where(p, untouched.clone(), old_p),
+        B::float_mask_where(m, untouched.clone(), old_m),
+        B::float_mask_where(v, untouched, old_v),
+    )
+}
+
+/// The dense step as Burn's ops.
+fn composed_dense<B: Backend>(
     param: FloatTensor<B>,
     grad: FloatTensor<B>,
     moment_1: FloatTensor<B>,
@@ -216,7 +253,7 @@ mod tests {
     /// closed form: from zero moments, `θ − lr · g/(|g| + ε)` (each update is `lr` in size).
     #[test]
     fn the_host_step_is_adam() {
-        let step = AdamStep { lr: 0.01, beta_1: 0.9, beta_2: 0.99, epsilon: 1e-8, time: 1 };
+        let step = AdamStep { lr: 0.01, beta_1: 0.9, beta_2: 0.99, epsilon: 1e-8, time: 1, lazy: false };
         let grad = [0.5f32, -2.0, 1e-3, 0.0];
         let mut p = [1.0f32, 2.0, 3.0, 4.0];
         let (mut m, mut v) = ([0.0f32; 4], [0.0f32; 4]);

@@ -30,20 +30,22 @@ use crate::models::nerfw::latent_table::LatentTable;
 use crate::models::scene_output::SceneOutput;
 use crate::train::memory::MemoryEstimate;
 
-/// The optimiser a method trains with: Adam with these moments' settings, and whether each
-/// parameter's step is the fused one-pass op (`kernels = "fused"`) or Burn's tensor ops.
+/// The optimiser a method trains with: Adam with these moments' settings, whether each
+/// parameter's step is the fused one-pass op (`kernels = "fused"`) or Burn's tensor ops, and
+/// whether the fused step is lazy (`kernels/adam.rs`: values with a zero gradient are left).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AdamSettings {
     pub beta_1: f32,
     pub beta_2: f32,
     pub epsilon: f32,
     pub kernels: Kernels,
+    pub lazy: bool,
 }
 
 impl Default for AdamSettings {
     /// Burn's defaults (`β₁ = 0.9, β₂ = 0.999, ε = 1e-5`) on tensor ops.
     fn default() -> Self {
-        Self { beta_1: 0.9, beta_2: 0.999, epsilon: 1e-5, kernels: Kernels::Tensor }
+        Self { beta_1: 0.9, beta_2: 0.999, epsilon: 1e-5, kernels: Kernels::Tensor, lazy: false }
     }
 }
 

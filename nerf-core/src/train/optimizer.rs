@@ -15,12 +15,13 @@ use crate::models::{AdamSettings, ParamGroup, SceneModelConfig};
 /// ([`MethodConfig::adam`](crate::models::MethodConfig::adam): Burn's defaults for NeRF and
 /// the MPI, instant-ngp's `β₂ = 0.99, ε = 1e-15` for the hash grid). With the method's
 /// `kernels = "fused"` each parameter's step is the one-pass op of
-/// `kernels/adam.rs` ([`FusedAdam`]); with `"tensor"`, Burn's `Adam`. Both keep Burn's
-/// `AdamState`, so an optimiser checkpoint resumes under either.
+/// `kernels/adam.rs` ([`FusedAdam`]), lazy where the method asks (`model.ngp.lazy_adam`);
+/// with `"tensor"`, Burn's `Adam` (never lazy: the method refuses the pair). Both keep
+/// Burn's `AdamState`, so an optimiser checkpoint resumes under either.
 pub fn optimizer(config: &RunConfig) -> ModuleOptimizer {
-    let AdamSettings { beta_1, beta_2, epsilon, kernels } = SceneModelConfig::adam(config);
+    let AdamSettings { beta_1, beta_2, epsilon, kernels, lazy } = SceneModelConfig::adam(config);
     match kernels {
-        Kernels::Fused => ModuleOptimizer::from(FusedAdam { beta_1, beta_2, epsilon }),
+        Kernels::Fused => ModuleOptimizer::from(FusedAdam { beta_1, beta_2, epsilon, lazy }),
         Kernels::Tensor => AdamConfig::new().with_beta_1(beta_1).with_beta_2(beta_2).with_epsilon(epsilon).init(),
     }
 }
@@ -56,12 +57,14 @@ pub fn step_groups<M: Module>(
 }
 
 /// Adam (no weight decay, no AMSGrad) with each parameter's step fused into one pass
-/// ([`adam_step`]); its state is Burn's [`AdamState`].
+/// ([`adam_step`]); its state is Burn's [`AdamState`]. `lazy`: values whose gradient is
+/// exactly 0 keep their value and moments ([`AdamStep::lazy`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FusedAdam {
     pub beta_1: f32,
     pub beta_2: f32,
     pub epsilon: f32,
+    pub lazy: bool,
 }
 
 impl Optimizer for FusedAdam {
@@ -79,8 +82,8 @@ impl Optimizer for FusedAdam {
             Some(AdamState { momentum: m }) => (m.time, m.moment_1, m.moment_2),
             None => (0, grad.zeros_like(), grad.zeros_like()),
         };
-        let step =
-            AdamStep { lr: lr as f32, beta_1: self.beta_1, beta_2: self.beta_2, epsilon: self.epsilon, time: time + 1 };
+        let (beta_1, beta_2, epsilon, lazy) = (self.beta_1, self.beta_2, self.epsilon, self.lazy);
+        let step = AdamStep { lr: lr as f32, beta_1, beta_2, epsilon, time: time + 1, lazy };
         let (tensor, moment_1, moment_2) = adam_step(tensor, grad, moment_1, moment_2, step);
         (tensor, Some(AdamState::new(AdaptiveMomentumState::new(step.time, moment_1, moment_2))))
     }

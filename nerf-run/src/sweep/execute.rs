@@ -1,9 +1,12 @@
 //! Running a plan's tasks: each task is one `nerf-cli fit` process on its own run directory
 //! (`runs/<id>/`, output in `logs/<id>.log`), judged when it ends and recorded in
 //! `runs/<id>/outcome.json`. A task whose `outcome.json` exists with the plan's fingerprint
-//! is finished and skipped; any other run directory (a killed run, a stale config, an error)
-//! is cleared and run again, so a killed sweep re-run with the same folder picks up where it
-//! stopped. A finished run is judged again from its files whenever results are gathered
+//! is finished and skipped. A killed scene run of the same plan (its `logs/<id>.fingerprint`
+//! is the task's and it wrote a checkpoint) is resumed from that checkpoint (`fit --resume`);
+//! any other run directory (a stale config, an error, an image fit, a run killed before its
+//! first checkpoint) is cleared and run again. So a killed sweep re-run with the same folder,
+//! or a Slurm task requeued mid-run, redoes neither finished tasks nor a task's checkpointed
+//! steps. A finished run is judged again from its files whenever results are gathered
 //! ([`rejudge`]), so changed thresholds apply without training anything again.
 
 use std::collections::VecDeque;
@@ -31,8 +34,13 @@ pub struct TaskRecord {
     pub rollbacks: usize,
     pub steps: usize,
     pub train_seconds: f64,
-    /// Seconds the fit process ran (loading and validation included).
+    /// Seconds the fit process ran (loading and validation included); a resumed task's last
+    /// attempt only.
     pub wall_seconds: f64,
+    /// The checkpoint step a killed attempt of this task was resumed from (absent: it ran
+    /// from step 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_from: Option<usize>,
 }
 
 /// The run directory of `task` in the sweep folder `out`.
@@ -50,6 +58,25 @@ pub fn log_path(out: &Path, task: &Task) -> PathBuf {
 /// not from the last line of its log that happens to start with `error:` (a graphics driver
 /// prints such lines too).
 pub const ERROR_FILE_ENV: &str = "NERF_ERROR_FILE";
+
+/// `logs/<id>.fingerprint`: the fingerprint of the task whose fit writes `runs/<id>/`, written
+/// before it starts (a resume needs the run to be of the plan's config, not a stale one's).
+fn fingerprint_path(out: &Path, task: &Task) -> PathBuf {
+    out.join("logs").join(format!("{}.fingerprint", task.id))
+}
+
+/// The checkpoint step `dir` can resume `task` from: an unfinished scene run (no
+/// `summary.json`) of this task's fingerprint that wrote a checkpoint.
+fn resumable_step(out: &Path, task: &Task, dir: &Path) -> Option<usize> {
+    let stamp = std::fs::read_to_string(fingerprint_path(out, task)).ok()?;
+    if stamp.trim() != task.fingerprint || dir.join("summary.json").exists() {
+        return None;
+    }
+    let info = crate::run::scene_checkpoint::read_info(dir).ok()?;
+    // Only scene fits resume (an image fit's checkpoint is not one to continue).
+    let config = nerf_core::config::load_config_str(&info.config, "the checkpoint's config", &[]).ok()?;
+    config.config.model.kind.is_scene().then_some(info.step)
+}
 
 /// Where a task's fit writes its error ([`ERROR_FILE_ENV`]).
 fn error_path(out: &Path, task: &Task) -> PathBuf {
@@ -127,18 +154,34 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
         return Ok((record, false));
     }
     let dir = run_dir(out, task);
-    if dir.exists() {
+    let resumed_from = resumable_step(out, task, &dir);
+    if dir.exists() && resumed_from.is_none() {
         std::fs::remove_dir_all(&dir).with_context(|| format!("cannot clear the unfinished run {}", dir.display()))?;
     }
     let logs = out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let stamp = fingerprint_path(out, task);
+    nerf_data::atomic_write(&stamp, task.fingerprint.as_bytes())?;
     let log_path = log_path(out, task);
-    let log = std::fs::File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
+    // A resumed attempt appends to the killed one's log.
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .append(resumed_from.is_some())
+        .truncate(resumed_from.is_none())
+        .open(&log_path)
+        .with_context(|| format!("cannot create {}", log_path.display()))?;
     let mut cmd = std::process::Command::new(exe);
-    cmd.arg("fit").arg("--config").arg(&task.config).arg("--out").arg(&dir).arg("--quiet");
-    for s in &task.sets {
-        cmd.arg("--set").arg(s);
-    }
+    match resumed_from {
+        Some(_) => cmd.arg("fit").arg("--resume").arg(&dir).arg("--quiet"),
+        None => {
+            cmd.arg("fit").arg("--config").arg(&task.config).arg("--out").arg(&dir).arg("--quiet");
+            for s in &task.sets {
+                cmd.arg("--set").arg(s);
+            }
+            &mut cmd
+        }
+    };
     let error_file = error_path(out, task);
     let _ = std::fs::remove_file(&error_file);
     cmd.env(ERROR_FILE_ENV, &error_file);
@@ -168,6 +211,7 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
         steps: summary.as_ref().map_or(0, |s| s.steps),
         train_seconds: summary.as_ref().map_or(0.0, |s| s.train_seconds),
         wall_seconds,
+        resumed_from,
     };
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     nerf_data::atomic_write(&dir.join("outcome.json"), serde_json::to_string_pretty(&record)?.as_bytes())?;

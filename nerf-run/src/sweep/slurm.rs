@@ -4,9 +4,35 @@
 //! requeued or re-submitted array redoes only what is unfinished, and
 //! `nerf-cli sweep --collect DIR` draws the same pictures. `DIR/tasks.tsv` lists the tasks.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
 
 use crate::sweep::suite::{Budget, Plan, literal};
+
+/// `--emit slurm DIR`: writes `plan.json`, the `logs/` folder (Slurm opens each task's
+/// `--output` file there before the script runs: found on a real slurmd, "Could not open stdout
+/// file"), `sweep.sbatch` (running `exe`) and `tasks.tsv` into `dir`, which is refused where
+/// it cannot be pasted into `#SBATCH` lines. Returns the absolute folder and the script.
+pub fn emit_slurm(plan: &Plan, dir: &Path, exe: &Path, jobs: usize) -> Result<(PathBuf, PathBuf)> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let dir = dir.canonicalize().with_context(|| format!("cannot resolve {}", dir.display()))?;
+    // `#SBATCH` lines are not shell: the folder is pasted there unquoted.
+    let shown = dir.display().to_string();
+    if shown.chars().any(|c| c.is_control() || c.is_whitespace() || "'\"$`\\".contains(c)) {
+        bail!(
+            "--emit slurm {shown:?}: the sweep folder goes into #SBATCH lines, unquoted; use a path without spaces, \
+             quotes, $, ` or \\"
+        );
+    }
+    nerf_data::atomic_write(&dir.join("plan.json"), serde_json::to_string_pretty(plan)?.as_bytes())?;
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let script = dir.join("sweep.sbatch");
+    nerf_data::atomic_write(&script, sbatch_script(plan, exe, &dir, jobs).as_bytes())?;
+    nerf_data::atomic_write(&dir.join("tasks.tsv"), tasks_tsv(plan).as_bytes())?;
+    Ok((dir, script))
+}
 
 /// `s` quoted for a POSIX shell.
 pub fn shell_quote(s: &str) -> String {

@@ -135,6 +135,12 @@ impl MethodConfig for NgpModelConfig {
         if !(n.grid_decay > 0.0 && n.grid_decay <= 1.0) {
             return Err(checks.bad("model.ngp.grid_decay", format!("{} must lie in (0, 1]", n.grid_decay)));
         }
+        if n.lazy_adam && c.model.kernels != Kernels::Fused {
+            return Err(checks.bad(
+                "model.ngp.lazy_adam",
+                "needs model.kernels = \"fused\" (the lazy step is the fused Adam's)".into(),
+            ));
+        }
         if !(0.0..=1.0).contains(&n.grid_fraction) {
             return Err(checks.bad("model.ngp.grid_fraction", format!("{} must lie in [0, 1]", n.grid_fraction)));
         }
@@ -262,7 +268,8 @@ impl MethodConfig for NgpModelConfig {
 
     /// instant-ngp's `β₂ = 0.99, ε = 1e-15`: the hash grid's rows see sparse, bursty gradients.
     fn adam(config: &RunConfig) -> AdamSettings {
-        AdamSettings { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, kernels: config.model.kernels }
+        let lazy = config.model.ngp.lazy_adam;
+        AdamSettings { beta_1: 0.9, beta_2: 0.99, epsilon: 1e-15, kernels: config.model.kernels, lazy }
     }
 
     fn from_run(config: &RunConfig, train: &SceneSplit) -> Self {
@@ -347,7 +354,8 @@ impl SceneMethod for NgpModel {
     fn before_step(&mut self, step: usize, config: &RunConfig, rng: &mut Rng) -> ForwardOptions {
         let n = &config.model.ngp;
         if step.is_multiple_of(n.grid_update_every.max(1)) {
-            self.update_occupancy(rng, n.grid_warmup, n.grid_fraction);
+            let fraction = self.grid.capped_fraction(n.grid_fraction, n.grid_max_random);
+            self.update_occupancy(rng, n.grid_warmup, fraction);
         }
         let static_only = step < config.model.nerfw.transient_warmup;
         ForwardOptions {

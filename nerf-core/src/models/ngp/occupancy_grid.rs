@@ -152,6 +152,16 @@ impl OccupancyGrid {
         GridQuery { cells, points }
     }
 
+    /// The probability [`query`](Self::query) should draw each unoccupied seen cell with so
+    /// that it measures `fraction` of them but at most `max_cells` (0: no cap) on average. The
+    /// cap keeps an update's cost from growing with the grid: at 128³ a quarter of the empty
+    /// cells is half a million density evaluations, several training steps' worth on a CPU;
+    /// nerfacc and instant-ngp measure a quarter on a GPU, where it is cheap.
+    pub fn capped_fraction(&self, fraction: f64, max_cells: usize) -> f64 {
+        let others = self.cells() - self.occupied_cells() - self.unseen_cells();
+        if max_cells == 0 || others == 0 { fraction } else { fraction.min(max_cells as f64 / others as f64) }
+    }
+
     /// Folds the densities `sigma` measured at `query`'s points into the grid.
     pub fn apply(&mut self, query: &GridQuery, sigma: &[f32]) {
         for d in self.density.iter_mut().filter(|d| **d > 0.0) {
@@ -276,6 +286,24 @@ mod tests {
             b
         };
         assert_eq!(back.unseen_cells(), 16, "checkpoints keep the mark");
+    }
+
+    /// The cap binds on a large empty grid (the expected draw is the cap: 1/4 of 64³ empty cells
+    /// is 65 536, capped at 4 096) and not on a small one, and the drawn count follows it.
+    #[test]
+    fn the_unoccupied_cells_measured_per_update_are_capped() {
+        let aabb = Aabb { min: [-1.0; 3], max: [1.0; 3] };
+        let mut grid = OccupancyGrid::new(64, aabb, 0.01, 0.5);
+        let every = grid.query(&mut Rng::new(0, 0), 1, 0.25);
+        grid.apply(&every, &vec![0.0; every.cells.len()]);
+        assert_eq!(grid.occupied_cells(), 0);
+        let p = grid.capped_fraction(0.25, 4096);
+        assert_eq!(p * grid.cells() as f64, 4096.0);
+        assert_eq!(grid.capped_fraction(0.25, 0), 0.25);
+        assert_eq!(grid.capped_fraction(0.25, 1 << 20), 0.25);
+        let drawn = grid.query(&mut Rng::new(1, 0), 1, p).cells.len() as f64;
+        // Binomial(262 144, p): standard deviation ≈ 64.
+        assert!((drawn - 4096.0).abs() < 6.0 * 64.0, "{drawn} cells drawn");
     }
 
     #[test]
