@@ -228,6 +228,19 @@ fn a_killed_run_with_a_checkpoint_is_resumed_from_it() {
         log.starts_with(&log_before) && log.len() > log_before.len(),
         "the resumed attempt's log replaced the first"
     );
+    // A resume the fit refuses (here: the checkpoint's weights file is gone) fails once, and
+    // the next sweep starts the run over.
+    std::fs::remove_file(run.join("outcome.json")).expect("outcome");
+    std::fs::remove_file(run.join("summary.json")).expect("summary");
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("info")).expect("json");
+    std::fs::remove_file(run.join(info["weights"].as_str().expect("weights"))).expect("weights");
+    assert!(!cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]).status.success(), "a refused resume fails");
+    assert_eq!(outcome(&out, "tiny_s3")["outcome"], "error");
+    ok(&cli(&["sweep", "--suite", s(&suite), "--out", s(&out)]));
+    let over = outcome(&out, "tiny_s3");
+    assert!(over.get("resumed_from").is_none(), "{over}");
+    assert_eq!(over["final_psnr"], first["final_psnr"], "a rerun from step 0 is the same run");
     // A stale fingerprint (another plan's run in the folder) is not resumed but run again.
     std::fs::remove_file(run.join("outcome.json")).expect("outcome");
     std::fs::remove_file(run.join("summary.json")).expect("summary");

@@ -198,6 +198,11 @@ pub fn run_task(plan: &Plan, task: &Task, out: &Path, exe: &Path) -> Result<(Tas
         }
         Err(_) => None,
     };
+    // A resume the fit refused (a moved data folder, a damaged checkpoint) is not tried again:
+    // without the stamp the next attempt starts over.
+    if resumed_from.is_some() && error_file.exists() {
+        let _ = std::fs::remove_file(&stamp);
+    }
     let e = evidence(&dir, summary.as_ref(), &read_validations(&dir), reason, status.success(), &task.budget);
     let verdict = classify(&e, &plan.thresholds);
     let record = TaskRecord {
