@@ -315,6 +315,29 @@ fn a_relative_data_path_that_names_other_data_from_another_folder_is_refused() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A quickstart fit into `run` with no checkpoint due before its last step, stopped by
+/// `signal` (`kill -SIGNAL`) once it has logged `steps` steps: its exit code, its stderr.
+#[cfg(target_os = "linux")]
+fn fit_stopped_by(run: &Path, signal: &str, steps: usize) -> (Option<i32>, String) {
+    let preset = configs().join("quickstart.toml");
+    let sets = ["--set", "train.steps=100000", "--set", "train.checkpoint_every=0", "--set", "train.log_every=1"];
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
+        .args([&["fit", "--config", s(&preset), "--out", s(run), "--quiet"][..], &sets].concat())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("fit starts");
+    let started = std::time::Instant::now();
+    while std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < steps {
+        assert!(started.elapsed().as_secs() < 120, "the fit logged no steps");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let pid = child.id().to_string();
+    assert!(Command::new("kill").args([signal, &pid]).status().expect("kill").success());
+    let mut stderr = String::new();
+    child.stderr.take().expect("stderr").read_to_string(&mut stderr).expect("read");
+    (child.wait().expect("wait").code(), stderr)
+}
+
 /// SIGTERM (what Slurm sends a task it requeues, preempts or times out) is taken as Ctrl-C: the
 /// step under way is checkpointed and the fit exits 130, so a requeued sweep task resumes.
 #[test]
@@ -322,22 +345,8 @@ fn a_relative_data_path_that_names_other_data_from_another_folder_is_refused() {
 fn sigterm_checkpoints_the_step_as_ctrl_c_does() {
     let dir = scratch("sigterm");
     let run = dir.join("run");
-    let preset = configs().join("quickstart.toml");
-    let sets = ["--set", "train.steps=100000", "--set", "train.checkpoint_every=0", "--set", "train.log_every=1"];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .args([&["fit", "--config", s(&preset), "--out", s(&run), "--quiet"][..], &sets].concat())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("fit starts");
-    let started = std::time::Instant::now();
-    while std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 2 {
-        assert!(started.elapsed().as_secs() < 120, "the fit logged no steps");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    assert!(Command::new("kill").args(["-TERM", &child.id().to_string()]).status().expect("kill").success());
-    let mut stderr = String::new();
-    child.stderr.take().expect("stderr").read_to_string(&mut stderr).expect("read");
-    assert_eq!(child.wait().expect("wait").code(), Some(130), "{stderr}");
+    let (code, stderr) = fit_stopped_by(&run, "-TERM", 2);
+    assert_eq!(code, Some(130), "{stderr}");
     assert!(stderr.contains("interrupted after step"), "{stderr}");
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("a checkpoint"))
@@ -351,25 +360,9 @@ fn sigterm_checkpoints_the_step_as_ctrl_c_does() {
 fn ctrl_c_checkpoints_the_step_and_a_run_without_one_or_its_summary_resumes() {
     let dir = scratch("interrupt");
     let run = dir.join("run");
-    let preset = configs().join("quickstart.toml");
-    let sets = ["--set", "train.steps=100000", "--set", "train.checkpoint_every=0", "--set", "train.log_every=1"];
-    let mut child = Command::new(env!("CARGO_BIN_EXE_nerf-cli"))
-        .args([&["fit", "--config", s(&preset), "--out", s(&run), "--quiet"][..], &sets].concat())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("fit starts");
     // Once a few steps are logged (no checkpoint is due before the last), Ctrl-C.
-    let started = std::time::Instant::now();
-    while std::fs::read_to_string(run.join("metrics.jsonl")).map_or(0, |t| t.lines().count()) < 3 {
-        assert!(started.elapsed().as_secs() < 120, "the fit logged no steps");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    let pid = child.id().to_string();
-    assert!(Command::new("kill").args(["-INT", &pid]).status().expect("kill").success());
-    let mut stderr = String::new();
-    child.stderr.take().expect("stderr").read_to_string(&mut stderr).expect("read");
-    let status = child.wait().expect("wait");
-    assert_eq!(status.code(), Some(130), "{stderr}");
+    let (code, stderr) = fit_stopped_by(&run, "-INT", 3);
+    assert_eq!(code, Some(130), "{stderr}");
     assert!(stderr.contains("interrupted after step") && stderr.contains("fit --resume"), "{stderr}");
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("a checkpoint"))
