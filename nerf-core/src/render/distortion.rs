@@ -47,7 +47,7 @@ pub fn packed_distortion(
     let device = sigma.device();
     let world = PaddedLayout::new(ray_start, s, delta, &device);
     let weights = compositing_weights(world.scalar(sigma), world.delta.clone());
-    let width = PaddedLayout::new(ray_start, s, ds, &device).delta;
+    let width = world.pad_host(ds, &device);
     let inv = 1.0 / scale.max(1e-12);
     distortion_loss(weights, world.t * inv, width * inv)
 }

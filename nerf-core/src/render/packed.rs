@@ -36,6 +36,13 @@ impl PaddedLayout {
         Self { rays, width, map, t, delta }
     }
 
+    /// Host values per sample (`[samples]`, as `t` and `delta` were) → `[rays, width]`
+    /// (padding 0), laid out by this layout's map.
+    pub fn pad_host(&self, values: &[f32], device: &Device) -> Tensor<2> {
+        let padded: Vec<f32> = self.map.iter().map(|&i| values.get(i as usize).copied().unwrap_or(0.0)).collect();
+        Tensor::<2>::from_data(TensorData::new(padded, [self.rays, self.width]), device)
+    }
+
     /// `[samples]` → `[rays, width]` (padding 0).
     pub fn scalar(&self, v: Tensor<1>) -> Tensor<2> {
         let ext = Tensor::cat(vec![v.clone(), Tensor::zeros([1], &v.device())], 0);
