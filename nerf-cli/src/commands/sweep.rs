@@ -16,7 +16,7 @@ use nerf_run::charts::sweep_charts::draw_sweep_charts;
 use nerf_run::sweep::execute::{log_path, run_plan, run_task};
 use nerf_run::sweep::outcome::Outcome;
 use nerf_run::sweep::results::{CellResults, by_cell, gather, results_jsonl, table};
-use nerf_run::sweep::slurm::emit_slurm;
+use nerf_run::sweep::slurm::{emit_slurm, write_plan};
 use nerf_run::sweep::suite::{Plan, load_sweep_suite, plan};
 
 /// Arguments of `sweep`.
@@ -57,12 +57,6 @@ fn read_plan(dir: &Path) -> Result<Plan> {
     let plan: Plan = serde_json::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     plan.check().map_err(|e| anyhow!("{}: {e}", path.display()))?;
     Ok(plan)
-}
-
-fn write_plan(plan: &Plan, dir: &Path) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    nerf_data::atomic_write(&dir.join("plan.json"), serde_json::to_string_pretty(plan)?.as_bytes())?;
-    Ok(())
 }
 
 /// Writes results.jsonl, table.md and the pictures; returns the per-config results.

@@ -10,6 +10,14 @@ use anyhow::{Context, Result, bail};
 
 use crate::sweep::suite::{Budget, Plan, literal};
 
+/// `DIR/plan.json` (the folder made if missing): what `--run-task` and `--collect` read, for a
+/// local sweep and a Slurm array alike.
+pub fn write_plan(plan: &Plan, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    nerf_data::atomic_write(&dir.join("plan.json"), serde_json::to_string_pretty(plan)?.as_bytes())?;
+    Ok(())
+}
+
 /// `--emit slurm DIR`: writes `plan.json`, the `logs/` folder (Slurm opens each task's
 /// `--output` file there before the script runs: found on a real slurmd, "Could not open stdout
 /// file"), `sweep.sbatch` (running `exe`) and `tasks.tsv` into `dir`, which is refused where
@@ -25,7 +33,7 @@ pub fn emit_slurm(plan: &Plan, dir: &Path, exe: &Path, jobs: usize) -> Result<(P
              quotes, $, ` or \\"
         );
     }
-    nerf_data::atomic_write(&dir.join("plan.json"), serde_json::to_string_pretty(plan)?.as_bytes())?;
+    write_plan(plan, &dir)?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let script = dir.join("sweep.sbatch");
