@@ -19,14 +19,19 @@ use nerf_core::train::{SceneEvent, SceneFit, fit_scene};
 use nerf_data::{Aabb, RayBatchCpu, Rng};
 use nerf_tests::{max_abs_diff, repo_root, require_wgpu, tensor_values};
 
-/// A 16³ grid over a box that is not a cube, about 40 % of its cells occupied at random.
+/// A 32³ grid over a box that is not a cube: about 80 % of the cells occupied at random in
+/// half of its 4³ blocks of 8³ cells (a checkerboard), the others empty, so that the host
+/// walk skips empty blocks (`models/ngp/empty_blocks.rs`) where the CubeCL kernel tests every
+/// step.
 fn grid() -> OccupancyGrid {
     let aabb = Aabb { min: [-1.0, -0.5, -1.5], max: [1.5, 1.0, 0.5] };
-    let mut grid = OccupancyGrid::new(16, aabb, 0.5, 0.9);
+    let mut grid = OccupancyGrid::new(32, aabb, 0.5, 0.9);
     let mut rng = Rng::new(21, 2);
-    for o in grid.occupied.iter_mut() {
-        *o = rng.uniform() < 0.4;
-    }
+    grid.set_occupied(|c| {
+        let (i, j, k) = (c % 32 / 8, c / 32 % 32 / 8, c / 1024 / 8);
+        rng.uniform() < 0.8 && (i + j + k) % 2 == 0
+    });
+    assert!(grid.blocks().occupied_blocks() == 32, "half the blocks are empty");
     grid
 }
 

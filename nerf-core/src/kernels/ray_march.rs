@@ -21,7 +21,7 @@
 //!
 //! | backend | implementation |
 //! |---|---|
-//! | `Flex`, `NdArray` | the host marcher's walk ([`BoundedRay::walk`]) on the rays' data, rays across threads |
+//! | `Flex`, `NdArray` | the host walk ([`BoundedRay::walk_skipping`], empty blocks skipped) on the rays, across threads |
 //! | `Cube` (wgpu, CUDA) | CubeCL kernels, a unit per ray ([`cube::ray_march`]) |
 //!
 //! The ops produce no gradients (sample positions are not differentiated), so there is no
@@ -42,6 +42,7 @@ use rayon::prelude::*;
 
 use crate::kernels::cube;
 use crate::kernels::host::read_f32;
+use crate::models::ngp::empty_blocks::EmptyBlocks;
 use crate::models::ngp::occupancy_grid::{OccupancyGrid, cell_index};
 use crate::models::ngp::ray_marcher::{BoundedRay, kept_before_opaque};
 
@@ -64,6 +65,8 @@ pub struct MarchGrid {
     pub step: f32,
     /// Samples kept per ray at most.
     pub max_samples: usize,
+    /// The grid's empty blocks, which the host walk steps over (`models/ngp/empty_blocks.rs`).
+    pub blocks: EmptyBlocks,
 }
 
 impl MarchGrid {
@@ -75,7 +78,16 @@ impl MarchGrid {
             bits: grid.occupied_bits(),
             step: step.max(1e-6),
             max_samples,
+            blocks: grid.blocks().clone(),
         }
+    }
+
+    /// Ray `r` of `rays` walked as [`BoundedRay::walk`], skipping the empty blocks, with at most
+    /// `cap` samples handed to `emit`; returns how many it kept.
+    fn walk(&self, rays: &[f32], r: usize, cap: usize, emit: impl FnMut([f32; 3], f32, f32)) -> usize {
+        let occupied = |p| self.is_occupied(p);
+        let clear = |p, u, x| self.blocks.clear_until(p, u, x);
+        ray_at(rays, r).walk_skipping(&self.aabb, self.step, cap, occupied, clear, emit)
     }
 
     /// Whether `p` lies in an occupied cell (as [`OccupancyGrid::is_occupied`]).
@@ -241,10 +253,7 @@ pub fn count_host(rays: &[f32], grid: &MarchGrid) -> Vec<f32> {
     (0..rays.len() / RAY_WIDTH)
         .into_par_iter()
         .with_min_len(RAYS_PER_TASK)
-        .map(|r| {
-            let occupied = |p| grid.is_occupied(p);
-            ray_at(rays, r).walk(&grid.aabb, grid.step, grid.max_samples, occupied, |_, _, _| {}) as f32
-        })
+        .map(|r| grid.walk(rays, r, grid.max_samples, |_, _, _| {}) as f32)
         .collect()
 }
 
@@ -267,8 +276,7 @@ pub fn fill_host(rays: &[f32], grid: &MarchGrid, ray_start: &[usize]) -> (Vec<f3
     }
     tasks.into_par_iter().with_min_len(RAYS_PER_TASK).for_each(|(r, p, td, rr)| {
         let mut i = 0;
-        let occupied = |q| grid.is_occupied(q);
-        ray_at(rays, r).walk(&grid.aabb, grid.step, rr.len(), occupied, |q, t, delta| {
+        grid.walk(rays, r, rr.len(), |q, t, delta| {
             p[i * 3..i * 3 + 3].copy_from_slice(&q);
             td[i * 2] = t;
             td[i * 2 + 1] = delta;

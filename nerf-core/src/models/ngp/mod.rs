@@ -3,6 +3,7 @@
 //! sizing and its usage report.
 
 pub mod contraction;
+pub mod empty_blocks;
 pub mod field;
 pub mod method;
 pub mod model;

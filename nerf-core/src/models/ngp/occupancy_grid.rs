@@ -18,6 +18,8 @@
 
 use nerf_data::Aabb;
 
+use crate::models::ngp::empty_blocks::EmptyBlocks;
+
 use nerf_data::Rng;
 
 /// A `resolution³` occupancy grid over `aabb`. Cell `(i, j, k)` is at `i + G(j + G k)`.
@@ -27,8 +29,11 @@ pub struct OccupancyGrid {
     pub aabb: Aabb,
     /// Running density per cell.
     pub density: Vec<f32>,
-    /// Whether each cell is occupied (derived from `density`, see the module doc).
-    pub occupied: Vec<bool>,
+    /// Whether each cell is occupied (derived from `density`, see the module doc; read it with
+    /// [`occupied`](Self::occupied)).
+    occupied: Vec<bool>,
+    /// The empty blocks of `occupied`, kept in step with it (the marcher's skips).
+    blocks: EmptyBlocks,
     /// Density above which a cell is occupied (lowered to the mean density while that is smaller).
     pub threshold: f32,
     /// Decay of the running density per update.
@@ -69,6 +74,7 @@ impl OccupancyGrid {
             aabb,
             density: vec![0.0; n],
             occupied: vec![true; n],
+            blocks: EmptyBlocks::new(aabb, resolution.max(1), |_| true),
             threshold,
             decay,
             updates: 0,
@@ -88,6 +94,28 @@ impl OccupancyGrid {
     /// The cell holding `p`, or `None` outside the box.
     pub fn cell_of(&self, p: [f32; 3]) -> Option<usize> {
         cell_index(&self.aabb, self.resolution, p)
+    }
+
+    /// Whether each cell is occupied, `[cells]`.
+    pub fn occupied(&self) -> &[bool] {
+        &self.occupied
+    }
+
+    /// The empty blocks of the occupied cells.
+    pub fn blocks(&self) -> &EmptyBlocks {
+        &self.blocks
+    }
+
+    /// Sets which cells are occupied, as `occupied(c)`, without touching the densities (tests
+    /// and tools that need a given grid; an update recomputes it from the densities).
+    pub fn set_occupied(&mut self, occupied: impl FnMut(usize) -> bool) {
+        self.occupied = (0..self.cells()).map(occupied).collect();
+        self.rebuild_blocks();
+    }
+
+    fn rebuild_blocks(&mut self) {
+        let occupied = &self.occupied;
+        self.blocks = EmptyBlocks::new(self.aabb, self.resolution, |c| occupied[c]);
     }
 
     /// Whether `p` lies in an occupied cell (false outside the box).
@@ -190,12 +218,13 @@ impl OccupancyGrid {
             for (o, d) in self.occupied.iter_mut().zip(&self.density) {
                 *o = *d >= 0.0;
             }
-            return;
+        } else {
+            let thr = self.effective_threshold();
+            for (o, d) in self.occupied.iter_mut().zip(&self.density) {
+                *o = *d > thr;
+            }
         }
-        let thr = self.effective_threshold();
-        for (o, d) in self.occupied.iter_mut().zip(&self.density) {
-            *o = *d > thr;
-        }
+        self.rebuild_blocks();
     }
 
     /// Occupied cells.

@@ -20,6 +20,7 @@ use nerf_data::{Aabb, RayBatchCpu};
 use rayon::prelude::*;
 
 use crate::models::ngp::contraction::SceneContraction;
+use crate::models::ngp::empty_blocks::EmptyBlocks;
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
 use nerf_data::Rng;
 
@@ -145,6 +146,9 @@ pub fn march(
     let budget = options.sample_budget;
     let full = |out: &PackedSamples| budget > 0 && out.len() >= budget;
     let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
+    // A bounded ray skips the empty blocks of the grid (`empty_blocks.rs`); a contracted one
+    // does not walk a line in the grid's space.
+    let occupancy = grid.map(|grid| Occupancy { grid, blocks: options.contraction.is_none().then(|| grid.blocks()) });
     let mut next = 0;
     while next < n && !full(&out) {
         let block = if budget == 0 {
@@ -162,7 +166,7 @@ pub fn march(
             .map(|first| {
                 let mut part = PackedSamples { ray_start: vec![0], ..Default::default() };
                 for r in first..(first + RAYS_PER_TASK).min(end) {
-                    march_ray(&mut part, rays, r, jitter[r], aabb, grid, options);
+                    march_ray(&mut part, rays, r, jitter[r], aabb, occupancy.as_ref(), options);
                     part.ray_start.push(part.len());
                 }
                 part
@@ -193,6 +197,12 @@ pub fn march(
     out
 }
 
+/// The grid a march reads, with its empty blocks where the rays are bounded.
+struct Occupancy<'a> {
+    grid: &'a OccupancyGrid,
+    blocks: Option<&'a EmptyBlocks>,
+}
+
 /// Ray `r` of `rays` (first step at `jitter` of a step), its kept samples pushed onto `out`.
 fn march_ray(
     out: &mut PackedSamples,
@@ -200,9 +210,10 @@ fn march_ray(
     r: usize,
     jitter: f32,
     aabb: &Aabb,
-    grid: Option<&OccupancyGrid>,
+    occupancy: Option<&Occupancy>,
     options: MarchOptions,
 ) {
+    let grid = occupancy.map(|o| o.grid);
     let o = [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]];
     let d = [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]];
     if let Some(c) = &options.contraction {
@@ -213,7 +224,9 @@ fn march_ray(
         let ray = BoundedRay { origin: o, direction: d, near: rays.near[r], far: rays.far[r], jitter };
         let occupied = |p: [f32; 3]| grid.is_none_or(|g| g.is_occupied(p));
         let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
-        ray.walk(aabb, options.step.max(1e-6), options.max_samples, occupied, |p, t, delta| {
+        let blocks = occupancy.and_then(|o| o.blocks);
+        let clear = |p, u, x| blocks.map_or(x, |b| b.clear_until(p, u, x));
+        ray.walk_skipping(aabb, options.step.max(1e-6), options.max_samples, occupied, clear, |p, t, delta| {
             out.positions.extend_from_slice(&p);
             out.t.push(t);
             out.delta.push(delta);
@@ -259,6 +272,23 @@ impl BoundedRay {
         step: f32,
         cap: usize,
         occupied: impl Fn([f32; 3]) -> bool,
+        emit: impl FnMut([f32; 3], f32, f32),
+    ) -> usize {
+        self.walk_skipping(aabb, step, cap, occupied, |_, _, x| x, emit)
+    }
+
+    /// [`walk`](Self::walk) that skips the occupancy test of the steps an unoccupied sample
+    /// says are empty too: `clear(p, u, x)` for a sample at distance `x` (position `p`, unit
+    /// direction `u`) is a distance below which every midpoint lies in an unoccupied cell
+    /// ([`EmptyBlocks::clear_until`]; `x` itself when nothing is known). Each step is still
+    /// taken (`s += step`), so the samples are the walk's, float for float.
+    pub fn walk_skipping(
+        &self,
+        aabb: &Aabb,
+        step: f32,
+        cap: usize,
+        occupied: impl Fn([f32; 3]) -> bool,
+        clear: impl Fn([f32; 3], [f32; 3], f32) -> f32,
         mut emit: impl FnMut([f32; 3], f32, f32),
     ) -> usize {
         let (o, d) = (self.origin, self.direction);
@@ -275,8 +305,14 @@ impl BoundedRay {
             if occupied(p) {
                 emit(p, mid / norm, step.min(s1 - s));
                 kept += 1;
+                s += step;
+            } else {
+                let until = clear(p, u, mid);
+                s += step;
+                while s < s1 && s + 0.5 * step < until {
+                    s += step;
+                }
             }
-            s += step;
         }
         kept
     }
@@ -505,6 +541,64 @@ mod tests {
     }
 
     #[test]
+    fn skipping_empty_blocks_keeps_every_sample_of_the_plain_walk_and_tests_fewer_steps() {
+        use std::cell::Cell;
+        // A 64³ grid over a box that is not a cube, occupied in a ball and a few scattered
+        // cells (blocks of 8³ that are empty, full and partly set). The oracle: the walk that
+        // tests every step.
+        let aabb = Aabb { min: [-1.5, -1.0, -0.75], max: [1.5, 1.0, 0.75] };
+        let mut grid = OccupancyGrid::new(64, aabb, 0.5, 0.9);
+        let mut rng = Rng::new(9, 1);
+        let corners: Vec<[f32; 3]> = (0..grid.cells()).map(|c| grid.cell_corner(c)).collect();
+        grid.set_occupied(|c| {
+            let p = corners[c];
+            p[0] * p[0] + p[1] * p[1] + p[2] * p[2] < 0.2 || rng.uniform() < 2e-4
+        });
+        let blocks = grid.blocks();
+        assert!(blocks.occupied_blocks() > 0 && blocks.occupied_blocks() < 512);
+        let cell = 3.0 / 64.0;
+        let (mut tested_plain, mut tested_skipping, mut kept) = (0, 0, 0);
+        for i in 0..4000 {
+            // Random rays, and rays along the axes through block faces and cell faces exactly.
+            let (origin, direction) = if i % 4 == 3 {
+                let a = i % 3;
+                let mut d = [0.0f32; 3];
+                d[a] = if i % 2 == 0 { 1.0 } else { -1.0 };
+                let mut o: [f32; 3] = std::array::from_fn(|b| aabb.min[b] + cell * (8 * (i % 8)) as f32);
+                o[a] = -3.0 * d[a];
+                (o, d)
+            } else {
+                let o: [f32; 3] = std::array::from_fn(|_| rng.uniform_in(-4.0, 4.0) as f32);
+                let d: [f32; 3] = std::array::from_fn(|a| rng.uniform_in(-1.0, 1.0) as f32 - 0.2 * o[a]);
+                (o, d)
+            };
+            let step = [0.01, 0.0117, 0.037][i % 3];
+            let ray = BoundedRay { origin, direction, near: 0.0, far: 20.0, jitter: rng.uniform() as f32 };
+            let (plain_tests, skip_tests) = (Cell::new(0), Cell::new(0));
+            let (mut plain, mut skipping) = (Vec::new(), Vec::new());
+            let plain_occupied = |p| {
+                plain_tests.set(plain_tests.get() + 1);
+                grid.is_occupied(p)
+            };
+            ray.walk(&aabb, step, 1000, plain_occupied, |p, t, d| plain.push((p, t, d)));
+            let skip_occupied = |p| {
+                skip_tests.set(skip_tests.get() + 1);
+                grid.is_occupied(p)
+            };
+            let clear = |p, u, x| blocks.clear_until(p, u, x);
+            ray.walk_skipping(&aabb, step, 1000, skip_occupied, clear, |p, t, d| skipping.push((p, t, d)));
+            assert_eq!(skipping, plain, "ray {i}");
+            tested_plain += plain_tests.get();
+            tested_skipping += skip_tests.get();
+            kept += plain.len();
+        }
+        assert!(kept > 10_000, "the rays cross occupied cells: {kept} samples");
+        // The tests of unoccupied steps, which skipping is for.
+        let (empty_plain, empty_skipping) = (tested_plain - kept, tested_skipping - kept);
+        assert!(empty_skipping * 2 < empty_plain, "{empty_skipping} empty steps tested against {empty_plain}");
+    }
+
+    #[test]
     fn budget_and_max_samples_cap_the_batch() {
         let mut rays = RayBatchCpu::default();
         for _ in 0..10 {
@@ -563,9 +657,7 @@ mod tests {
         let aabb = Aabb::cube(1.0);
         let mut grid = OccupancyGrid::new(8, aabb, 0.5, 0.9);
         let mut rng = Rng::new(4, 4);
-        for o in grid.occupied.iter_mut() {
-            *o = rng.uniform() < 0.5;
-        }
+        grid.set_occupied(|_| rng.uniform() < 0.5);
         let mut rays = RayBatchCpu::default();
         for i in 0..3000 {
             // Rays of very different lengths (some miss), so blocks mis-guess how many rays the

@@ -40,7 +40,7 @@ impl NgpModel {
         let total: usize = layout.iter().map(|l| l.rows).sum();
         let mut touched = vec![false; total];
         let mut points = Vec::new();
-        for c in (0..self.grid.cells()).filter(|c| self.grid.occupied[*c]) {
+        for c in (0..self.grid.cells()).filter(|c| self.grid.occupied()[*c]) {
             let corner = self.grid.cell_corner(c);
             for k in 0..sub * sub * sub {
                 let f = [k % sub, (k / sub) % sub, k / (sub * sub)];
