@@ -293,6 +293,43 @@ fn the_default_schedule_resumes_on_the_horizon_it_started_with() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn a_schedule_by_the_clock_follows_the_training_seconds_across_a_resume() {
+    let dir = scratch("clock");
+    let cfg = tiny(&dir);
+    let run = dir.join("run");
+    // A decay by a factor 10 every 50 ms of training: the rate of each step is the rate at the
+    // training seconds before it, which the previous step's metrics line reports; a resume
+    // continues from the seconds its checkpoint recorded, not from 0.
+    let sets = ["train.lr_final_ratio=0.1", "train.lr_decay_seconds=0.05"];
+    ok(&fit(&cfg, &run, &sets));
+    let checkpoint: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("checkpoint.json")).expect("checkpoint")).expect("json");
+    let recorded = checkpoint["train_seconds"].as_f64().expect("train_seconds in checkpoint.json");
+    ok(&cli(&["fit", "--resume", s(&run), "--set", "train.steps=40", "--quiet"]));
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .expect("metrics")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json"))
+        .collect();
+    assert_eq!(lines.len(), 40);
+    let elapsed = |i: usize| lines[i]["elapsed_s"].as_f64().expect("elapsed_s");
+    assert_eq!(elapsed(19), recorded, "the checkpoint records the seconds trained");
+    for (i, line) in lines.iter().enumerate() {
+        let before = match i {
+            0 => 0.0,
+            20 => recorded,
+            i if i > 20 => recorded + elapsed(i - 1),
+            i => elapsed(i - 1),
+        };
+        let want = 1e-2 * 0.1f64.powf(before / 0.05);
+        let lr = line["lr"].as_f64().expect("lr");
+        assert!((lr - want).abs() <= 1e-12 * want, "step {}: lr {lr}, want {want}", i + 1);
+    }
+    assert!(lines[39]["lr"].as_f64().expect("lr") < 1e-2, "the rate fell");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Writes the procedural Blender copy with frame 0's transform replaced by `matrix`.
 fn blender_with_transform(dir: &Path, matrix: serde_json::Value) -> PathBuf {
     let scene = dir.join("scene");

@@ -17,6 +17,12 @@ pub struct TrainSection {
     /// step then runs at `lr·ratio`). Set it to keep the schedule when a resumed run extends
     /// `steps`.
     pub lr_decay_steps: usize,
+    /// Scene fits: seconds of training (validation excluded, summed over resumes) over which
+    /// the learning rate falls by `lr_final_ratio`, in place of `lr_decay_steps`:
+    /// `lr·ratio^(seconds/lr_decay_seconds)`; 0 = by steps. A time-budgeted run then ends its
+    /// schedule with its budget on a machine of any speed; the rate depends on the clock, so
+    /// such a run is not reproducible step for step.
+    pub lr_decay_seconds: f64,
     /// Samples (pixels or rays) per step; 0 = all pixels of the image.
     pub batch_size: usize,
     /// Wall-clock budget in seconds; 0 = none. Training stops when it is reached and still
@@ -74,6 +80,7 @@ impl Default for TrainSection {
             log_every: 25,
             checkpoint_every: 0,
             lr_decay_steps: 0,
+            lr_decay_seconds: 0.0,
             precrop_steps: 0,
             precrop_fraction: 0.5,
             divergence: DivergencePolicy::Stop,

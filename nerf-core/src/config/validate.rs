@@ -49,6 +49,12 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             format!("{} must be a finite number ≥ 0 (0 = no limit)", c.train.max_seconds),
         ));
     }
+    if !(c.train.lr_decay_seconds.is_finite() && c.train.lr_decay_seconds >= 0.0) {
+        return Err(bad(
+            "train.lr_decay_seconds",
+            format!("{} must be a finite number ≥ 0 (0 = decay by steps)", c.train.lr_decay_seconds),
+        ));
+    }
     at_least("model.width", c.model.width, 1)?;
     if !c.eval.at_seconds.windows(2).all(|w| w[0] <= w[1])
         || !c.eval.at_seconds.iter().all(|v| v.is_finite() && *v >= 0.0)

@@ -21,7 +21,7 @@
 //!
 //! | backend | implementation |
 //! |---|---|
-//! | `Flex`, `NdArray` | the host walk ([`BoundedRay::walk_skipping`], empty blocks skipped) on the rays, across threads |
+//! | `Flex`, `NdArray` | the host walk ([`BoundedRay::walk_skipping`], empty runs skipped), across threads |
 //! | `Cube` (wgpu, CUDA) | CubeCL kernels, a unit per ray ([`cube::ray_march`]) |
 //!
 //! The ops produce no gradients (sample positions are not differentiated), so there is no

@@ -28,7 +28,7 @@ use crate::render::losses::mse;
 use crate::train::divergence::divergence;
 use crate::train::optimizer::{optimizer, step_groups};
 use crate::train::report::{FitError, StepReport, StopReason};
-use crate::train::training_loop::{StepOutcome, TrainTask, impl_loop_state, train_loop};
+use crate::train::training_loop::{LoopState, StepOutcome, TrainTask, train_loop};
 
 /// Steps in a row with no sample on any ray before the fit gives up ([`FitError::NoSamples`]).
 pub const MAX_EMPTY_STEPS: usize = 20;
@@ -47,6 +47,9 @@ pub struct TrainState {
     /// ([`TrainSection::lr_horizon`](crate::config::TrainSection::lr_horizon)): a resume that
     /// extends `train.steps` keeps it, unless it sets `train.lr_decay_steps`.
     pub lr_horizon: usize,
+    /// Seconds of training (validation excluded) before this state, over every attempt of the
+    /// run: the clock of `train.lr_decay_seconds`.
+    pub train_seconds: f64,
 }
 
 impl std::fmt::Debug for TrainState {
@@ -66,6 +69,7 @@ impl TrainState {
             step: 0,
             lr_scale: 1.0,
             lr_horizon: config.train.lr_horizon(),
+            train_seconds: 0.0,
         }
     }
 }
@@ -155,6 +159,7 @@ pub fn fit_scene(
         rays: 0,
         reported: (0, 0),
         empty_steps: 0,
+        clock: state.train_seconds,
         observer,
     };
     let (state, run) = train_loop(&config.train, &config.eval, &mut task, state)?;
@@ -182,7 +187,23 @@ pub fn fit_scene(
     })
 }
 
-impl_loop_state!(TrainState);
+impl LoopState for TrainState {
+    fn step(&self) -> usize {
+        self.step
+    }
+    fn lr_scale(&self) -> f64 {
+        self.lr_scale
+    }
+    fn set_lr_scale(&mut self, lr_scale: f64) {
+        self.lr_scale = lr_scale;
+    }
+    fn train_seconds(&self) -> f64 {
+        self.train_seconds
+    }
+    fn set_train_seconds(&mut self, seconds: f64) {
+        self.train_seconds = seconds;
+    }
+}
 
 /// The scene fit as a [`TrainTask`]: a batch of random rays, the model's hooks, forward and
 /// loss, Adam per parameter group.
@@ -203,6 +224,8 @@ struct SceneTask<'a> {
     reported: (usize, usize),
     /// Steps in a row whose rays took no sample.
     empty_steps: usize,
+    /// The run's training seconds before the step under way (see [`TrainTask::clock`]).
+    clock: f64,
     observer: &'a mut dyn FnMut(SceneEvent<'_>) -> ControlFlow<()>,
 }
 
@@ -216,7 +239,7 @@ impl TrainTask for SceneTask<'_> {
         let options = state.model.before_step(step, self.config, &mut state.rng);
         let batch = BatchOptions { crop_fraction, ..self.batch_options };
         let cpu = self.train.sample_rays(&mut state.rng, t.batch_size.max(1), batch);
-        let lr = t.learning_rate_over(step, state.lr_horizon) * state.lr_scale;
+        let lr = t.learning_rate_at(step, state.lr_horizon, self.clock) * state.lr_scale;
         let device = &self.train_device;
         let out = state.model.forward(&cpu, device, &options, Some(&mut state.rng));
         state.model.after_forward(&options, &out);
@@ -281,5 +304,9 @@ impl TrainTask for SceneTask<'_> {
 
     fn rollback(&mut self, at_step: usize, to_step: usize, lr_scale: f64, reason: String) -> ControlFlow<()> {
         (self.observer)(SceneEvent::Rollback { at_step, to_step, lr_scale, reason })
+    }
+
+    fn clock(&mut self, train_seconds: f64) {
+        self.clock = train_seconds;
     }
 }

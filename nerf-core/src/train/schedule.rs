@@ -21,6 +21,17 @@ impl TrainSection {
     pub fn learning_rate_over(&self, step: usize, horizon: usize) -> f64 {
         self.lr * self.lr_final_ratio.powf(step as f64 / horizon.max(1) as f64)
     }
+
+    /// A scene fit's learning rate at `step` after `seconds` of training: by the clock
+    /// (`lr · lr_final_ratio^(seconds / lr_decay_seconds)`) when `lr_decay_seconds > 0`, else
+    /// [`learning_rate_over`](Self::learning_rate_over) `horizon` steps.
+    pub fn learning_rate_at(&self, step: usize, horizon: usize, seconds: f64) -> f64 {
+        if self.lr_decay_seconds > 0.0 {
+            self.lr * self.lr_final_ratio.powf(seconds.max(0.0) / self.lr_decay_seconds)
+        } else {
+            self.learning_rate_over(step, horizon)
+        }
+    }
 }
 
 impl EvalSection {
@@ -53,6 +64,20 @@ mod tests {
         assert_eq!(t.lr_horizon(), 10);
         assert_eq!(longer.lr_horizon(), 20);
         assert_eq!(longer.learning_rate_over(10, t.lr_horizon()), t.learning_rate(10));
+    }
+
+    #[test]
+    fn a_schedule_by_the_clock_falls_by_the_ratio_over_its_seconds_whatever_the_steps() {
+        let t = TrainSection { lr: 1e-2, lr_final_ratio: 0.1, lr_decay_steps: 10, ..TrainSection::default() };
+        // By steps unless seconds are set.
+        assert_eq!(t.learning_rate_at(10, 10, 900.0), t.learning_rate_over(10, 10));
+        let clock = TrainSection { lr_decay_seconds: 900.0, ..t };
+        for step in [0, 10, 100_000] {
+            assert_eq!(clock.learning_rate_at(step, 10, 0.0), 1e-2);
+            assert!((clock.learning_rate_at(step, 10, 450.0) - 1e-2 * 0.1f64.sqrt()).abs() < 1e-15);
+            assert!((clock.learning_rate_at(step, 10, 900.0) - 1e-3).abs() < 1e-15);
+            assert!((clock.learning_rate_at(step, 10, 1800.0) - 1e-4).abs() < 1e-15);
+        }
     }
 
     #[test]

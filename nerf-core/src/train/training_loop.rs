@@ -46,6 +46,12 @@ pub trait LoopState: Clone {
     /// The multiplier on the scheduled learning rate (halved by each rollback).
     fn lr_scale(&self) -> f64;
     fn set_lr_scale(&mut self, lr_scale: f64);
+    /// Seconds trained before this state over every attempt of the run, for a state that
+    /// keeps them (the scene fit's, for `train.lr_decay_seconds`); 0 for one that does not.
+    fn train_seconds(&self) -> f64 {
+        0.0
+    }
+    fn set_train_seconds(&mut self, _seconds: f64) {}
 }
 
 /// The state of a trainer whose model keeps nothing beside its weights (the image and stereo
@@ -60,28 +66,17 @@ pub struct StepState<M, O> {
     pub lr_scale: f64,
 }
 
-/// [`LoopState`] for a state type with the fields `step: usize` and `lr_scale: f64`.
-macro_rules! impl_loop_state {
-    (impl<$($g:ident: $bound:path),*> $t:ty) => {
-        impl<$($g: $bound),*> $crate::train::training_loop::LoopState for $t {
-            fn step(&self) -> usize {
-                self.step
-            }
-            fn lr_scale(&self) -> f64 {
-                self.lr_scale
-            }
-            fn set_lr_scale(&mut self, lr_scale: f64) {
-                self.lr_scale = lr_scale;
-            }
-        }
-    };
-    ($t:ty) => {
-        $crate::train::training_loop::impl_loop_state!(impl<> $t);
-    };
+impl<M: Clone, O: Clone> LoopState for StepState<M, O> {
+    fn step(&self) -> usize {
+        self.step
+    }
+    fn lr_scale(&self) -> f64 {
+        self.lr_scale
+    }
+    fn set_lr_scale(&mut self, lr_scale: f64) {
+        self.lr_scale = lr_scale;
+    }
 }
-pub(crate) use impl_loop_state;
-
-impl_loop_state!(impl<M: Clone, O: Clone> StepState<M, O>);
 
 /// What one step did.
 #[derive(Debug, Clone, PartialEq)]
@@ -132,6 +127,10 @@ pub trait TrainTask {
     fn rollback(&mut self, _at_step: usize, _to_step: usize, _lr_scale: f64, _reason: String) -> ControlFlow<()> {
         ControlFlow::Continue(())
     }
+
+    /// The run's training seconds so far (earlier attempts' included), told before each step:
+    /// a schedule by the clock reads them.
+    fn clock(&mut self, _train_seconds: f64) {}
 }
 
 /// What the loop measured.
@@ -173,9 +172,12 @@ pub fn train_loop<T: TrainTask>(
     let mut stop = StopReason::Steps;
     let mut next_eval = 0;
     let stopped = |step| Err(FitError::Stopped { step });
+    // The seconds of earlier attempts (a resume), which a state may carry.
+    let before = state.train_seconds();
     while state.step() < t.steps {
         let started = Instant::now();
         let step = state.step();
+        task.clock(before + train_seconds);
         let (next, outcome) = task.step(state)?;
         state = next;
         let (loss, psnr, lr) = match outcome {
@@ -194,6 +196,7 @@ pub fn train_loop<T: TrainTask>(
             }
         };
         train_seconds += started.elapsed().as_secs_f64();
+        state.set_train_seconds(before + train_seconds);
         last_psnr = psnr;
         let done = state.step();
         if task.weights(&state).is_break() {
@@ -273,7 +276,17 @@ mod tests {
         lr_scale: f64,
     }
 
-    impl_loop_state!(Counter);
+    impl LoopState for Counter {
+        fn step(&self) -> usize {
+            self.step
+        }
+        fn lr_scale(&self) -> f64 {
+            self.lr_scale
+        }
+        fn set_lr_scale(&mut self, lr_scale: f64) {
+            self.lr_scale = lr_scale;
+        }
+    }
 
     impl TrainTask for Script {
         type State = Counter;

@@ -72,6 +72,7 @@ pub fn upgrade(value: serde_json::Value) -> Result<SceneCheckpointInfo> {
         state_values,
         state_files,
         lr_horizon: None,
+        train_seconds: None,
         checksums: Default::default(),
         model_checksum: None,
     })

@@ -48,6 +48,10 @@ pub struct SceneCheckpointInfo {
     /// extends `train.steps` keeps it). Absent in format 1: the stored config's.
     #[serde(default)]
     pub lr_horizon: Option<usize>,
+    /// Seconds trained before this checkpoint, over every attempt (`train.lr_decay_seconds`'s
+    /// clock). Absent in checkpoints written before it: 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub train_seconds: Option<f64>,
     /// The checksum of every file above ([`checksum`](crate::run::checksum::checksum)),
     /// verified when the checkpoint is read. Absent in format 1.
     #[serde(default)]
@@ -134,6 +138,7 @@ fn write_and_verify(run: &RunDir, config: &RunConfig, state: &TrainState, writte
         state_values: model_state.values,
         state_files,
         lr_horizon: Some(state.lr_horizon),
+        train_seconds: Some(state.train_seconds),
         checksums,
         model_checksum: None,
     };
@@ -257,7 +262,12 @@ pub fn load_scene_checkpoint(
     }
     let lr_horizon = info.lr_horizon.unwrap_or_else(|| config.train.lr_horizon());
     let rng = Rng::from_state(info.rng_state);
-    let state = TrainState { model, optim, rng, step: info.step, lr_scale: info.lr_scale, lr_horizon };
+    let train_seconds = info.train_seconds.unwrap_or(0.0);
+    if !train_seconds.is_finite() || train_seconds < 0.0 {
+        bail!("{}: train_seconds {train_seconds} is invalid", info_path.display());
+    }
+    let (step, lr_scale) = (info.step, info.lr_scale);
+    let state = TrainState { model, optim, rng, step, lr_scale, lr_horizon, train_seconds };
     Ok((state, info))
 }
 

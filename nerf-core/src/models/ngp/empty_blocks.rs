@@ -9,13 +9,18 @@
 //! ([`BoundedRay::walk_skipping`](crate::models::ngp::BoundedRay::walk_skipping)) keeps
 //! adding its steps without computing a position or reading the grid.
 //!
+//! In a block that holds an occupied cell, an unoccupied sample still clears the rest of its
+//! own cell.
+//!
 //! **Exactness.** The skip must not change a single sample: the walk still takes every step
 //! (`s += step`, the same floats) and only leaves out the test of steps whose midpoint lies
-//! closer than the exit minus a margin of [`MARGIN`] cell widths. The rounding of a midpoint's
-//! position and of its cell (`cell_index`) is a few ulps of the coordinates, some 10⁻⁶ of a
-//! unit box; the margin is 10⁻³ of a cell, two to three orders larger, and a midpoint inside
-//! it is tested as before. The walk with skipping is pinned to the walk without it, sample
-//! for sample, on random grids and rays (`ray_marcher.rs` tests).
+//! closer than the exit, a slack inside each face. Along each axis a midpoint's position and
+//! its cell are monotone in the distance (rounding is monotone), so they cannot pass the block
+//! any way but through an exit face; the slack (10⁻³ of a cell plus 32 ulps of the
+//! coordinates) is two orders above the rounding of a position, and a midpoint inside it is
+//! tested as before. The walk with skipping is pinned to the walk without it, sample for
+//! sample, on random grids and rays (`ray_marcher.rs` tests) and to the CubeCL kernel, which
+//! tests every step (tests/tests/ray_march.rs).
 
 use nerf_data::Aabb;
 
@@ -35,7 +40,7 @@ pub struct EmptyBlocks {
     blocks: usize,
     /// `[blocks³]`, x fastest: whether the block holds an occupied cell.
     occupied: Vec<bool>,
-    /// [`MARGIN`] of the smallest cell width, in world units.
+    /// [`MARGIN`] of the smallest cell width, in world units (see [`slack`](Self::slack)).
     margin: f32,
 }
 
@@ -68,32 +73,50 @@ impl EmptyBlocks {
     }
 
     /// For the ray through `p` along the unit direction `u`, where `p` is the point at
-    /// distance `x` along it: a distance up to which every point of the ray lies in an
-    /// unoccupied cell, or `x` itself when `p`'s block holds an occupied cell (or `p` is
-    /// outside the box): nothing past `p` is known to be empty.
+    /// distance `x` along it and lies in an **unoccupied** cell (the caller has tested it): a
+    /// distance up to which every point of the ray lies in an unoccupied cell. The run ends
+    /// [`slack`](Self::slack) short of the exit from `p`'s block when the block is empty, else
+    /// from `p`'s cell; it is `x` itself when `p` is outside the box or that close to the exit.
+    ///
+    /// Along each axis the walk's positions (`o + mid·u` in floats) are monotone in `mid`, and
+    /// so is the cell `cell_index` finds for them: a midpoint closer than the run's end stays
+    /// within `p`'s block (or cell) along every axis.
     pub fn clear_until(&self, p: [f32; 3], u: [f32; 3], x: f32) -> f32 {
         let (g, min, max) = (self.resolution, self.aabb.min, self.aabb.max);
-        let mut block = [0usize; 3];
+        let mut cell = [0usize; 3];
         for a in 0..3 {
             // As `cell_index` finds the cell.
             let v = (p[a] - min[a]) / (max[a] - min[a]);
             if !(0.0..=1.0).contains(&v) {
                 return x;
             }
-            block[a] = ((v * g as f32) as usize).min(g - 1) / BLOCK;
+            cell[a] = ((v * g as f32) as usize).min(g - 1);
         }
-        if self.occupied[block[0] + self.blocks * (block[1] + self.blocks * block[2])] {
-            return x;
-        }
+        let block = cell.map(|c| c / BLOCK);
+        let (lo, hi) = if self.occupied[block[0] + self.blocks * (block[1] + self.blocks * block[2])] {
+            (cell, cell.map(|c| c + 1))
+        } else {
+            (block.map(|b| b * BLOCK), block.map(|b| ((b + 1) * BLOCK).min(g)))
+        };
+        let slack = self.slack(p, x);
         let mut exit = f32::INFINITY;
         for a in 0..3 {
-            let cells = if u[a] > 0.0 { ((block[a] + 1) * BLOCK).min(g) } else { block[a] * BLOCK };
-            let edge = min[a] + cells as f32 * (max[a] - min[a]) / g as f32;
-            if u[a] != 0.0 {
-                exit = exit.min((edge - p[a]) / u[a]);
+            let face = |cells: usize| min[a] + cells as f32 * (max[a] - min[a]) / g as f32;
+            if u[a] > 0.0 {
+                exit = exit.min((face(hi[a]) - slack - p[a]) / u[a]);
+            } else if u[a] < 0.0 {
+                exit = exit.min((face(lo[a]) + slack - p[a]) / u[a]);
             }
         }
-        x + (exit - self.margin).max(0.0)
+        x + exit.max(0.0)
+    }
+
+    /// How far inside a face (along its axis) a run stops: [`MARGIN`] of the smallest cell
+    /// width plus 32 ulps of the size of the coordinates involved (`p`'s and the distance `x`
+    /// travelled to it), two orders above the rounding of a position and of its cell.
+    fn slack(&self, p: [f32; 3], x: f32) -> f32 {
+        let size = p.iter().fold(x.abs(), |m, v| m + v.abs());
+        self.margin + 4e-6 * size
     }
 }
 
@@ -121,22 +144,30 @@ mod tests {
     }
 
     #[test]
-    fn the_clear_distance_ends_at_the_block_exit_less_the_margin() {
-        // 16 cells: blocks of 8, the first block x ∈ [-1, 0). From x = -0.5 along +x the exit
-        // is 0.5 away; along a diagonal the nearest face decides.
+    fn the_run_ends_short_of_the_exit_of_an_empty_block_or_else_of_the_cell() {
+        // 16 cells of 1/8: blocks of 8, the first block x ∈ [-1, 0). From x = -0.5 along +x
+        // the block's exit is 0.5 away; along a diagonal the nearest face decides.
         let blocks = EmptyBlocks::new(unit_box(), 16, |_| false);
-        let margin = MARGIN * 2.0 / 16.0;
-        let along_x = blocks.clear_until([-0.5, -0.9, -0.9], [1.0, 0.0, 0.0], 3.0);
-        assert!((along_x - (3.0 + 0.5 - margin)).abs() < 1e-6, "{along_x}");
+        let p = [-0.5, -0.9, -0.9];
+        let along_x = blocks.clear_until(p, [1.0, 0.0, 0.0], 3.0);
+        assert!((along_x - (3.0 + 0.5 - blocks.slack(p, 3.0))).abs() < 1e-6, "{along_x}");
         let s = 0.5f32.sqrt();
-        let diagonal = blocks.clear_until([-0.5, -0.9, -0.2], [s, 0.0, s], 0.0);
-        assert!((diagonal - (0.2 / s - margin)).abs() < 1e-6, "{diagonal}");
+        let q = [-0.5, -0.9, -0.2];
+        let diagonal = blocks.clear_until(q, [s, 0.0, s], 0.0);
+        assert!((diagonal - (0.2 - blocks.slack(q, 0.0)) / s).abs() < 1e-6, "{diagonal}");
         // Backwards along x from the second block: its lower face is x = 0.
-        let back = blocks.clear_until([0.25, 0.5, 0.5], [-1.0, 0.0, 0.0], 0.0);
-        assert!((back - (0.25 - margin)).abs() < 1e-6, "{back}");
-        // An occupied block or a point outside the box: no skip.
+        let r = [0.25, 0.5, 0.5];
+        let back = blocks.clear_until(r, [-1.0, 0.0, 0.0], 0.0);
+        assert!((back - (0.25 - blocks.slack(r, 0.0))).abs() < 1e-6, "{back}");
+        // In an occupied block the run ends at p's cell, x ∈ [-0.5, -0.375).
         let full = EmptyBlocks::new(unit_box(), 16, |_| true);
-        assert_eq!(full.clear_until([-0.5, -0.9, -0.9], [1.0, 0.0, 0.0], 3.0), 3.0);
+        let cell = full.clear_until(p, [1.0, 0.0, 0.0], 3.0);
+        assert!((cell - (3.0 + 0.125 - full.slack(p, 3.0))).abs() < 1e-6, "{cell}");
+        // Outside the box, or within the slack of the exit: no run.
         assert_eq!(blocks.clear_until([1.5, 0.0, 0.0], [1.0, 0.0, 0.0], 3.0), 3.0);
+        assert_eq!(blocks.clear_until([-1e-6, 0.5, 0.5], [1.0, 0.0, 0.0], 3.0), 3.0);
+        // The slack: a thousandth of a cell, and more far from the origin.
+        assert!(blocks.slack([0.0; 3], 0.0) == MARGIN / 8.0);
+        assert!(blocks.slack([100.0, 0.0, 0.0], 0.0) > 4.0 * blocks.slack([0.0; 3], 0.0));
     }
 }
