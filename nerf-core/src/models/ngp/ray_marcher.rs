@@ -556,16 +556,18 @@ mod tests {
         });
         let blocks = grid.blocks();
         assert!(blocks.occupied_blocks() > 0 && blocks.occupied_blocks() < 512);
-        let cell = 3.0 / 64.0;
+        let cell: [f32; 3] = std::array::from_fn(|a| (aabb.max[a] - aabb.min[a]) / 64.0);
         let (mut tested_plain, mut tested_skipping, mut kept) = (0, 0, 0);
         for i in 0..4000 {
-            // Random rays, and rays along the axes through block faces and cell faces exactly.
-            let (origin, direction) = if i % 4 == 3 {
+            // Random rays; rays along an axis on block faces exactly; and rays that run almost
+            // along a block face, crossing it slowly (positions rounded on both sides of it).
+            let (origin, direction) = if i % 4 >= 2 {
                 let a = i % 3;
-                let mut d = [0.0f32; 3];
-                d[a] = if i % 2 == 0 { 1.0 } else { -1.0 };
-                let mut o: [f32; 3] = std::array::from_fn(|b| aabb.min[b] + cell * (8 * (i % 8)) as f32);
-                o[a] = -3.0 * d[a];
+                let sign = if (i / 4) % 2 == 0 { 1.0 } else { -1.0 };
+                let tilt = if i % 4 == 2 { 1e-6 * sign } else { 0.0 };
+                let d: [f32; 3] = std::array::from_fn(|b| if b == a { sign } else { tilt });
+                let mut o: [f32; 3] = std::array::from_fn(|b| aabb.min[b] + cell[b] * (8 * ((i / 8) % 8)) as f32);
+                o[a] = -3.0 * sign;
                 (o, d)
             } else {
                 let o: [f32; 3] = std::array::from_fn(|_| rng.uniform_in(-4.0, 4.0) as f32);
