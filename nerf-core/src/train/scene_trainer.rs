@@ -28,7 +28,7 @@ use crate::render::losses::mse;
 use crate::train::divergence::divergence;
 use crate::train::optimizer::{optimizer, step_groups};
 use crate::train::report::{FitError, StepReport, StopReason};
-use crate::train::training_loop::{LoopState, StepOutcome, TrainTask, train_loop};
+use crate::train::training_loop::{StepOutcome, TrainTask, impl_loop_state, train_loop};
 
 /// Steps in a row with no sample on any ray before the fit gives up ([`FitError::NoSamples`]).
 pub const MAX_EMPTY_STEPS: usize = 20;
@@ -187,23 +187,7 @@ pub fn fit_scene(
     })
 }
 
-impl LoopState for TrainState {
-    fn step(&self) -> usize {
-        self.step
-    }
-    fn lr_scale(&self) -> f64 {
-        self.lr_scale
-    }
-    fn set_lr_scale(&mut self, lr_scale: f64) {
-        self.lr_scale = lr_scale;
-    }
-    fn train_seconds(&self) -> f64 {
-        self.train_seconds
-    }
-    fn set_train_seconds(&mut self, seconds: f64) {
-        self.train_seconds = seconds;
-    }
-}
+impl_loop_state!(TrainState, train_seconds);
 
 /// The scene fit as a [`TrainTask`]: a batch of random rays, the model's hooks, forward and
 /// loss, Adam per parameter group.

@@ -66,17 +66,37 @@ pub struct StepState<M, O> {
     pub lr_scale: f64,
 }
 
-impl<M: Clone, O: Clone> LoopState for StepState<M, O> {
-    fn step(&self) -> usize {
-        self.step
-    }
-    fn lr_scale(&self) -> f64 {
-        self.lr_scale
-    }
-    fn set_lr_scale(&mut self, lr_scale: f64) {
-        self.lr_scale = lr_scale;
-    }
+/// [`LoopState`] for a state type with the fields `step: usize` and `lr_scale: f64`, and, when
+/// named after the type, the `f64` field that keeps its training seconds.
+macro_rules! impl_loop_state {
+    (impl<$($g:ident: $bound:path),*> $t:ty $(, $seconds:ident)?) => {
+        impl<$($g: $bound),*> $crate::train::training_loop::LoopState for $t {
+            fn step(&self) -> usize {
+                self.step
+            }
+            fn lr_scale(&self) -> f64 {
+                self.lr_scale
+            }
+            fn set_lr_scale(&mut self, lr_scale: f64) {
+                self.lr_scale = lr_scale;
+            }
+            $(
+                fn train_seconds(&self) -> f64 {
+                    self.$seconds
+                }
+                fn set_train_seconds(&mut self, seconds: f64) {
+                    self.$seconds = seconds;
+                }
+            )?
+        }
+    };
+    ($t:ty $(, $seconds:ident)?) => {
+        $crate::train::training_loop::impl_loop_state!(impl<> $t $(, $seconds)?);
+    };
 }
+pub(crate) use impl_loop_state;
+
+impl_loop_state!(impl<M: Clone, O: Clone> StepState<M, O>);
 
 /// What one step did.
 #[derive(Debug, Clone, PartialEq)]
@@ -276,17 +296,7 @@ mod tests {
         lr_scale: f64,
     }
 
-    impl LoopState for Counter {
-        fn step(&self) -> usize {
-            self.step
-        }
-        fn lr_scale(&self) -> f64 {
-            self.lr_scale
-        }
-        fn set_lr_scale(&mut self, lr_scale: f64) {
-            self.lr_scale = lr_scale;
-        }
-    }
+    impl_loop_state!(Counter);
 
     impl TrainTask for Script {
         type State = Counter;
