@@ -90,6 +90,12 @@ fn ngp_values_are_checked_naming_the_key() {
         ("[model.ngp]\ngrid_fraction = 2.0\n", "`model.ngp.grid_fraction`", "must lie in [0, 1]"),
     ];
     assert_invalid(ngp, &cases);
+    // The clock schedule: finite and ≥ 0, and only where the scene fit reads it.
+    let e = load_config_str(ngp, "case.toml", &["train.lr_decay_seconds=-1.0".to_owned()]).expect_err("negative");
+    assert!(e.to_string().contains("`train.lr_decay_seconds`") && e.to_string().contains("finite number ≥ 0"), "{e}");
+    let image = "[data]\nkind = \"image\"\n[model]\nkind = \"mlp\"\n[train]\nlr_decay_seconds = 60.0\n";
+    let e = load_config_str(image, "case.toml", &[]).expect_err("image fit");
+    assert!(e.to_string().contains("`train.lr_decay_seconds`") && e.to_string().contains("\"mlp\""), "{e}");
     // The lazy Adam step is the fused op's: refused on the tensor path.
     let sets = ["model.kernels=\"tensor\"".to_owned()];
     let e = load_config_str(&format!("{ngp}[model.ngp]\nlazy_adam = true\n"), "case.toml", &sets).expect_err("lazy");

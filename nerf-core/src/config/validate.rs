@@ -55,6 +55,12 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             format!("{} must be a finite number ≥ 0 (0 = decay by steps)", c.train.lr_decay_seconds),
         ));
     }
+    if c.train.lr_decay_seconds > 0.0 && !matches!(c.model.kind, ModelKind::Nerf | ModelKind::Ngp) {
+        return Err(bad(
+            "train.lr_decay_seconds",
+            format!("the clock schedule is the scene fit's (nerf, ngp); model.kind is \"{}\"", c.model.kind),
+        ));
+    }
     at_least("model.width", c.model.width, 1)?;
     if !c.eval.at_seconds.windows(2).all(|w| w[0] <= w[1])
         || !c.eval.at_seconds.iter().all(|v| v.is_finite() && *v >= 0.0)
