@@ -81,6 +81,10 @@ pub(crate) fn stereo_command(args: &StereoArgs) -> Result<()> {
             config.model.kind
         );
     }
+    if config.train.lr_decay_seconds > 0.0 {
+        let origin = loaded.origin("train.lr_decay_seconds");
+        bail!("{origin}: train.lr_decay_seconds is the scene fit's clock schedule; stereo decays by steps");
+    }
     let train = load_split(&config.data, Split::Train)?;
     if train.frames.len() < 3 {
         bail!("{}: stereo needs at least 3 training images (it has {})", train.source.display(), train.frames.len());

@@ -55,10 +55,10 @@ pub(crate) fn validate(c: &RunConfig, origin: &dyn Fn(&str) -> String) -> Result
             format!("{} must be a finite number ≥ 0 (0 = decay by steps)", c.train.lr_decay_seconds),
         ));
     }
-    if c.train.lr_decay_seconds > 0.0 && !matches!(c.model.kind, ModelKind::Nerf | ModelKind::Ngp) {
+    if c.train.lr_decay_seconds > 0.0 && !c.model.kind.is_scene() {
         return Err(bad(
             "train.lr_decay_seconds",
-            format!("the clock schedule is the scene fit's (nerf, ngp); model.kind is \"{}\"", c.model.kind),
+            format!("the clock schedule is a scene fit's (nerf, ngp, mpi); model.kind is \"{}\"", c.model.kind),
         ));
     }
     at_least("model.width", c.model.width, 1)?;
