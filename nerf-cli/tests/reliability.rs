@@ -330,6 +330,38 @@ fn a_schedule_by_the_clock_follows_the_training_seconds_across_a_resume() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[test]
+fn a_damaged_clock_in_a_checkpoint_or_a_clock_schedule_for_stereo_is_refused_naming_it() {
+    let dir = scratch("clock-bad");
+    let cfg = tiny(&dir);
+    let run = dir.join("run");
+    ok(&fit(&cfg, &run, &["train.steps=10"]));
+    let path = run.join("checkpoint.json");
+    let text = std::fs::read_to_string(&path).expect("checkpoint");
+    let mut info: serde_json::Value = serde_json::from_str(&text).expect("json");
+    info["train_seconds"] = serde_json::json!(-1.0);
+    std::fs::write(&path, info.to_string()).expect("write");
+    let out = cli(&["fit", "--resume", s(&run), "--set", "train.steps=20", "--quiet"]);
+    assert_one_line_error(&out, "train_seconds -1 is invalid");
+    assert_eq!(metrics_steps(&run).len(), 10, "the refused resume wrote nothing");
+    // `stereo` decays by steps: the clock schedule is refused before any data is read.
+    let out = cli(&[
+        "stereo",
+        "--config",
+        s(&cfg),
+        "--out",
+        s(&dir.join("stereo")),
+        "--set",
+        "model.kind=\"mpi\"",
+        "--set",
+        "train.lr_decay_seconds=60",
+    ]);
+    assert_one_line_error(&out, "stereo decays by steps");
+    assert!(String::from_utf8_lossy(&out.stderr).contains("lr_decay_seconds"));
+    assert!(!dir.join("stereo").exists(), "no output folder for a refused run");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Writes the procedural Blender copy with frame 0's transform replaced by `matrix`.
 fn blender_with_transform(dir: &Path, matrix: serde_json::Value) -> PathBuf {
     let scene = dir.join("scene");
