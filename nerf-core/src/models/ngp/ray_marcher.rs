@@ -20,7 +20,6 @@ use nerf_data::{Aabb, RayBatchCpu};
 use rayon::prelude::*;
 
 use crate::models::ngp::contraction::SceneContraction;
-use crate::models::ngp::empty_blocks::EmptyBlocks;
 use crate::models::ngp::occupancy_grid::OccupancyGrid;
 use nerf_data::Rng;
 
@@ -146,9 +145,6 @@ pub fn march(
     let budget = options.sample_budget;
     let full = |out: &PackedSamples| budget > 0 && out.len() >= budget;
     let mut out = PackedSamples { ray_start: vec![0], ..Default::default() };
-    // A bounded ray skips the empty blocks of the grid (`empty_blocks.rs`); a contracted one
-    // does not walk a line in the grid's space.
-    let occupancy = grid.map(|grid| Occupancy { grid, blocks: options.contraction.is_none().then(|| grid.blocks()) });
     let mut next = 0;
     while next < n && !full(&out) {
         let block = if budget == 0 {
@@ -166,7 +162,7 @@ pub fn march(
             .map(|first| {
                 let mut part = PackedSamples { ray_start: vec![0], ..Default::default() };
                 for r in first..(first + RAYS_PER_TASK).min(end) {
-                    march_ray(&mut part, rays, r, jitter[r], aabb, occupancy.as_ref(), options);
+                    march_ray(&mut part, rays, r, jitter[r], aabb, grid, options);
                     part.ray_start.push(part.len());
                 }
                 part
@@ -197,12 +193,6 @@ pub fn march(
     out
 }
 
-/// The grid a march reads, with its empty blocks where the rays are bounded.
-struct Occupancy<'a> {
-    grid: &'a OccupancyGrid,
-    blocks: Option<&'a EmptyBlocks>,
-}
-
 /// Ray `r` of `rays` (first step at `jitter` of a step), its kept samples pushed onto `out`.
 fn march_ray(
     out: &mut PackedSamples,
@@ -210,10 +200,9 @@ fn march_ray(
     r: usize,
     jitter: f32,
     aabb: &Aabb,
-    occupancy: Option<&Occupancy>,
+    grid: Option<&OccupancyGrid>,
     options: MarchOptions,
 ) {
-    let grid = occupancy.map(|o| o.grid);
     let o = [rays.origins[r * 3], rays.origins[r * 3 + 1], rays.origins[r * 3 + 2]];
     let d = [rays.directions[r * 3], rays.directions[r * 3 + 1], rays.directions[r * 3 + 2]];
     if let Some(c) = &options.contraction {
@@ -224,8 +213,9 @@ fn march_ray(
         let ray = BoundedRay { origin: o, direction: d, near: rays.near[r], far: rays.far[r], jitter };
         let occupied = |p: [f32; 3]| grid.is_none_or(|g| g.is_occupied(p));
         let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-12);
-        let blocks = occupancy.and_then(|o| o.blocks);
-        let clear = |p, u, x| blocks.map_or(x, |b| b.clear_until(p, u, x));
+        // A bounded ray skips the grid's empty runs (`empty_blocks.rs`); a contracted one does
+        // not walk a line in the grid's space.
+        let clear = |p, u, x| grid.map_or(x, |g| g.blocks().clear_until(p, u, x));
         ray.walk_skipping(aabb, options.step.max(1e-6), options.max_samples, occupied, clear, |p, t, delta| {
             out.positions.extend_from_slice(&p);
             out.t.push(t);
@@ -282,6 +272,8 @@ impl BoundedRay {
     /// direction `u`) is a distance below which every midpoint lies in an unoccupied cell
     /// ([`EmptyBlocks::clear_until`]; `x` itself when nothing is known). Each step is still
     /// taken (`s += step`), so the samples are the walk's, float for float.
+    ///
+    /// [`EmptyBlocks::clear_until`]: crate::models::ngp::empty_blocks::EmptyBlocks::clear_until
     pub fn walk_skipping(
         &self,
         aabb: &Aabb,
